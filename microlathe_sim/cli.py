@@ -1,0 +1,154 @@
+"""The ``microlathe`` command. Where output goes (terminal, JSON) is decided only here."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from microlathe_sim.drive import STEP
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.machine import AXES, Machine, MachineParams
+from microlathe_sim.servo import RunConfig, ServoLoop
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit code 2, no usage dump)."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive_float(name: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got '{text}'") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{name} must be positive, got '{text}'")
+        return value
+    return parse
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", metavar="PATH", default=None,
+                   help="MJCF of the machine (default: the shipped model/microlathe.xml)")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.add_argument("--no-hysteresis", action="store_true",
+                   help="switch the feed PZT hysteresis off")
+    p.add_argument("--timestep", type=_positive_float("--timestep"), default=None, metavar="S",
+                   help="physics timestep in s (default: the model's, 1e-5)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="microlathe",
+                     description="Simulated PZT step-feed micro-lathe (Castillo-Castaneda and "
+                                 "Okazaki, Meccanica 2009).")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    feed = sub.add_parser("feed", help="open-loop step feed of one axis",
+                          description="Run the open-loop clamp/push cycle at 200 Hz on one axis "
+                                      "and report travel, velocity and step size.")
+    feed.add_argument("--axis", choices=AXES, default="x", help="slide to drive (default x)")
+    feed.add_argument("--duration", type=_positive_float("--duration"), default=1.0,
+                      metavar="S", help="simulated seconds (default 1)")
+    feed.add_argument("--reverse", action="store_true", help="feed in the negative direction")
+    feed.add_argument("--stroke", type=_positive_float("--stroke"), default=1.0, metavar="F",
+                      help="fraction of the full step (0 < F <= 1, default 1: full stroke)")
+    _common(feed)
+
+    hold = sub.add_parser("hold", help="hold under the preload with the drive idle",
+                          description="Clamp engaged, no drive: report the drift of the true "
+                                      "position (end minus start).")
+    hold.add_argument("--axis", choices=AXES, default="x", help="slide to watch (default x)")
+    hold.add_argument("--duration", type=_positive_float("--duration"), default=1.0,
+                      metavar="S", help="simulated seconds (default 1)")
+    _common(hold)
+    return parser
+
+
+def _machine(args) -> Machine:
+    params = MachineParams(pzt_hysteresis=not args.no_hysteresis, timestep_s=args.timestep)
+    return Machine.load(args.model, params)
+
+
+def cmd_feed(args) -> dict:
+    from controllers import OpenLoop
+
+    if args.stroke > 1.0:
+        raise MicrolatheError(f"--stroke must be at most 1 (full stroke), got {args.stroke:g}")
+    machine = _machine(args)
+    config = RunConfig(duration_s=args.duration, hysteresis=not args.no_hysteresis)
+    full_u = machine.design.pzt_stroke_m * 1e6 / config.command_gain_um
+    u = (-1.0 if args.reverse else 1.0) * args.stroke * full_u
+    result = ServoLoop(machine, config).run({args.axis: OpenLoop(command=u)})
+    tr = result.axes[args.axis]
+    travel = float(tr.true_um[-1] - tr.true_um[0])
+    steps = np.diff(tr.true_um)
+    is_step = tr.mode[:-1] == STEP
+    step_mean = float(np.mean(steps[1:][is_step[1:]])) if np.any(is_step[1:]) else 0.0
+    return {
+        "axis": args.axis,
+        "command": u,
+        "commanded_move_um": float(tr.move_um[0]),
+        "travel_um": travel,
+        "velocity_mm_s": travel * 1e-3 / result.sim_s,
+        "step_um_mean": step_mean,
+        "step_um_std": float(np.std(steps[1:][is_step[1:]])) if np.any(is_step[1:]) else 0.0,
+        "cycles": int(np.count_nonzero(is_step)),
+        "sim_s": result.sim_s,
+        "wall_s": result.wall_s,
+        "rtf": result.rtf,
+        "timestep_s": result.timestep_s,
+    }
+
+
+def cmd_hold(args) -> dict:
+    machine = _machine(args)
+    result = ServoLoop(machine, RunConfig(duration_s=args.duration)).run({})
+    out = {"axis": args.axis}
+    for a in AXES:
+        tr = result.axes[a]
+        out[f"drift_nm_{a}"] = float(tr.true_um[-1] - tr.true_um[0]) * 1e3
+    out["drift_nm"] = out[f"drift_nm_{args.axis}"]
+    out.update(sim_s=result.sim_s, wall_s=result.wall_s, rtf=result.rtf,
+               timestep_s=result.timestep_s)
+    return out
+
+
+COMMANDS = {"feed": cmd_feed, "hold": cmd_hold}
+
+
+def _print_human(out: dict) -> None:
+    width = max(len(k) for k in out)
+    for key, value in out.items():
+        text = f"{value:.6g}" if isinstance(value, float) else str(value)
+        print(f"{key:<{width}}  {text}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        out = COMMANDS[args.command](args)
+    except MicrolatheError as err:
+        print(f"microlathe {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"microlathe {args.command}: interrupted", file=sys.stderr)
+        return 130
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        _print_human(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,328 @@
+"""The compiled machine: the MJCF, its design values, and the named elements of each axis.
+
+Physical values live in ``model/microlathe.xml`` (its ``<custom>`` numerics and the joint and
+actuator numbers derived from them). :class:`MachineParams` overrides any of them for a run or a
+sensitivity study; every override is applied to the ``MjSpec`` before compiling, so the compiled
+model is always self-consistent (joint frictionloss = faces x mu x normal force, and so on).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from microlathe_sim.errors import ModelError
+
+AXES = ("x", "z")
+"""The two slides: ``x`` (lower, cross slide, world X) and ``z`` (upper, spindle axis, world Y)."""
+
+_MODEL_FILE = "microlathe.xml"
+
+
+def default_model_path() -> Path:
+    """Path of the shipped MJCF: inside the installed package, else the checkout's ``model/``."""
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "model" / _MODEL_FILE, here.parent / "model" / _MODEL_FILE):
+        if candidate.is_file():
+            return candidate
+    raise ModelError(f"model file {_MODEL_FILE} not found beside the package ({here})")
+
+
+@dataclass(frozen=True)
+class MachineParams:
+    """Overrides of the model's physical values; ``None`` keeps the value in the MJCF.
+
+    Attributes (SI unless the name says otherwise):
+        guide_friction: friction coefficient mu of the guide-ways (both slides and clamps).
+        guide_preload_n: guide thrust (preload) P on each main slide [N].
+        clamp_force_n: normal force of the engaged clamp PZT [N].
+        clamp_release_force_n: residual normal force of the released clamp [N].
+        pzt_stiffness_n_per_m: effective axial stiffness of each feed PZT [N/m].
+        pzt_damping_n_s_per_m: internal damping of each feed PZT [N s/m].
+        pzt_stroke_um: extension swing of a full step [um].
+        pzt_hysteresis: ``False`` switches the feed PZT hysteresis off.
+        pzt_hysteresis_ratio: loop width over excursion of the full-step hysteresis loop [-].
+        slide_mass_kg: mass of each main slide's plate [kg] (the payload it carries is extra).
+        encoder_resolution_um: encoder quantum [um].
+        timestep_s: physics timestep [s]; must divide a quarter of the cycle period.
+    """
+
+    guide_friction: float | None = None
+    guide_preload_n: float | None = None
+    clamp_force_n: float | None = None
+    clamp_release_force_n: float | None = None
+    pzt_stiffness_n_per_m: float | None = None
+    pzt_damping_n_s_per_m: float | None = None
+    pzt_stroke_um: float | None = None
+    pzt_hysteresis: bool = True
+    pzt_hysteresis_ratio: float | None = None
+    slide_mass_kg: float | None = None
+    encoder_resolution_um: float | None = None
+    timestep_s: float | None = None
+
+    def __post_init__(self) -> None:
+        positive = (
+            "guide_friction", "guide_preload_n", "clamp_force_n", "pzt_stiffness_n_per_m",
+            "pzt_stroke_um", "slide_mass_kg", "encoder_resolution_um", "timestep_s",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ModelError(f"parameter {name} must be a positive number, got {value!r}")
+        for name in ("clamp_release_force_n", "pzt_damping_n_s_per_m", "pzt_hysteresis_ratio"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value >= 0):
+                raise ModelError(f"parameter {name} must be a non-negative number, got {value!r}")
+        if self.pzt_hysteresis_ratio is not None and self.pzt_hysteresis_ratio >= 0.5:
+            raise ModelError(
+                f"parameter pzt_hysteresis_ratio must be below 0.5, got {self.pzt_hysteresis_ratio!r}"
+            )
+
+    def replace(self, **changes) -> MachineParams:
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class AxisIds:
+    """Indices of one axis's named elements in the compiled model."""
+
+    main_qpos: int
+    main_dof: int
+    clamp_qpos: int
+    clamp_dof: int
+    feed_actuator: int
+    feed_act: int
+    encoder_sensor: int
+
+
+@dataclass(frozen=True)
+class Design:
+    """Resolved design values of the machine (after overrides), SI units."""
+
+    guide_friction: float
+    guide_preload_n: float
+    guide_faces: float
+    clamp_force_n: float
+    clamp_release_force_n: float
+    pzt_stroke_m: float
+    pzt_range_m: float
+    pzt_hysteresis_ratio: float
+    pzt_stiffness_n_per_m: float
+    encoder_resolution_m: float
+    cycle_hz: float
+    spindle_voltage_v: float
+
+    @property
+    def main_friction_n(self) -> float:
+        """Friction force that holds a main slide: faces x mu x P [N]."""
+        return self.guide_faces * self.guide_friction * self.guide_preload_n
+
+    @property
+    def clamp_engaged_friction_n(self) -> float:
+        return self.guide_faces * self.guide_friction * self.clamp_force_n
+
+    @property
+    def clamp_released_friction_n(self) -> float:
+        return self.guide_faces * self.guide_friction * self.clamp_release_force_n
+
+    @property
+    def dead_band_m(self) -> float:
+        """Half-width of the fine-positioning dead band, main friction / PZT stiffness [m]."""
+        return self.main_friction_n / self.pzt_stiffness_n_per_m
+
+
+_NUMERICS = (
+    "guide_friction", "guide_preload_n", "guide_faces", "clamp_force_n", "clamp_release_force_n",
+    "pzt_stroke_m", "pzt_range_m", "pzt_hysteresis_ratio", "encoder_resolution_m", "cycle_hz",
+    "spindle_voltage_v",
+)
+
+
+def _one_line(err: Exception) -> str:
+    return "; ".join(line.strip() for line in str(err).splitlines() if line.strip())
+
+
+class Machine:
+    """A compiled micro-lathe model with its design values and named element indices.
+
+    Use :meth:`load`; the ``xml`` attribute holds the model text (with overrides applied), which
+    is what a worker process needs to rebuild the same machine.
+    """
+
+    def __init__(self, model: mujoco.MjModel, design: Design, params: MachineParams,
+                 xml: str, path: Path | None) -> None:
+        self.model = model
+        self.design = design
+        self.params = params
+        self.xml = xml
+        self.path = path
+        self.axis = {a: self._axis_ids(a) for a in AXES}
+        self.spindle_actuator = self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, "spindle_motor")
+        self.spindle_dof = int(model.jnt_dofadr[self._id(mujoco.mjtObj.mjOBJ_JOINT, "spindle")])
+        self.spindle_qpos = int(model.jnt_qposadr[self._id(mujoco.mjtObj.mjOBJ_JOINT, "spindle")])
+        self.spindle_speed_sensor = int(
+            model.sensor_adr[self._id(mujoco.mjtObj.mjOBJ_SENSOR, "spindle_speed")])
+
+    # -- construction -------------------------------------------------------------------------
+    @classmethod
+    def load(cls, path: str | Path | None = None, params: MachineParams | None = None) -> Machine:
+        """Load and compile the MJCF at ``path`` (default: the shipped model) with ``params``.
+
+        Raises:
+            ModelError: the file is missing or does not parse or compile; one-line message.
+        """
+        params = params or MachineParams()
+        p = Path(path) if path is not None else default_model_path()
+        if not p.is_file():
+            raise ModelError(f"model file {p} does not exist")
+        try:
+            spec = mujoco.MjSpec.from_file(str(p))
+        except ValueError as err:
+            raise ModelError(f"model file {p}: {_one_line(err)}") from None
+        return cls._from_spec(spec, params, p)
+
+    @classmethod
+    def from_xml(cls, xml: str, params: MachineParams | None = None) -> Machine:
+        """Build from MJCF text (as sent to worker processes)."""
+        params = params or MachineParams()
+        try:
+            spec = mujoco.MjSpec.from_string(xml)
+        except ValueError as err:
+            raise ModelError(f"model XML: {_one_line(err)}") from None
+        return cls._from_spec(spec, params, None)
+
+    @classmethod
+    def _from_spec(cls, spec: mujoco.MjSpec, params: MachineParams, path: Path | None) -> Machine:
+        where = str(path) if path else "model XML"
+        values = {}
+        for name in _NUMERICS:
+            num = spec.numeric(name)
+            if num is None or len(num.data) < 1:
+                raise ModelError(f"{where}: missing <numeric name=\"{name}\"> in <custom>")
+            values[name] = float(num.data[0])
+        mapping = {
+            "guide_friction": params.guide_friction,
+            "guide_preload_n": params.guide_preload_n,
+            "clamp_force_n": params.clamp_force_n,
+            "clamp_release_force_n": params.clamp_release_force_n,
+            "pzt_hysteresis_ratio": params.pzt_hysteresis_ratio,
+        }
+        for key, value in mapping.items():
+            if value is not None:
+                values[key] = float(value)
+        if params.pzt_stroke_um is not None:
+            values["pzt_stroke_m"] = params.pzt_stroke_um * 1e-6
+        if params.encoder_resolution_um is not None:
+            values["encoder_resolution_m"] = params.encoder_resolution_um * 1e-6
+        if not params.pzt_hysteresis:
+            values["pzt_hysteresis_ratio"] = 0.0
+        if values["pzt_stroke_m"] > values["pzt_range_m"]:
+            raise ModelError(
+                f"parameter pzt_stroke_um={values['pzt_stroke_m'] * 1e6:g} exceeds the PZT range "
+                f"{values['pzt_range_m'] * 1e6:g} um")
+        for name, value in values.items():
+            spec.numeric(name).data = [value]
+
+        faces, mu = values["guide_faces"], values["guide_friction"]
+        stiffness = None
+        for axis in AXES:
+            main = _need(spec.joint(f"{axis}_main"), f"joint {axis}_main", where)
+            clamp = _need(spec.joint(f"{axis}_clamp"), f"joint {axis}_clamp", where)
+            main.frictionloss = faces * mu * values["guide_preload_n"]
+            clamp.frictionloss = faces * mu * values["clamp_force_n"]
+            act = _need(spec.actuator(f"{axis}_feed_pzt"), f"actuator {axis}_feed_pzt", where)
+            if params.pzt_stiffness_n_per_m is not None:
+                act.gainprm[0] = params.pzt_stiffness_n_per_m
+                act.biasprm[1] = -params.pzt_stiffness_n_per_m
+            if params.pzt_damping_n_s_per_m is not None:
+                act.biasprm[2] = -params.pzt_damping_n_s_per_m
+            act.actrange = [-values["pzt_range_m"] / 2, values["pzt_range_m"] / 2]
+            stiffness = float(act.gainprm[0])
+            if params.slide_mass_kg is not None:
+                plate = _need(spec.geom(f"{axis}_main_slide"), f"geom {axis}_main_slide", where)
+                plate.mass = params.slide_mass_kg
+        if params.timestep_s is not None:
+            spec.option.timestep = params.timestep_s
+        try:
+            model = spec.compile()
+        except ValueError as err:
+            raise ModelError(f"{where}: {_one_line(err)}") from None
+        quarter = 0.25 / values["cycle_hz"]
+        n = quarter / model.opt.timestep
+        if abs(n - round(n)) > 1e-6 or round(n) < 1:
+            raise ModelError(
+                f"timestep {model.opt.timestep:g} s does not divide the cycle's quarter period "
+                f"{quarter:g} s")
+        design = Design(pzt_stiffness_n_per_m=stiffness, **values)
+        return cls(model, design, params, spec.to_xml(), path)
+
+    # -- lookup -------------------------------------------------------------------------------
+    def _id(self, kind: mujoco.mjtObj, name: str) -> int:
+        i = mujoco.mj_name2id(self.model, kind, name)
+        if i < 0:
+            raise ModelError(f"model lacks {kind.name[6:].lower()} '{name}'")
+        return i
+
+    def _axis_ids(self, axis: str) -> AxisIds:
+        m = self.model
+        jm = self._id(mujoco.mjtObj.mjOBJ_JOINT, f"{axis}_main")
+        jc = self._id(mujoco.mjtObj.mjOBJ_JOINT, f"{axis}_clamp")
+        act = self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{axis}_feed_pzt")
+        sen = self._id(mujoco.mjtObj.mjOBJ_SENSOR, f"{axis}_encoder")
+        if m.actuator_actadr[act] < 0:
+            raise ModelError(f"actuator {axis}_feed_pzt must have activation dynamics (integrator)")
+        return AxisIds(
+            main_qpos=int(m.jnt_qposadr[jm]), main_dof=int(m.jnt_dofadr[jm]),
+            clamp_qpos=int(m.jnt_qposadr[jc]), clamp_dof=int(m.jnt_dofadr[jc]),
+            feed_actuator=act, feed_act=int(m.actuator_actadr[act]),
+            encoder_sensor=int(m.sensor_adr[sen]),
+        )
+
+    # -- derived figures ----------------------------------------------------------------------
+    @property
+    def timestep_s(self) -> float:
+        return float(self.model.opt.timestep)
+
+    @property
+    def cycle_period_s(self) -> float:
+        return 1.0 / self.design.cycle_hz
+
+    @property
+    def steps_per_phase(self) -> int:
+        return int(round(0.25 * self.cycle_period_s / self.timestep_s))
+
+    def total_mass_kg(self) -> float:
+        return float(np.sum(self.model.body_mass))
+
+    def spindle_inertia_kg_m2(self) -> float:
+        """Moment of inertia about the spindle hinge: rotor body plus armature [kg m^2]."""
+        m = self.model
+        body = m.dof_bodyid[self.spindle_dof]
+        data = mujoco.MjData(m)
+        mujoco.mj_forward(m, data)
+        axis = data.xaxis[m.dof_jntid[self.spindle_dof]]
+        r = data.ximat[body].reshape(3, 3)
+        inertia_world = r @ np.diag(m.body_inertia[body]) @ r.T
+        return float(axis @ inertia_world @ axis + m.dof_armature[self.spindle_dof])
+
+    def spindle_motor(self) -> dict[str, float]:
+        """Motor constants read back from the actuator: gain Kt/R, back-EMF term Kt Ke/R."""
+        gain = float(self.model.actuator_gainprm[self.spindle_actuator, 0])
+        damping = -float(self.model.actuator_biasprm[self.spindle_actuator, 2])
+        return {
+            "gain_nm_per_v": gain,
+            "back_emf_damping_nm_s": damping,
+            "no_load_speed_rad_s": gain / damping * self.design.spindle_voltage_v,
+            "time_constant_s": self.spindle_inertia_kg_m2() / damping,
+        }
+
+
+def _need(obj, what: str, where: str):
+    if obj is None:
+        raise ModelError(f"{where}: missing {what}")
+    return obj

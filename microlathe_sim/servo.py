@@ -1,0 +1,269 @@
+"""The servo loop: every servo period read the encoders, call the controllers, drive the PZTs.
+
+One step function joins physics and control: before each cycle the drive plans the four phases
+of every axis; each phase is then one native ``mujoco.mj_step(model, data, nstep)`` call with the
+PZT rates and clamp frictions set at the phase boundary. No Python runs inside physics steps,
+except in the optional physics-rate trace window, which steps one step at a time to record it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from microlathe_sim.drive import PHASES, StepFeedDrive
+from microlathe_sim.encoder import Encoder
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.machine import AXES, Machine
+from microlathe_sim.result import AxisTrace, CycleTrace, RunResult
+
+
+class Controller(Protocol):
+    """What the servo loop calls: ``update`` returns the command ``u`` (eq. 10 input)."""
+
+    def reset(self) -> None: ...
+
+    def update(self, reference_um: float, measured_um: float) -> float: ...
+
+
+Reference = Callable[[np.ndarray], np.ndarray] | np.ndarray | float
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Settings of one run (physics values live in the model; see ``MachineParams``).
+
+    Attributes:
+        duration_s: simulated time [s].
+        servo_period_s: servo cycle [s]; a whole number of drive cycles (paper: 5 ms = 1 cycle).
+        command_gain_um: commanded move per unit of the servo command u [um].
+        fine_threshold_um: moves below this use the feed PZT alone, clamp engaged [um].
+        hysteresis: feed PZT hysteresis on (the ratio is a model value).
+        encoder_noise_um: standard deviation of encoder noise [um].
+        seed: seed of the ``numpy.random.Generator`` for the noise.
+        spindle_voltage_v: motor voltage [V]; ``None`` = the model's nominal, 0 = spindle off.
+        trace_window_s: (start, stop) of the physics-rate trace [s], or ``None``.
+    """
+
+    duration_s: float = 1.0
+    servo_period_s: float = 0.005
+    command_gain_um: float = 0.005 / 0.0033
+    fine_threshold_um: float = 0.4
+    hysteresis: bool = True
+    encoder_noise_um: float = 0.0
+    seed: int = 0
+    spindle_voltage_v: float | None = None
+    trace_window_s: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        checks = {
+            "duration_s": self.duration_s > 0,
+            "servo_period_s": self.servo_period_s > 0,
+            "command_gain_um": self.command_gain_um > 0,
+            "fine_threshold_um": self.fine_threshold_um >= 0,
+            "encoder_noise_um": self.encoder_noise_um >= 0,
+        }
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            if not (ok and math.isfinite(value)):
+                raise MicrolatheError(f"run setting {name} is out of range: {value!r}")
+        if self.spindle_voltage_v is not None and not self.spindle_voltage_v >= 0:
+            raise MicrolatheError(
+                f"run setting spindle_voltage_v must be >= 0, got {self.spindle_voltage_v!r}")
+
+
+class ServoLoop:
+    """Runs controllers against the simulated machine.
+
+    Args:
+        machine: the compiled machine (its model is used as is; not modified except the clamp
+            joints' frictionloss, which the cycle switches and restores after the run).
+        config: run settings.
+    """
+
+    def __init__(self, machine: Machine, config: RunConfig | None = None) -> None:
+        self.machine = machine
+        self.config = config or RunConfig()
+        cycle = machine.cycle_period_s
+        ratio = self.config.servo_period_s / cycle
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise MicrolatheError(
+                f"servo_period_s={self.config.servo_period_s:g} must be a whole number of "
+                f"drive cycles ({cycle:g} s)")
+        self.cycles_per_tick = int(round(ratio))
+        self.n_ticks = int(round(self.config.duration_s / self.config.servo_period_s))
+        if self.n_ticks < 1:
+            raise MicrolatheError(
+                f"duration_s={self.config.duration_s:g} is shorter than one servo period")
+
+    # ------------------------------------------------------------------------------------------
+    def run(self, controllers: Mapping[str, Controller],
+            references: Mapping[str, Reference] | None = None,
+            *, data: mujoco.MjData | None = None) -> RunResult:
+        """Run for ``config.duration_s``.
+
+        Args:
+            controllers: axis name -> controller; axes not named stay idle (clamped, no drive).
+            references: axis name -> reference in um: a function of the sample times (array of
+                shape (n,) in s), an array of shape (n,), or a constant. Default 0.
+            data: an ``MjData`` to start from (default: the model's reference pose, at rest).
+        """
+        m, cfg, mach = self.machine.model, self.config, self.machine
+        for axis in controllers:
+            if axis not in AXES:
+                raise MicrolatheError(f"unknown axis '{axis}' (axes: {', '.join(AXES)})")
+        references = references or {}
+        n = self.n_ticks + 1
+        t = np.arange(n) * cfg.servo_period_s
+        ref = {a: self._reference(references.get(a, 0.0), t, a) for a in AXES}
+
+        d = data if data is not None else mujoco.MjData(m)
+        if data is None:
+            mujoco.mj_forward(m, d)
+        volts = mach.design.spindle_voltage_v if cfg.spindle_voltage_v is None \
+            else cfg.spindle_voltage_v
+        d.ctrl[mach.spindle_actuator] = volts
+
+        rng = np.random.default_rng(cfg.seed)
+        res_um = mach.design.encoder_resolution_m * 1e6
+        encoders = {a: Encoder(resolution_um=res_um, noise_um=cfg.encoder_noise_um, rng=rng)
+                    for a in AXES}
+        phase_s = mach.cycle_period_s / PHASES
+        drives = {a: StepFeedDrive(mach.design, phase_s=phase_s,
+                                   command_gain_um=cfg.command_gain_um,
+                                   fine_threshold_um=cfg.fine_threshold_um,
+                                   hysteresis=cfg.hysteresis) for a in AXES}
+        for a in AXES:
+            d.act[mach.axis[a].feed_act] = 0.0
+        for c in controllers.values():
+            c.reset()
+
+        rec = {a: {k: np.zeros(n) for k in ("measured", "true", "command", "move")}
+               for a in AXES}
+        modes = {a: np.zeros(n, dtype=np.int8) for a in AXES}
+        speed = np.zeros(n)
+        qpos = np.zeros((n, m.nq))
+
+        nstep = mach.steps_per_phase
+        ids = {a: mach.axis[a] for a in AXES}
+        f_on = mach.design.clamp_engaged_friction_n
+        f_off = mach.design.clamp_released_friction_n
+        frictionloss = m.dof_frictionloss
+        saved_friction = {a: float(frictionloss[ids[a].clamp_dof]) for a in AXES}
+        ctrl = d.ctrl
+        tracer = _Tracer(mach, cfg, t) if cfg.trace_window_s else None
+
+        wall0 = time.perf_counter()
+        try:
+            for k in range(n):
+                speed[k] = d.sensordata[mach.spindle_speed_sensor]
+                qpos[k] = d.qpos
+                plans = {}
+                for a in AXES:
+                    true_um = d.qpos[ids[a].main_qpos] * 1e6
+                    meas = encoders[a].read(true_um)
+                    r = rec[a]
+                    r["true"][k] = true_um
+                    r["measured"][k] = meas
+                    ctl = controllers.get(a)
+                    u = float(ctl.update(float(ref[a][k]), meas)) if ctl is not None else 0.0
+                    if not math.isfinite(u):
+                        raise MicrolatheError(
+                            f"controller of axis {a} returned a non-finite command at t={t[k]:g} s")
+                    r["command"][k] = u
+                    if k < n - 1:
+                        plans[a] = drives[a].plan(u)
+                        modes[a][k] = plans[a].mode
+                        r["move"][k] = plans[a].move_m * 1e6
+                if k == n - 1:
+                    break
+                for c in range(self.cycles_per_tick):
+                    if c > 0:  # repeat the same move each further cycle of a long servo period
+                        plans = {a: drives[a].plan(rec[a]["command"][k]) for a in AXES}
+                    tracing = tracer is not None and tracer.active(t[k])
+                    for j in range(PHASES):
+                        for a in AXES:
+                            p = plans[a]
+                            ctrl[ids[a].feed_actuator] = p.rates_m_s[j]
+                            frictionloss[ids[a].clamp_dof] = f_on if p.clamp[j] else f_off
+                        if tracing:
+                            tracer.record(m, d, nstep, j, plans)
+                        else:
+                            mujoco.mj_step(m, d, nstep=nstep)
+                    if not np.all(np.isfinite(d.qpos)):
+                        raise MicrolatheError(f"the simulation diverged at t={d.time:g} s")
+        finally:
+            for a in AXES:
+                frictionloss[ids[a].clamp_dof] = saved_friction[a]
+                ctrl[ids[a].feed_actuator] = 0.0
+        wall = time.perf_counter() - wall0
+
+        axes = {a: AxisTrace(reference_um=ref[a], measured_um=rec[a]["measured"],
+                             true_um=rec[a]["true"], command=rec[a]["command"],
+                             mode=modes[a], move_um=rec[a]["move"]) for a in AXES}
+        return RunResult(time_s=t, axes=axes, spindle_speed_rad_s=speed, qpos=qpos,
+                         sim_s=self.n_ticks * cfg.servo_period_s, wall_s=wall,
+                         timestep_s=mach.timestep_s, servo_period_s=cfg.servo_period_s,
+                         trace=tracer.result() if tracer else None,
+                         meta={"controllers": sorted(controllers)})
+
+    @staticmethod
+    def _reference(spec: Reference, t: np.ndarray, axis: str) -> np.ndarray:
+        if callable(spec):
+            r = np.asarray(spec(t), dtype=float)
+        else:
+            r = np.asarray(spec, dtype=float)
+        r = np.broadcast_to(r, t.shape).astype(float) if r.ndim == 0 else r
+        if r.shape != t.shape:
+            raise MicrolatheError(
+                f"reference of axis {axis} has shape {r.shape}, expected {t.shape}")
+        if not np.all(np.isfinite(r)):
+            raise MicrolatheError(f"reference of axis {axis} is not finite")
+        return r
+
+
+class _Tracer:
+    """Records the physics-rate window, stepping one step at a time inside it."""
+
+    def __init__(self, machine: Machine, cfg: RunConfig, t: np.ndarray) -> None:
+        self.machine = machine
+        self.t0, self.t1 = cfg.trace_window_s
+        if not self.t1 > self.t0:
+            raise MicrolatheError(f"trace window {cfg.trace_window_s} is empty")
+        self.rows: list[tuple] = []
+
+    def active(self, t: float) -> bool:
+        return self.t0 <= t + 1e-12 < self.t1
+
+    def record(self, m, d, nstep: int, phase: int, plans) -> None:
+        ids = self.machine.axis
+        for _ in range(nstep):
+            mujoco.mj_step(m, d)
+            row = [d.time, phase]
+            for a in AXES:
+                i = ids[a]
+                row += [d.act[i.feed_act] * 1e6, plans[a].clamp[phase],
+                        d.qpos[i.main_qpos] * 1e6, d.qpos[i.clamp_qpos] * 1e6,
+                        d.actuator_force[i.feed_actuator]]
+            self.rows.append(tuple(row))
+
+    def result(self) -> CycleTrace:
+        arr = np.array(self.rows, dtype=float).reshape(-1, 2 + 5 * len(AXES))
+        out = {"ext": {}, "clamp": {}, "main": {}, "stage": {}, "force": {}}
+        for i, a in enumerate(AXES):
+            base = 2 + 5 * i
+            out["ext"][a] = arr[:, base]
+            out["clamp"][a] = arr[:, base + 1].astype(bool)
+            out["main"][a] = arr[:, base + 2]
+            out["stage"][a] = arr[:, base + 3]
+            out["force"][a] = arr[:, base + 4]
+        return CycleTrace(time_s=arr[:, 0], phase=arr[:, 1].astype(np.int8),
+                          extension_um=out["ext"], clamp_engaged=out["clamp"],
+                          main_um=out["main"], clamp_stage_um=out["stage"],
+                          feed_force_n=out["force"])

@@ -1,0 +1,155 @@
+<!--
+  PZT step-feed micro-lathe (Castillo-Castaneda and Okazaki, Meccanica 44 (2009) 457-464).
+
+  SI units throughout (m, kg, s, N, rad). World frame: Z up (gravity), the lathe's x axis (cross
+  slide, radial) along world X, the lathe's z axis (spindle axis, longitudinal) along world Y.
+  Every number is derived in model/README.md; "[paper]" marks a number quoted from the paper.
+
+  Two stacked micro-sliders, each: a main slide held between countering guide-ways by friction
+  (slide-joint frictionloss = 2 mu P: two faces, preload P), a clamping stage whose guide friction
+  is switched by the clamp PZT (the simulator writes the clamping joint's frictionloss at the
+  cycle's phase boundaries), and a feed PZT: a stiff position actuator on a fixed tendon
+  (main minus clamping stage), driven through a first-order amplifier/capacitance filter.
+
+  No geom collides (contype=conaffinity=0): the guides act through joint friction, which with
+  noslip is exact when sliding and holds without creep (DESIGN-NOTES section 3).
+-->
+<mujoco model="microlathe">
+  <compiler angle="radian" autolimits="true"/>
+
+  <!-- Design values the simulator reads (model/README.md derives each). The joint frictionloss and
+       actuator numbers below are computed from these; tests check that they agree. -->
+  <custom>
+    <numeric name="guide_friction" data="0.20"/>          <!-- steel on steel, lubricated -->
+    <numeric name="guide_preload_n" data="3.0"/>          <!-- [paper] thrust force about 3 N -->
+    <numeric name="guide_faces" data="2"/>                <!-- countering guide-ways: two faces -->
+    <numeric name="clamp_force_n" data="10.0"/>           <!-- clamp PZT normal force, engaged -->
+    <numeric name="clamp_release_force_n" data="0.1"/>    <!-- residual spring contact, released -->
+    <numeric name="pzt_stroke_m" data="2.06e-6"/>         <!-- full-step swing: calibrated, README -->
+    <numeric name="pzt_range_m" data="6.5e-6"/>           <!-- PICMA P-882.11 nominal travel -->
+    <numeric name="pzt_hysteresis_ratio" data="0.12"/>    <!-- open-loop hysteresis, 10-15 % -->
+    <numeric name="encoder_resolution_m" data="62.5e-9"/> <!-- [paper] -->
+    <numeric name="cycle_hz" data="200"/>                 <!-- [paper] step-feed cycle -->
+    <numeric name="spindle_voltage_v" data="6.0"/>        <!-- motor nominal voltage -->
+  </custom>
+
+  <!-- dt = 10 us: the feed PZT's explicit stiffness diverges at dt >= 50 us; see README. -->
+  <option timestep="1e-5" integrator="implicitfast" noslip_iterations="2" cone="elliptic">
+    <flag contact="disable"/>
+  </option>
+
+  <default>
+    <geom contype="0" conaffinity="0" group="1"/>
+    <default class="steel">
+      <geom rgba="0.62 0.64 0.68 1"/>
+    </default>
+    <default class="alu">
+      <geom rgba="0.78 0.80 0.84 1"/>
+    </default>
+    <default class="pzt">
+      <geom rgba="0.85 0.55 0.15 1"/>
+    </default>
+    <default class="brass">
+      <geom rgba="0.80 0.65 0.25 1"/>
+    </default>
+    <default class="guide">
+      <geom rgba="0.35 0.37 0.42 1"/>
+    </default>
+    <!-- main slide: 2 mu P = 2 x 0.20 x 3 N = 1.2 N; friction time constant 2 dt, noslip. -->
+    <default class="main_slide">
+      <joint type="slide" frictionloss="1.2" solreffriction="2e-5 1" solimpfriction="0.9999 0.9999 0.001"
+             range="-2.5e-3 2.5e-3" limited="false"/>
+    </default>
+    <!-- clamping stage: engaged 2 mu Fc = 2 x 0.20 x 10 N = 4 N (released: 2 x 0.20 x 0.1 N). -->
+    <default class="clamp_stage">
+      <joint type="slide" frictionloss="4.0" solreffriction="2e-5 1" solimpfriction="0.9999 0.9999 0.001"
+             limited="false"/>
+    </default>
+    <!-- feed PZT: effective stiffness 1e7 N/m, internal damping 100 N s/m; a slew-rate limited
+         (current-limited) amplifier: the activation is the commanded extension (m), ctrl its rate
+         (m/s), set by the simulator at the cycle's phase boundaries; range 6.5 um (P-882.11). -->
+    <default class="feed_pzt">
+      <general dyntype="integrator" gainprm="1e7" biastype="affine" biasprm="0 -1e7 -100" ctrlrange="-0.02 0.02" actlimited="true" actrange="-3.25e-6 3.25e-6"/>
+    </default>
+  </default>
+
+  <worldbody>
+    <light name="key" pos="0.05 -0.06 0.12" dir="-0.4 0.5 -0.8"/>
+    <!-- base: 32.0 x 25.0 mm footprint [paper], 4 mm plate, guides, tool post. -->
+    <body name="base">
+      <geom name="base_plate" class="steel" type="box" size="0.0125 0.016 0.002" pos="0 0 0.002" mass="0.0367"/>
+      <geom name="x_guide_front" class="guide" type="box" size="0.0125 0.0012 0.0015" pos="0 -0.0088 0.0055" mass="0.0045"/>
+      <geom name="x_guide_back" class="guide" type="box" size="0.0125 0.0012 0.0015" pos="0 0.0088 0.0055" mass="0.0045"/>
+      <geom name="x_encoder_scale" class="guide" type="box" size="0.008 0.0004 0.0008" pos="0.002 -0.0104 0.0048" mass="0.0004" rgba="0.2 0.5 0.2 1"/>
+      <geom name="tool_post" class="steel" type="box" size="0.0035 0.0025 0.01325" pos="0.009 0.0135 0.01725" mass="0.0090"/>
+      <geom name="tool_shank" class="steel" type="box" size="0.0025 0.0010 0.0010" pos="0.0040 0.0135 0.0195" mass="0.0001"/>
+      <geom name="diamond_tool" type="box" size="0.0003 0.0003 0.0003" pos="0.0012 0.0135 0.0195" euler="0 0 0.785" mass="0.00001" rgba="0.85 0.95 1.0 1"/>
+
+      <!-- lower slider: lathe x axis (world X). -->
+      <body name="x_clamp" pos="-0.0112 0 0.0055">
+        <joint name="x_clamp" class="clamp_stage" axis="1 0 0"/>
+        <geom name="x_clamp_stage" class="steel" type="box" size="0.0012 0.0075 0.0015" mass="0.0018"/>
+        <geom name="x_clamp_pzt" class="pzt" type="box" size="0.0010 0.0015 0.0010" pos="0 -0.0062 0" mass="0.0002"/>
+        <geom name="x_feed_pzt" class="pzt" type="box" size="0.0045 0.0010 0.0015" pos="0.0057 0 0" mass="0.0004"/>
+      </body>
+      <body name="x_main" pos="0.0012 0 0.0070">
+        <joint name="x_main" class="main_slide" axis="1 0 0"/>
+        <geom name="x_main_slide" class="steel" type="box" size="0.0105 0.0075 0.0015" mass="0.0150"/>
+        <geom name="z_guide_left" class="guide" type="box" size="0.0012 0.0115 0.0015" pos="-0.0088 0 0.003" mass="0.0020"/>
+        <geom name="z_guide_right" class="guide" type="box" size="0.0012 0.0115 0.0015" pos="0.0088 0 0.003" mass="0.0020"/>
+
+        <!-- upper slider: lathe z axis (world Y, the spindle axis). -->
+        <body name="z_clamp" pos="0 -0.0125 0.003">
+          <joint name="z_clamp" class="clamp_stage" axis="0 1 0"/>
+          <geom name="z_clamp_stage" class="steel" type="box" size="0.0075 0.0010 0.0015" mass="0.0012"/>
+          <geom name="z_clamp_pzt" class="pzt" type="box" size="0.0015 0.0010 0.0010" pos="0.0062 0 0" mass="0.0002"/>
+          <geom name="z_feed_pzt" class="pzt" type="box" size="0.0010 0.0045 0.0015" pos="0 0.0055 0" mass="0.0004"/>
+        </body>
+        <body name="z_main" pos="0 0.0010 0.0030">
+          <joint name="z_main" class="main_slide" axis="0 1 0"/>
+          <geom name="z_main_slide" class="alu" type="box" size="0.0075 0.0105 0.0015" mass="0.0080"/>
+          <geom name="motor_bracket" class="alu" type="box" size="0.0050 0.0060 0.0012" pos="0 -0.0020 0.0027" mass="0.0030"/>
+          <!-- 1.2 W coreless d.c. motor, 13 mm class housing [paper: 1.2 W, 15,000 rpm]. -->
+          <geom name="motor_housing" type="cylinder" size="0.0065 0.0080" pos="0 -0.0020 0.0104" euler="1.5708 0 0" mass="0.0070" rgba="0.15 0.15 0.17 1"/>
+          <body name="spindle" pos="0 0.0060 0.0104">
+            <!-- rotor: 3 g, 8 mm diameter coreless bell inside the housing (hidden, group 3); its
+                 winding/commutator inertia beyond the geom as armature: J total = 5.0e-8 kg m^2. -->
+            <joint name="spindle" type="hinge" axis="0 1 0" armature="2.54e-8" damping="0"/>
+            <geom name="rotor" type="cylinder" size="0.0040 0.0065" pos="0 -0.0080 0" euler="1.5708 0 0" mass="0.0030" group="3" rgba="0.7 0.4 0.2 1"/>
+            <geom name="chuck" class="steel" type="cylinder" size="0.0025 0.0015" pos="0 0.0015 0" euler="1.5708 0 0" mass="0.0004"/>
+            <geom name="chuck_jaw" class="steel" type="box" size="0.0006 0.0004 0.0029" pos="0 0.0020 0" mass="0.00003"/>
+            <!-- brass workpiece, 2 mm diameter [paper], 5 mm stick-out. -->
+            <geom name="workpiece" class="brass" type="cylinder" size="0.0010 0.0025" pos="0 0.0055 0" euler="1.5708 0 0" mass="0.000134"/>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <tendon>
+    <!-- feed PZT elongation: main slide relative to its clamping stage. -->
+    <fixed name="x_feed">
+      <joint joint="x_main" coef="1"/>
+      <joint joint="x_clamp" coef="-1"/>
+    </fixed>
+    <fixed name="z_feed">
+      <joint joint="z_main" coef="1"/>
+      <joint joint="z_clamp" coef="-1"/>
+    </fixed>
+  </tendon>
+
+  <actuator>
+    <general name="x_feed_pzt" class="feed_pzt" tendon="x_feed"/>
+    <general name="z_feed_pzt" class="feed_pzt" tendon="z_feed"/>
+    <!-- d.c. motor: torque = (Kt/R) V - (Kt Ke/R) w; Kt = Ke = 3.820e-3 N m/A, R = 7.5 ohm. -->
+    <general name="spindle_motor" joint="spindle" ctrlrange="0 6" gainprm="5.093e-4" biastype="affine" biasprm="0 0 -1.9454e-6"/>
+  </actuator>
+
+  <sensor>
+    <jointpos name="x_encoder" joint="x_main"/>
+    <jointpos name="z_encoder" joint="z_main"/>
+    <jointvel name="spindle_speed" joint="spindle"/>
+    <actuatorfrc name="x_feed_force" actuator="x_feed_pzt"/>
+    <actuatorfrc name="z_feed_force" actuator="z_feed_pzt"/>
+  </sensor>
+</mujoco>
