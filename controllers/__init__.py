@@ -4,6 +4,6 @@ Every controller has ``reset()`` and ``update(reference_um, measured_um) -> comm
 its discrete transfer function in z^-1 for analysis (``tf()`` returns ``(num, den)``).
 """
 
-from controllers.openloop import OpenLoop
+from controllers.openloop import OpenLoop, Playback
 
-__all__ = ["OpenLoop"]
+__all__ = ["OpenLoop", "Playback"]

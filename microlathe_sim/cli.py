@@ -68,7 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
                                       "position (end minus start).")
     hold.add_argument("--axis", choices=AXES, default="x", help="slide to watch (default x)")
     hold.add_argument("--duration", type=_positive_float("--duration"), default=1.0,
-                      metavar="S", help="simulated seconds (default 1)")
+                      metavar="S", help="simulated seconds of holding (default 1)")
+    hold.add_argument("--feed-first", type=int, default=10, metavar="CYCLES",
+                      help="full-stroke cycles on both axes before holding, which leave the feed "
+                           "PZTs loaded by their last push (default 10; 0 holds from rest)")
     _common(hold)
     return parser
 
@@ -110,13 +113,27 @@ def cmd_feed(args) -> dict:
 
 
 def cmd_hold(args) -> dict:
+    from controllers import Playback
+
+    if args.feed_first < 0:
+        raise MicrolatheError(f"--feed-first must be >= 0, got {args.feed_first}")
     machine = _machine(args)
-    result = ServoLoop(machine, RunConfig(duration_s=args.duration)).run({})
-    out = {"axis": args.axis}
+    period = RunConfig().servo_period_s
+    config = RunConfig(duration_s=args.duration + args.feed_first * period,
+                       hysteresis=not args.no_hysteresis)
+    full_u = machine.design.pzt_stroke_m * 1e6 / config.command_gain_um
+    pushes = [full_u] * args.feed_first
+    result = ServoLoop(machine, config).run({a: Playback(commands=pushes) for a in AXES})
+    start = args.feed_first  # first sample of the hold: the drive is idle from here on
+    out = {"axis": args.axis, "feed_first_cycles": args.feed_first}
     for a in AXES:
         tr = result.axes[a]
-        out[f"drift_nm_{a}"] = float(tr.true_um[-1] - tr.true_um[0]) * 1e3
+        x = tr.true_um[start:]
+        out[f"drift_nm_{a}"] = float(x[-1] - x[0]) * 1e3
+        out[f"max_excursion_nm_{a}"] = float(np.max(np.abs(x - x[0]))) * 1e3
+        out[f"position_um_{a}"] = float(x[0])
     out["drift_nm"] = out[f"drift_nm_{args.axis}"]
+    out["hold_s"] = float(result.time_s[-1] - result.time_s[start])
     out.update(sim_s=result.sim_s, wall_s=result.wall_s, rtf=result.rtf,
                timestep_s=result.timestep_s)
     return out

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,8 +81,8 @@ class MachineParams:
                 raise ModelError(f"parameter {name} must be a non-negative number, got {value!r}")
         if self.pzt_hysteresis_ratio is not None and self.pzt_hysteresis_ratio >= 0.5:
             raise ModelError(
-                f"parameter pzt_hysteresis_ratio must be below 0.5, got {self.pzt_hysteresis_ratio!r}"
-            )
+                "parameter pzt_hysteresis_ratio must be below 0.5, "
+                f"got {self.pzt_hysteresis_ratio!r}")
 
     def replace(self, **changes) -> MachineParams:
         return dataclasses.replace(self, **changes)
@@ -144,7 +145,10 @@ _NUMERICS = (
 
 
 def _one_line(err: Exception) -> str:
-    return "; ".join(line.strip() for line in str(err).splitlines() if line.strip())
+    """MuJoCo's multi-line parse message as one line, with its line number as 'line N'."""
+    text = "; ".join(line.strip() for line in str(err).splitlines() if line.strip())
+    text = re.sub(r"Line number=(\d+)", r"line \1", text)
+    return re.sub(r"\s*ErrorID=\d+ \(0x[0-9a-f]+\)", "", text)
 
 
 class Machine:

@@ -34,7 +34,7 @@
   </custom>
 
   <!-- dt = 10 us: the feed PZT's explicit stiffness diverges at dt >= 50 us; see README. -->
-  <option timestep="1e-5" integrator="implicitfast" noslip_iterations="2" cone="elliptic">
+  <option timestep="1e-5" integrator="implicitfast" iterations="1" noslip_iterations="1" cone="elliptic">
     <flag contact="disable"/>
   </option>
 

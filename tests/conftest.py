@@ -1,0 +1,26 @@
+import os
+
+import pytest
+
+from microlathe_sim import Machine, MachineParams
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _isolated_home(tmp_path_factory):
+    """Tools that write under $HOME (rerun's CLI) write into a temporary folder instead."""
+    old = os.environ.get("HOME")
+    os.environ["HOME"] = str(tmp_path_factory.mktemp("home"))
+    yield
+    if old is not None:
+        os.environ["HOME"] = old
+
+
+@pytest.fixture(scope="session")
+def machine():
+    return Machine.load()
+
+
+@pytest.fixture(scope="session")
+def machine_linear():
+    """The machine with the feed-PZT hysteresis switched off."""
+    return Machine.load(params=MachineParams(pzt_hysteresis=False))

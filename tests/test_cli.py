@@ -1,0 +1,72 @@
+"""Command-line tier: the ``microlathe`` command as a user types it."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+
+def microlathe(*args, check=True):
+    exe = shutil.which("microlathe")
+    cmd = [exe, *args] if exe else [sys.executable, "-m", "microlathe_sim.cli", *args]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    if check:
+        assert out.returncode == 0, out.stderr
+    return out
+
+
+def test_feed_json_reports_the_papers_feed_rate():
+    out = json.loads(microlathe("feed", "--axis", "x", "--duration", "0.5", "--json").stdout)
+    for key in ("travel_um", "velocity_mm_s", "step_um_mean", "sim_s", "wall_s", "rtf"):
+        assert key in out
+    assert out["velocity_mm_s"] == pytest.approx(0.4, rel=0.03)
+    assert out["travel_um"] == pytest.approx(out["velocity_mm_s"] * 1e3 * out["sim_s"])
+    assert out["sim_s"] == pytest.approx(0.5)
+    assert out["rtf"] == pytest.approx(out["sim_s"] / out["wall_s"])
+
+
+def test_feed_reverse_is_signed():
+    out = json.loads(microlathe("feed", "--axis", "z", "--duration", "0.2", "--reverse",
+                                "--json").stdout)
+    assert out["velocity_mm_s"] < 0 and out["step_um_mean"] < 0
+
+
+def test_hold_json_reports_drift_in_nanometres():
+    out = json.loads(microlathe("hold", "--axis", "z", "--duration", "0.5", "--json").stdout)
+    assert abs(out["drift_nm"]) < 1.0
+    assert out["position_um_z"] > 10  # it fed before holding
+    assert out["drift_nm"] == out["drift_nm_z"]
+
+
+@pytest.mark.parametrize("args", [[], ["feed"], ["hold"]])
+def test_help_on_every_command(args):
+    out = microlathe(*args, "--help")
+    assert "usage: microlathe" in out.stdout
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["feed", "--axis", "y"], "--axis"),
+    (["feed", "--duration", "0"], "--duration"),
+    (["feed", "--duration", "-1"], "--duration"),
+    (["hold", "--duration", "abc"], "--duration"),
+    (["feed", "--stroke", "2"], "--stroke"),
+    (["hold", "--model", "/nonexistent/lathe.xml"], "/nonexistent/lathe.xml"),
+])
+def test_bad_input_gives_one_line_and_exit_code_2(args, needle):
+    out = microlathe(*args, check=False)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0]
+    assert "Traceback" not in out.stderr
+
+
+def test_unparsable_model_names_file_and_line(tmp_path):
+    bad = tmp_path / "broken.xml"
+    bad.write_text("<mujoco>\n  <worldbody>\n    <body><geom type='box' size='1'/>\n"
+                   "  </worldbody>\n</mujoco>\n")
+    out = microlathe("feed", "--model", str(bad), check=False)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    line = out.stderr.strip()
+    assert "broken.xml" in line and "line" in line and "\n" not in line

@@ -1,0 +1,140 @@
+"""Model tier: the MJCF compiles, has the paper's size and mass, names, and steps cleanly."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from microlathe_sim import AXES, Machine, MachineParams, ModelError, RunConfig, ServoLoop
+from microlathe_sim.machine import default_model_path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _aabb_mm(model):
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    for g in range(model.ngeom):
+        if model.geom_group[g] > 2:  # hidden internal parts (the rotor inside the motor)
+            continue
+        c, h = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+        world = (data.geom_xmat[g].reshape(3, 3) @ (corners * h + c).T).T + data.geom_xpos[g]
+        lo, hi = np.minimum(lo, world.min(0)), np.maximum(hi, world.max(0))
+    return (hi - lo) * 1e3
+
+
+def test_outer_size_and_mass_match_the_paper(machine):
+    # paper: 32.0 mm long (spindle axis, world Y), 25.0 mm wide (X), 30.5 mm high (Z), 100 g
+    size = _aabb_mm(machine.model)
+    np.testing.assert_allclose(size, [25.0, 32.0, 30.5], rtol=0.05)
+    assert machine.total_mass_kg() == pytest.approx(0.100, rel=0.05)
+
+
+def test_named_elements_exist(machine):
+    m = machine.model
+    for axis in AXES:
+        for kind, name in [(mujoco.mjtObj.mjOBJ_BODY, f"{axis}_main"),
+                           (mujoco.mjtObj.mjOBJ_BODY, f"{axis}_clamp"),
+                           (mujoco.mjtObj.mjOBJ_JOINT, f"{axis}_main"),
+                           (mujoco.mjtObj.mjOBJ_ACTUATOR, f"{axis}_feed_pzt"),
+                           (mujoco.mjtObj.mjOBJ_SENSOR, f"{axis}_encoder"),
+                           (mujoco.mjtObj.mjOBJ_GEOM, f"{axis}_clamp_pzt")]:
+            assert mujoco.mj_name2id(m, kind, name) >= 0, name
+    for kind, name in [(mujoco.mjtObj.mjOBJ_JOINT, "spindle"),
+                       (mujoco.mjtObj.mjOBJ_ACTUATOR, "spindle_motor"),
+                       (mujoco.mjtObj.mjOBJ_SENSOR, "spindle_speed"),
+                       (mujoco.mjtObj.mjOBJ_GEOM, "workpiece"),
+                       (mujoco.mjtObj.mjOBJ_GEOM, "diamond_tool")]:
+        assert mujoco.mj_name2id(m, kind, name) >= 0, name
+    assert (REPO / "model" / "scene.xml").is_file()
+    scene = mujoco.MjModel.from_xml_path(str(REPO / "model" / "scene.xml"))
+    assert scene.nbody == m.nbody + 0 and scene.ncam >= 1
+
+
+def test_friction_values_follow_the_design(machine):
+    d, m = machine.design, machine.model
+    for axis in AXES:
+        ids = machine.axis[axis]
+        # countering guide-ways: two faces, each with the preload as normal force
+        assert m.dof_frictionloss[ids.main_dof] == pytest.approx(2 * d.guide_friction * 3.0)
+        assert m.dof_frictionloss[ids.clamp_dof] == pytest.approx(
+            2 * d.guide_friction * d.clamp_force_n)
+    assert d.guide_preload_n == 3.0 and d.encoder_resolution_m == pytest.approx(62.5e-9)
+
+
+def test_overrides_are_applied_through_the_spec():
+    mach = Machine.load(params=MachineParams(guide_friction=0.3, guide_preload_n=4.0,
+                                             pzt_stiffness_n_per_m=2e7, slide_mass_kg=0.02))
+    ids = mach.axis["x"]
+    assert mach.model.dof_frictionloss[ids.main_dof] == pytest.approx(2 * 0.3 * 4.0)
+    assert mach.model.actuator_gainprm[ids.feed_actuator, 0] == 2e7
+    assert mach.model.actuator_biasprm[ids.feed_actuator, 1] == -2e7
+    assert mach.total_mass_kg() == pytest.approx(Machine.load().total_mass_kg() + 2 * 0.02
+                                                 - 0.015 - 0.008)
+    rebuilt = Machine.from_xml(mach.xml)
+    assert rebuilt.model.dof_frictionloss[ids.main_dof] == pytest.approx(2.4)
+
+
+@pytest.mark.parametrize("bad", [{"guide_friction": 0.0}, {"slide_mass_kg": -1.0},
+                                 {"pzt_stiffness_n_per_m": float("nan")},
+                                 {"pzt_hysteresis_ratio": 0.7}])
+def test_unphysical_parameters_are_refused(bad):
+    with pytest.raises(ModelError, match=next(iter(bad))):
+        MachineParams(**bad)
+
+
+def test_missing_and_broken_model_files(tmp_path):
+    with pytest.raises(ModelError, match="does not exist"):
+        Machine.load(tmp_path / "nope.xml")
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco>\n<worldbody>\n<bogus/>\n</worldbody>\n</mujoco>\n")
+    with pytest.raises(ModelError, match="line 3") as info:
+        Machine.load(bad)
+    assert "\n" not in str(info.value)
+    with pytest.raises(ModelError, match="does not divide"):
+        Machine.load(params=MachineParams(timestep_s=3e-5))
+
+
+class _Random:
+    def __init__(self, rng):
+        self.rng = rng
+
+    def reset(self):
+        pass
+
+    def update(self, reference_um, measured_um):
+        return float(self.rng.uniform(-3, 3))
+
+
+def test_steps_under_random_commands_without_warnings(machine):
+    rng = np.random.default_rng(5)
+    data = mujoco.MjData(machine.model)
+    mujoco.mj_forward(machine.model, data)
+    result = ServoLoop(machine, RunConfig(duration_s=0.3)).run(
+        {a: _Random(rng) for a in AXES}, data=data)
+    assert [int(w.number) for w in data.warning] == [0] * len(data.warning)
+    assert np.all(np.isfinite(result.qpos))
+    assert set(np.unique(result.axes["x"].mode[:-1])) >= {1, 2}  # fine and step cycles both ran
+
+
+def test_model_ships_with_the_installed_package(tmp_path):
+    """From outside the checkout, the importable package finds, compiles and steps its model."""
+    code = ("import microlathe_sim, mujoco; from microlathe_sim.machine import default_model_path;"
+            "p = default_model_path(); m = mujoco.MjModel.from_xml_path(str(p));"
+            "d = mujoco.MjData(m); mujoco.mj_step(m, d, nstep=10);"
+            "print(microlathe_sim.__file__); print(p)")
+    out = subprocess.run([sys.executable, "-I", "-c", code], cwd=tmp_path,
+                         capture_output=True, text=True)
+    if out.returncode != 0 and "No module named" in out.stderr:
+        pytest.skip("microlathe is not installed in this environment")
+    assert out.returncode == 0, out.stderr
+    pkg_file, model_path = (Path(s) for s in out.stdout.split())
+    if REPO not in pkg_file.parents:  # a real (non-editable) install: model inside the package
+        assert pkg_file.parent in model_path.parents
+    assert model_path.name == "microlathe.xml"
+    assert default_model_path().is_file()

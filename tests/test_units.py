@@ -1,0 +1,122 @@
+"""Unit tier: hysteresis operator, encoder, drive planning, settings validation."""
+
+import numpy as np
+import pytest
+
+from controllers import OpenLoop
+from microlathe_sim import MicrolatheError, RunConfig, ServoLoop
+from microlathe_sim.drive import FINE, IDLE, STEP, StepFeedDrive
+from microlathe_sim.encoder import Encoder
+from microlathe_sim.hysteresis import PrandtlIshlinskii
+
+
+def _loop(model, amplitude, n=200):
+    """Drive the model around a symmetric loop; return (v, y) of the second period."""
+    model.reset(0.0)
+    v = np.concatenate([np.linspace(0, amplitude, n), np.linspace(amplitude, -amplitude, 2 * n),
+                        np.linspace(-amplitude, amplitude, 2 * n),
+                        np.linspace(amplitude, -amplitude, 2 * n)])
+    y = np.array([model.update(x) for x in v])
+    return v[n:], y[n:]
+
+
+def test_prandtl_ishlinskii_loop_has_the_requested_gain_and_width():
+    a = 1.03e-6
+    model = PrandtlIshlinskii.for_loop(a, 0.12)
+    v, y = _loop(model, a)
+    excursion = y.max() - y.min()
+    assert excursion == pytest.approx(2 * a, rel=1e-9)
+    # width of the loop at v = 0: descending minus ascending branch
+    model.update(a)
+    down = model.update(0.0)
+    model.update(-a)
+    up = model.update(0.0)
+    assert (down - up) / excursion == pytest.approx(0.12, rel=1e-6)
+
+
+def test_prandtl_ishlinskii_is_rate_independent_and_wipes_out_minor_loops():
+    model = PrandtlIshlinskii.for_loop(1e-6, 0.12)
+    # the same end points, reached in one jump or in many small steps, give the same output
+    model.reset()
+    direct = [model.update(x) for x in (0.8e-6, -0.3e-6, 0.5e-6)]
+    model.reset()
+    fine = []
+    for start, stop in ((0.0, 0.8e-6), (0.8e-6, -0.3e-6), (-0.3e-6, 0.5e-6)):
+        for x in np.linspace(start, stop, 37)[1:]:
+            last = model.update(x)
+        fine.append(last)
+    np.testing.assert_allclose(direct, fine, rtol=0, atol=1e-18)
+    # a minor loop closes: back at its starting input, the output returns to the same value
+    model.reset()
+    model.update(1e-6)
+    y0 = model.update(0.2e-6)
+    model.update(0.5e-6)
+    assert model.update(0.2e-6) == pytest.approx(y0, abs=1e-18)  # return-point memory
+    model.update(0.6e-6)
+    y_back = model.update(0.2e-6)
+    assert y_back == pytest.approx(y0, abs=1e-18)
+
+
+def test_encoder_quantises_to_its_resolution_and_noise_is_seeded():
+    enc = Encoder(resolution_um=0.0625)
+    xs = np.linspace(-3, 3, 1001)
+    read = np.array([enc.read(x) for x in xs])
+    assert np.all(np.abs(read - xs) <= 0.0625 / 2 + 1e-12)
+    np.testing.assert_allclose(read / 0.0625, np.round(read / 0.0625), atol=1e-9)
+    a = Encoder(resolution_um=0.0625, noise_um=0.05, rng=np.random.default_rng(3))
+    b = Encoder(resolution_um=0.0625, noise_um=0.05, rng=np.random.default_rng(3))
+    ra, rb = [a.read(1.0) for _ in range(200)], [b.read(1.0) for _ in range(200)]
+    assert ra == rb and np.std(ra) == pytest.approx(0.05, rel=0.25)
+    with pytest.raises(ValueError, match="Generator"):
+        Encoder(resolution_um=0.0625, noise_um=0.1)
+
+
+def test_drive_plans_the_four_phase_cycle(machine):
+    drive = StepFeedDrive(machine.design, phase_s=1.25e-3, command_gain_um=1.0,
+                          fine_threshold_um=0.4, hysteresis=False)
+    stroke = machine.design.pzt_stroke_m
+    p = drive.plan(100.0)  # saturates at the full step
+    assert p.mode == STEP and p.move_m == pytest.approx(stroke)
+    assert p.clamp == (False, True, True, True)
+    assert p.rates_m_s[2] * 1.25e-3 == pytest.approx(stroke)  # push phase: the full swing
+    assert p.rates_m_s[1] == 0 and p.rates_m_s[3] == 0
+    p = drive.plan(-1.0)  # reverse, 1 um: release to +0.5, push to -0.5
+    assert p.mode == STEP and p.rates_m_s[2] * 1.25e-3 == pytest.approx(-1e-6)
+    p = drive.plan(0.2)  # below the fine threshold: clamp stays engaged
+    assert p.mode == FINE and all(p.clamp) and p.rates_m_s[2] * 1.25e-3 == pytest.approx(0.2e-6)
+    assert drive.plan(0.0).mode == IDLE
+    # fine moves that would leave the PZT's range re-centre it with a step
+    modes = [drive.plan(0.3).mode for _ in range(30)]
+    assert FINE in modes and STEP in modes
+    with pytest.raises(ValueError, match="finite"):
+        drive.plan(float("nan"))
+
+
+def test_run_settings_are_validated(machine):
+    with pytest.raises(MicrolatheError, match="duration_s"):
+        RunConfig(duration_s=-1.0)
+    with pytest.raises(MicrolatheError, match="servo_period_s"):
+        ServoLoop(machine, RunConfig(servo_period_s=0.003))
+    with pytest.raises(MicrolatheError, match="unknown axis 'y'"):
+        ServoLoop(machine, RunConfig(duration_s=0.01)).run({"y": OpenLoop(command=1.0)})
+
+
+def test_result_arrays_have_servo_rate_shapes(machine):
+    cfg = RunConfig(duration_s=0.05, trace_window_s=(0.01, 0.02))
+    r = ServoLoop(machine, cfg).run({"x": OpenLoop(command=5.0)},
+                                    references={"x": lambda t: 100.0 * t})
+    n = 11
+    assert r.time_s.shape == (n,) and r.qpos.shape == (n, machine.model.nq)
+    ax = r.axes["x"]
+    for arr in (ax.reference_um, ax.measured_um, ax.true_um, ax.command, ax.error_um):
+        assert arr.shape == (n,)
+    np.testing.assert_allclose(ax.error_um, 100.0 * r.time_s - ax.true_um)
+    assert np.all(np.abs(ax.measured_um - ax.true_um) <= 0.0625 / 2 + 1e-9)
+    tr = r.trace
+    steps = int(round(0.01 / machine.timestep_s))
+    assert tr.time_s.shape == (steps,)
+    np.testing.assert_allclose(np.diff(tr.time_s), machine.timestep_s, rtol=1e-6)
+    # the clamp is released in phase 0 of a step cycle and engaged otherwise
+    assert not np.any(tr.clamp_engaged["x"][tr.phase == 0])
+    assert np.all(tr.clamp_engaged["x"][tr.phase > 0])
+    assert np.all(tr.clamp_engaged["z"])  # the idle axis never releases
