@@ -12,8 +12,11 @@ import numpy as np
 
 from microlathe_sim.drive import STEP
 from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.experiment import CONTROLLERS, run_trajectory
 from microlathe_sim.machine import AXES, Machine, MachineParams
+from microlathe_sim.parameters import REGISTRY, parse_assignments
 from microlathe_sim.servo import RunConfig, ServoLoop
+from microlathe_sim.trajectories import TRAJECTORIES
 
 
 class _Parser(argparse.ArgumentParser):
@@ -73,6 +76,29 @@ def build_parser() -> argparse.ArgumentParser:
                       help="full-stroke cycles on both axes before holding, which leave the feed "
                            "PZTs loaded by their last push (default 10; 0 holds from rest)")
     _common(hold)
+
+    run = sub.add_parser(
+        "run", help="closed loop: a controller on one of the paper's trajectories",
+        description="Servo the simulated machine along one of the paper's four test "
+                    "trajectories with PI, RM or no control, and report the following errors "
+                    "(on the true position; the encoder's beside them).",
+        epilog="Parameters for --set: " + ", ".join(sorted(REGISTRY)) + ".")
+    run.add_argument("--trajectory", required=True, choices=tuple(TRAJECTORIES),
+                     help="linear (100 um/s, reversal at 1.25 s), sine (20 um, 1 s), step "
+                          "(100 um), circle (20 um radius, both axes)")
+    run.add_argument("--controller", required=True, choices=CONTROLLERS,
+                     help="pi (eq. 1 with dead zone), rm (reference model, eq. 12), none")
+    run.add_argument("--duration", type=_positive_float("--duration"), default=None, metavar="S",
+                     help="simulated seconds (default: the trajectory's own, e.g. 2.5 for linear)")
+    run.add_argument("--axis", choices=AXES, default="x",
+                     help="servoed axis of a single-axis trajectory (default x)")
+    run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     help="a controller, drive or machine parameter, e.g. pi.kp=0.4, "
+                          "rm.omega_n=280, rm.discretization=tustin (repeatable)")
+    run.add_argument("--seed", type=int, default=0, help="seed of the encoder noise")
+    run.add_argument("--model", metavar="PATH", default=None,
+                     help="MJCF of the machine (default: the shipped model/microlathe.xml)")
+    run.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     return parser
 
 
@@ -139,12 +165,38 @@ def cmd_hold(args) -> dict:
     return out
 
 
-COMMANDS = {"feed": cmd_feed, "hold": cmd_hold}
+def cmd_run(args) -> dict:
+    settings = parse_assignments(args.set)
+    ex = run_trajectory(args.trajectory, args.controller, axis=args.axis,
+                        duration_s=args.duration, settings=settings, model_path=args.model,
+                        config_overrides={"seed": args.seed})
+    for message in ex.warnings:
+        print(f"microlathe run: warning: {message}", file=sys.stderr)
+    out = {"trajectory": args.trajectory, "controller": args.controller}
+    out.update(ex.metrics)
+    out["settings"] = settings
+    out["controllers"] = ex.controller_repr
+    out["warnings"] = ex.warnings
+    return out
+
+
+COMMANDS = {"feed": cmd_feed, "hold": cmd_hold, "run": cmd_run}
 
 
 def _print_human(out: dict) -> None:
-    width = max(len(k) for k in out)
+    flat = {}
     for key, value in out.items():
+        if key == "axes":
+            for axis, metrics in value.items():
+                for name, v in metrics.items():
+                    flat[f"{axis}.{name}"] = v
+        elif isinstance(value, dict | list):
+            if value:
+                flat[key] = json.dumps(value)
+        else:
+            flat[key] = value
+    width = max(len(k) for k in flat)
+    for key, value in flat.items():
         text = f"{value:.6g}" if isinstance(value, float) else str(value)
         print(f"{key:<{width}}  {text}")
 

@@ -1,0 +1,155 @@
+"""Closed-loop experiments: a trajectory, a controller, the machine, and the metrics of a run."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controllers import PI, OpenLoop, ReferenceModel
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.machine import AXES, Machine, MachineParams
+from microlathe_sim.parameters import split
+from microlathe_sim.result import RunResult
+from microlathe_sim.servo import RunConfig, ServoLoop
+from microlathe_sim.trajectories import TRAJECTORIES, radial_error_um
+
+CONTROLLERS = ("pi", "rm", "none")
+STEADY_WINDOW_S = 0.5
+
+
+@dataclass
+class Experiment:
+    """What :func:`run_trajectory` returns: the run's arrays and its metrics."""
+
+    trajectory: str
+    controller: str
+    axes: tuple[str, ...]
+    result: RunResult
+    metrics: dict
+    warnings: list[str] = field(default_factory=list)
+    controller_repr: dict[str, str] = field(default_factory=dict)
+
+
+def full_stroke_command(machine: Machine, config: RunConfig) -> float:
+    """The command |u| at which the drive saturates (the full step)."""
+    return machine.design.pzt_stroke_m * 1e6 / config.command_gain_um
+
+
+def make_controller(name: str, machine: Machine, config: RunConfig,
+                    kwargs: Mapping[str, object] | None = None):
+    """Build controller ``name`` ("pi", "rm" or "none") with its keyword arguments.
+
+    Unless given, ``period_s`` is the run's servo period and ``output_limit`` the drive's
+    saturation command (the full step), as a servo's command range would be.
+    """
+    kw = dict(kwargs or {})
+    kw.setdefault("period_s", config.servo_period_s)
+    kw.setdefault("output_limit", full_stroke_command(machine, config))
+    try:
+        if name == "pi":
+            return PI(**kw)
+        if name == "rm":
+            return ReferenceModel(**kw)
+    except ValueError as err:
+        raise MicrolatheError(f"{name}: {err}") from None
+    if name == "none":
+        return OpenLoop(command=0.0)
+    raise MicrolatheError(f"unknown controller '{name}' (choose from {', '.join(CONTROLLERS)})")
+
+
+def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
+                   duration_s: float | None = None, settings: Mapping[str, object] | None = None,
+                   machine: Machine | None = None, model_path=None,
+                   config_overrides: Mapping[str, object] | None = None) -> Experiment:
+    """Run one of the paper's trajectories with a controller on the simulated machine.
+
+    Args:
+        trajectory: "linear", "sine", "step" or "circle" (the circle servoes both axes).
+        controller: "pi", "rm" or "none".
+        axis: the servoed axis of a single-axis trajectory.
+        duration_s: simulated seconds; default the trajectory's own.
+        settings: checked registry values (``microlathe_sim.parameters``), e.g. from ``--set``.
+        machine: a machine to reuse (then machine settings must be empty); else it is loaded
+            from ``model_path`` (default: the shipped model) with the machine settings.
+        config_overrides: further RunConfig fields (seed, trace_window_s, ...).
+    """
+    if trajectory not in TRAJECTORIES:
+        raise MicrolatheError(f"unknown trajectory '{trajectory}' "
+                              f"(choose from {', '.join(TRAJECTORIES)})")
+    if controller not in CONTROLLERS:
+        raise MicrolatheError(f"unknown controller '{controller}' "
+                              f"(choose from {', '.join(CONTROLLERS)})")
+    if axis not in AXES:
+        raise MicrolatheError(f"unknown axis '{axis}' (axes: {', '.join(AXES)})")
+    traj = TRAJECTORIES[trajectory]
+    parts = split(settings or {})
+    if machine is None:
+        params = MachineParams(**parts.machine)
+        machine = Machine.load(model_path, params)
+    elif parts.machine:
+        raise MicrolatheError("machine settings need a freshly loaded machine")
+    run_kw = dict(parts.run)
+    run_kw.update(config_overrides or {})
+    run_kw.setdefault("hysteresis", machine.params.pzt_hysteresis)
+    run_kw["duration_s"] = duration_s if duration_s is not None else traj.default_duration_s
+    config = RunConfig(**run_kw)
+    axes = AXES if traj.two_axis else (axis,)
+    ctl_kwargs = parts.pi if controller == "pi" else parts.rm if controller == "rm" else {}
+    caught: list[str] = []
+    controllers = {}
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        for a in axes:
+            controllers[a] = make_controller(controller, machine, config, ctl_kwargs)
+    caught = sorted({str(x.message) for x in w})
+    refs = traj.references(axis)
+    result = ServoLoop(machine, config).run(controllers, references=refs)
+    return Experiment(trajectory=trajectory, controller=controller, axes=axes, result=result,
+                      metrics=metrics(result, trajectory, axes), warnings=caught,
+                      controller_repr={a: repr(c) for a, c in controllers.items()})
+
+
+def axis_metrics(result: RunResult, axis: str, trajectory: str) -> dict[str, float]:
+    """Following-error metrics of one axis, on the true position (and the encoder's)."""
+    tr = result.axes[axis]
+    e, em = tr.error_um, tr.measured_error_um
+    out = {
+        "max_abs_error_um": float(np.max(np.abs(e))),
+        "rms_error_um": float(np.sqrt(np.mean(e ** 2))),
+        "final_error_um": float(e[-1]),
+        "measured_max_abs_error_um": float(np.max(np.abs(em))),
+        "measured_rms_error_um": float(np.sqrt(np.mean(em ** 2))),
+        "measured_final_error_um": float(em[-1]),
+    }
+    t = result.time_s
+    late = t >= t[-1] - STEADY_WINDOW_S + 1e-12
+    out["steady_state_error_um"] = float(np.mean(e[late]))
+    out["steady_state_max_abs_error_um"] = float(np.max(np.abs(e[late])))
+    out["oscillation_pp_um"] = float(np.ptp(tr.true_um[late]))
+    if trajectory == "step":
+        target = float(tr.reference_um[-1])
+        out["overshoot_um"] = float(max(0.0, np.sign(target) * (tr.true_um - target).max()))
+        out["overshoot_pct"] = 100.0 * out["overshoot_um"] / abs(target) if target else 0.0
+    if len(t) > 1:
+        # tracking error once the reference is under way (after the first 0.1 s)
+        settled = t >= 0.1
+        out["tracking_max_abs_error_um"] = float(np.max(np.abs(e[settled])))
+    return out
+
+
+def metrics(result: RunResult, trajectory: str, axes) -> dict:
+    out: dict = {"axes": {a: axis_metrics(result, a, trajectory) for a in axes}}
+    if trajectory == "circle":
+        r = radial_error_um(result.axes["x"].true_um, result.axes["z"].true_um)
+        rm_ = radial_error_um(result.axes["x"].measured_um, result.axes["z"].measured_um)
+        out["radial_error_max_um"] = float(np.max(np.abs(r)))
+        out["radial_error_rms_um"] = float(np.sqrt(np.mean(r ** 2)))
+        out["measured_radial_error_max_um"] = float(np.max(np.abs(rm_)))
+        out["measured_radial_error_rms_um"] = float(np.sqrt(np.mean(rm_ ** 2)))
+    out["sim_s"] = result.sim_s
+    out["wall_s"] = result.wall_s
+    out["rtf"] = result.rtf
+    return out

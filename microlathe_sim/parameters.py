@@ -1,0 +1,187 @@
+"""The registry of named settings: ``--set NAME=VALUE`` and sensitivity-study parameters.
+
+Each name says where its value goes:
+
+* ``machine``: a :class:`~microlathe_sim.machine.MachineParams` field, applied to the ``MjSpec``
+  before compiling (joint frictionloss, actuator gains, geom masses, numerics);
+* ``run``: a :class:`~microlathe_sim.servo.RunConfig` field;
+* ``pi`` / ``rm``: a keyword argument of the controller's constructor.
+
+``servo.period_s`` sets the run's servo period and both controllers' ``period_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+from microlathe_sim.errors import MicrolatheError
+
+
+@dataclass(frozen=True)
+class Param:
+    """A named setting.
+
+    Attributes:
+        name: the public name (``guide.friction``).
+        target: ``machine``, ``run``, ``pi`` or ``rm``.
+        field: the field or keyword it sets.
+        kind: ``float``, ``int``, ``bool``, ``str`` or ``optional_float`` (accepts ``none``).
+        lower: lower bound; ``lower_open`` makes it exclusive.
+        upper: upper bound (inclusive) or None.
+        choices: allowed values for ``str``/``int``.
+        doc: meaning and unit.
+    """
+
+    name: str
+    target: str
+    field: str
+    kind: str = "float"
+    lower: float | None = 0.0
+    lower_open: bool = True
+    upper: float | None = None
+    choices: tuple = ()
+    doc: str = ""
+
+    def parse(self, value, where: str = "") -> object:
+        """Convert and check a value (text or number); raise MicrolatheError naming it."""
+        label = f"{where}{self.name}"
+        if self.kind == "bool":
+            if isinstance(value, bool):
+                return value
+            text = str(value).strip().lower()
+            if text in ("1", "true", "yes", "on"):
+                return True
+            if text in ("0", "false", "no", "off"):
+                return False
+            raise MicrolatheError(f"{label} must be true or false, got {value!r}")
+        if self.kind == "str":
+            text = str(value).strip()
+            if self.choices and text not in self.choices:
+                raise MicrolatheError(
+                    f"{label} must be one of {', '.join(self.choices)}, got {value!r}")
+            return text
+        if self.kind == "optional_float" and str(value).strip().lower() in ("none", "null", ""):
+            return None
+        try:
+            number = float(value) if self.kind != "int" else _int(value)
+        except (TypeError, ValueError):
+            raise MicrolatheError(f"{label} must be a number, got {value!r}") from None
+        if not math.isfinite(number):
+            raise MicrolatheError(f"{label} must be finite, got {value!r}")
+        if self.choices and number not in self.choices:
+            raise MicrolatheError(
+                f"{label} must be one of {', '.join(map(str, self.choices))}, got {value!r}")
+        self.check_bound(number, label)
+        return number
+
+    def check_bound(self, number: float, label: str | None = None) -> None:
+        label = label or self.name
+        if self.lower is not None:
+            if self.lower_open and number <= self.lower:
+                raise MicrolatheError(f"{label} must be > {self.lower:g}, got {number:g}")
+            if not self.lower_open and number < self.lower:
+                raise MicrolatheError(f"{label} must be >= {self.lower:g}, got {number:g}")
+        if self.upper is not None and number > self.upper:
+            raise MicrolatheError(f"{label} must be <= {self.upper:g}, got {number:g}")
+
+
+def _int(value) -> int:
+    f = float(value)
+    if f != int(f):
+        raise ValueError
+    return int(f)
+
+
+_P = Param
+REGISTRY: dict[str, Param] = {p.name: p for p in [
+    _P("guide.friction", "machine", "guide_friction", upper=2.0,
+       doc="friction coefficient mu of the guide-ways [-]"),
+    _P("guide.preload_n", "machine", "guide_preload_n", doc="guide thrust P on a main slide [N]"),
+    _P("clamp.force_n", "machine", "clamp_force_n", doc="engaged clamp normal force [N]"),
+    _P("clamp.release_force_n", "machine", "clamp_release_force_n", lower_open=False,
+       doc="residual normal force of the released clamp [N]"),
+    _P("pzt.stiffness_n_per_m", "machine", "pzt_stiffness_n_per_m",
+       doc="effective feed-PZT stiffness [N/m]"),
+    _P("pzt.damping_n_s_per_m", "machine", "pzt_damping_n_s_per_m", lower_open=False,
+       doc="feed-PZT internal damping [N s/m]"),
+    _P("pzt.stroke_um", "machine", "pzt_stroke_um", upper=6.5,
+       doc="full-step extension swing [um] (at most the 6.5 um range)"),
+    _P("pzt.hysteresis", "machine", "pzt_hysteresis", kind="bool", lower=None,
+       doc="feed-PZT hysteresis on/off"),
+    _P("pzt.hysteresis_ratio", "machine", "pzt_hysteresis_ratio", lower_open=False, upper=0.45,
+       doc="hysteresis loop width over excursion at full step [-]"),
+    _P("slide.mass_kg", "machine", "slide_mass_kg", doc="mass of each main slide's plate [kg]"),
+    _P("encoder.resolution_um", "machine", "encoder_resolution_um",
+       doc="encoder count [um] (paper: 0.0625)"),
+    _P("sim.timestep_s", "machine", "timestep_s", doc="physics timestep [s]"),
+    _P("encoder.noise_um", "run", "encoder_noise_um", lower_open=False,
+       doc="encoder noise standard deviation [um]"),
+    _P("servo.period_s", "run", "servo_period_s",
+       doc="servo period [s], a whole number of 5 ms cycles"),
+    _P("drive.command_gain_um", "run", "command_gain_um",
+       doc="commanded move per unit of u [um]"),
+    _P("drive.fine_threshold_um", "run", "fine_threshold_um", lower_open=False,
+       doc="moves below this use the feed PZT alone [um]"),
+    _P("spindle.voltage_v", "run", "spindle_voltage_v", lower_open=False, upper=6.0,
+       doc="spindle motor voltage [V]"),
+    _P("pi.kp", "pi", "kp", lower_open=False, doc="PI proportional gain [command/um]"),
+    _P("pi.ki", "pi", "ki", lower_open=False, doc="PI integral gain of eq. 1 [1/s]"),
+    _P("pi.dead_zone_um", "pi", "dead_zone_um", lower_open=False,
+       doc="error dead band subtracted from the error [um]"),
+    _P("pi.dead_band_compensation", "pi", "dead_band_compensation", lower_open=False,
+       doc="constant added in the command's direction [command]"),
+    _P("pi.output_limit", "pi", "output_limit", kind="optional_float",
+       doc="PI output saturation [command]; none = unlimited; default: the drive's full stroke"),
+    _P("rm.omega_n", "rm", "omega_n", doc="natural frequency of Hd [rad/s]"),
+    _P("rm.alpha1", "rm", "alpha1", doc="eq. 10 alpha1 used in the design"),
+    _P("rm.alpha2", "rm", "alpha2", doc="eq. 10 alpha2 used in the design"),
+    _P("rm.order", "rm", "order", kind="int", choices=(1, 2, 3), doc="order of Hd (eqs. 7-9)"),
+    _P("rm.discretization", "rm", "discretization", kind="str", lower=None,
+       choices=("paper", "forward", "backward", "tustin", "zoh", "matched"),
+       doc="how R(s) is discretised; paper = eq. 12"),
+    _P("rm.output_limit", "rm", "output_limit", kind="optional_float",
+       doc="RM output saturation [command]; none = unlimited; default: the drive's full stroke"),
+]}
+
+
+def lookup(name: str, where: str = "") -> Param:
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise MicrolatheError(f"{where}unknown parameter '{name}' (known: "
+                              f"{', '.join(sorted(REGISTRY))})") from None
+
+
+def parse_assignments(items: Iterable[str]) -> dict[str, object]:
+    """Parse ``NAME=VALUE`` strings (``--set``) into checked values."""
+    out: dict[str, object] = {}
+    for item in items:
+        if "=" not in item:
+            raise MicrolatheError(f"--set expects NAME=VALUE, got '{item}'")
+        name, value = (s.strip() for s in item.split("=", 1))
+        out[name] = lookup(name, "--set: ").parse(value, "--set ")
+    return out
+
+
+@dataclass(frozen=True)
+class Split:
+    """Settings sorted by target."""
+
+    machine: dict
+    run: dict
+    pi: dict
+    rm: dict
+
+
+def split(settings: Mapping[str, object]) -> Split:
+    """Sort checked settings into MachineParams, RunConfig and controller keyword dicts."""
+    groups = {"machine": {}, "run": {}, "pi": {}, "rm": {}}
+    for name, value in settings.items():
+        p = lookup(name)
+        groups[p.target][p.field] = value
+    if "servo_period_s" in groups["run"]:
+        groups["pi"]["period_s"] = groups["run"]["servo_period_s"]
+        groups["rm"]["period_s"] = groups["run"]["servo_period_s"]
+    return Split(**groups)

@@ -1,0 +1,77 @@
+"""The paper's four test trajectories (section 4), as references in micrometres.
+
+* ``linear``: 100 um/s with a change of direction at 1.25 s (back to the start at 2.5 s).
+* ``sine``: 20 um amplitude, 1 s period.
+* ``step``: 100 um, applied at t = 0.
+* ``circle``: 20 um radius in the plane of the two slides, both axes servoed at once, starting at
+  the origin: x = R sin(w t), z = R (1 - cos(w t)), centre (0, R). The paper does not give the
+  circle's period; 2 s per turn (63 um/s along the path) is used, comparable to the linear test.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A test trajectory: references per axis as functions of time, and a default duration."""
+
+    name: str
+    default_duration_s: float
+    references: Callable[[str], dict[str, Callable[[np.ndarray], np.ndarray]]]
+    two_axis: bool = False
+    description: str = ""
+
+
+LINEAR_SPEED_UM_S = 100.0
+LINEAR_REVERSAL_S = 1.25
+SINE_AMPLITUDE_UM = 20.0
+SINE_PERIOD_S = 1.0
+STEP_UM = 100.0
+CIRCLE_RADIUS_UM = 20.0
+CIRCLE_PERIOD_S = 2.0
+
+
+def linear(t: np.ndarray) -> np.ndarray:
+    t = np.asarray(t, dtype=float)
+    return LINEAR_SPEED_UM_S * np.where(t <= LINEAR_REVERSAL_S, t, 2 * LINEAR_REVERSAL_S - t)
+
+
+def sine(t: np.ndarray) -> np.ndarray:
+    return SINE_AMPLITUDE_UM * np.sin(2 * np.pi * np.asarray(t, dtype=float) / SINE_PERIOD_S)
+
+
+def step(t: np.ndarray) -> np.ndarray:
+    return np.full(np.shape(t), STEP_UM)
+
+
+def circle_x(t: np.ndarray) -> np.ndarray:
+    return CIRCLE_RADIUS_UM * np.sin(2 * np.pi * np.asarray(t, dtype=float) / CIRCLE_PERIOD_S)
+
+
+def circle_z(t: np.ndarray) -> np.ndarray:
+    w = 2 * np.pi / CIRCLE_PERIOD_S
+    return CIRCLE_RADIUS_UM * (1 - np.cos(w * np.asarray(t, dtype=float)))
+
+
+CIRCLE_CENTRE_UM = {"x": 0.0, "z": CIRCLE_RADIUS_UM}
+
+TRAJECTORIES = {
+    "linear": Trajectory("linear", 2 * LINEAR_REVERSAL_S, lambda axis: {axis: linear},
+                         description="100 um/s, reversal at 1.25 s"),
+    "sine": Trajectory("sine", 2.0, lambda axis: {axis: sine},
+                       description="20 um amplitude, 1 s period"),
+    "step": Trajectory("step", 1.5, lambda axis: {axis: step}, description="100 um step"),
+    "circle": Trajectory("circle", CIRCLE_PERIOD_S, lambda axis: {"x": circle_x, "z": circle_z},
+                         two_axis=True, description="20 um radius, 2 s per turn, x-z plane"),
+}
+
+
+def radial_error_um(x_um: np.ndarray, z_um: np.ndarray) -> np.ndarray:
+    """Distance from the circle's centre minus its radius, for positions on the x-z plane."""
+    cx, cz = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"]
+    return np.hypot(np.asarray(x_um) - cx, np.asarray(z_um) - cz) - CIRCLE_RADIUS_UM
