@@ -1,20 +1,9 @@
 """Command-line tier: the ``microlathe`` command as a user types it."""
 
 import json
-import shutil
-import subprocess
-import sys
 
 import pytest
-
-
-def microlathe(*args, check=True):
-    exe = shutil.which("microlathe")
-    cmd = [exe, *args] if exe else [sys.executable, "-m", "microlathe_sim.cli", *args]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    if check:
-        assert out.returncode == 0, out.stderr
-    return out
+from helpers import microlathe
 
 
 def test_feed_json_reports_the_papers_feed_rate():

@@ -1,0 +1,101 @@
+"""Controllers closed on the simulated machine, and the ``microlathe run`` command."""
+
+import json
+
+import numpy as np
+import pytest
+from helpers import microlathe
+
+from microlathe_sim import MicrolatheError
+from microlathe_sim.experiment import run_trajectory
+from microlathe_sim.parameters import parse_assignments
+from microlathe_sim.trajectories import linear, radial_error_um
+
+
+@pytest.mark.parametrize("controller, settings", [
+    ("pi", {}),
+    ("rm", {"rm.discretization": "tustin"}),
+    ("rm", {}),  # eq. 12 at wn = 320: linearly unstable, bounded by the drive's saturation
+])
+def test_each_controller_holds_a_100um_step_without_drifting(machine, controller, settings):
+    ex = run_trajectory("step", controller, machine=machine, settings=settings, duration_s=1.5)
+    t, x = ex.result.time_s, ex.result.axes["x"].true_um
+    late, later = (t >= 1.0) & (t < 1.25), t >= 1.25
+    assert np.max(np.abs(x[t >= 1.0] - 100.0)) < 2.5  # stays at the step
+    assert abs(np.mean(x[late]) - np.mean(x[later])) < 0.2  # no drift between the quarters
+
+
+def test_stable_rm_settles_finer_than_eq_12(machine):
+    paper = run_trajectory("step", "rm", machine=machine)
+    tustin = run_trajectory("step", "rm", machine=machine, settings={"rm.discretization": "tustin"})
+    assert tustin.metrics["axes"]["x"]["oscillation_pp_um"] < 0.2
+    assert paper.metrics["axes"]["x"]["oscillation_pp_um"] > 0.5
+    assert any("unstable" in w for w in paper.warnings) and not tustin.warnings
+
+
+def test_circle_servoes_both_axes_and_reports_radial_error(machine):
+    ex = run_trajectory("circle", "pi", machine=machine, duration_s=1.0)
+    assert set(ex.metrics["axes"]) == {"x", "z"}
+    r = radial_error_um(ex.result.axes["x"].true_um, ex.result.axes["z"].true_um)
+    assert ex.metrics["radial_error_max_um"] == pytest.approx(np.max(np.abs(r)))
+    assert ex.metrics["radial_error_max_um"] < 2.0
+    assert np.ptp(ex.result.axes["z"].true_um) > 15  # the z slide really moved
+
+
+def test_linear_reference_reverses_at_1_25_s():
+    t = np.array([0.0, 1.0, 1.25, 2.0, 2.5])
+    np.testing.assert_allclose(linear(t), [0.0, 100.0, 125.0, 50.0, 0.0])
+
+
+def test_set_parses_and_refuses():
+    assert parse_assignments(["pi.kp=0.4", "rm.omega_n=280", "rm.discretization=tustin",
+                              "rm.output_limit=none"]) == {
+        "pi.kp": 0.4, "rm.omega_n": 280.0, "rm.discretization": "tustin",
+        "rm.output_limit": None}
+    for bad, needle in [("pi.kp", "NAME=VALUE"), ("rm.order=5", "rm.order"),
+                        ("rm.omega_n=-1", "rm.omega_n"), ("guide.friction=0", "guide.friction"),
+                        ("nope.x=1", "unknown parameter 'nope.x'")]:
+        with pytest.raises(MicrolatheError, match=needle):
+            parse_assignments([bad])
+
+
+def test_run_command_json():
+    out = microlathe("run", "--trajectory", "sine", "--controller", "rm", "--duration", "0.4",
+                     "--set", "rm.omega_n=280", "--set", "rm.discretization=tustin", "--json")
+    data = json.loads(out.stdout)
+    x = data["axes"]["x"]
+    for key in ("max_abs_error_um", "rms_error_um", "final_error_um",
+                "measured_max_abs_error_um"):
+        assert np.isfinite(x[key])
+    assert data["sim_s"] == pytest.approx(0.4) and data["rtf"] > 0 and data["wall_s"] > 0
+    assert "omega_n=280" in data["controllers"]["x"] and "tustin" in data["controllers"]["x"]
+    circle = json.loads(microlathe("run", "--trajectory", "circle", "--controller", "none",
+                                   "--duration", "0.2", "--json").stdout)
+    assert {"radial_error_max_um", "radial_error_rms_um"} <= set(circle)
+    # no control: the slides stay at the start, which lies on the circle: no radial error,
+    # but the following error of x is the reference itself
+    assert circle["radial_error_max_um"] < 1e-3
+    assert circle["axes"]["x"]["max_abs_error_um"] == pytest.approx(
+        20.0 * np.sin(2 * np.pi * 0.2 / 2.0), rel=1e-3)
+
+
+def test_unstable_rm_warns_on_stderr():
+    out = microlathe("run", "--trajectory", "step", "--controller", "rm", "--duration", "0.1")
+    assert "warning" in out.stderr and "1.191" in out.stderr
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--trajectory", "square", "--controller", "pi"], "--trajectory"),
+    (["--trajectory", "step", "--controller", "lqr"], "--controller"),
+    (["--trajectory", "step", "--controller", "pi", "--set", "pi.gain=1"], "pi.gain"),
+    (["--trajectory", "step", "--controller", "pi", "--set", "pi.kp=-1"], "pi.kp"),
+    (["--trajectory", "step", "--controller", "rm", "--set", "rm.omega_n=-5"], "rm.omega_n"),
+    (["--trajectory", "step", "--controller", "rm", "--set", "rm.order=4"], "rm.order"),
+    (["--trajectory", "step", "--controller", "pi", "--set", "servo.period_s=-0.005"],
+     "servo.period_s"),
+])
+def test_run_bad_input(args, needle):
+    out = microlathe("run", *args, check=False)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0]
