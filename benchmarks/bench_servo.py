@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from controllers import OpenLoop  # noqa: E402
 from microlathe_sim import AXES, Machine, RunConfig, ServoLoop  # noqa: E402
 from microlathe_sim.drive import PHASES, StepFeedDrive  # noqa: E402
+from microlathe_sim.servo import full_stroke_command  # noqa: E402
 
 
 def bare(machine: Machine, duration_s: float) -> float:
@@ -45,8 +46,8 @@ def replay(machine: Machine, duration_s: float) -> float:
     m = machine.model
     d = mujoco.MjData(m)
     d.ctrl[machine.spindle_actuator] = machine.design.spindle_voltage_v
-    cfg = RunConfig(duration_s=duration_s)
-    u = machine.design.pzt_stroke_m * 1e6 / cfg.command_gain_um
+    cfg = RunConfig(duration_s=duration_s).resolve(machine)
+    u = full_stroke_command(machine, cfg)
     phase_s = machine.cycle_period_s / PHASES
     drives = {a: StepFeedDrive(machine.design, phase_s=phase_s,
                                command_gain_um=cfg.command_gain_um,
@@ -77,7 +78,7 @@ def replay(machine: Machine, duration_s: float) -> float:
 
 def servo(machine: Machine, duration_s: float) -> float:
     cfg = RunConfig(duration_s=duration_s)
-    u = machine.design.pzt_stroke_m * 1e6 / cfg.command_gain_um
+    u = full_stroke_command(machine, cfg)
     result = ServoLoop(machine, cfg).run({"x": OpenLoop(command=u), "z": OpenLoop(command=-u)})
     return result.rtf
 

@@ -15,7 +15,7 @@ from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiment import CONTROLLERS, run_trajectory
 from microlathe_sim.machine import AXES, Machine, MachineParams
 from microlathe_sim.parameters import REGISTRY, parse_assignments
-from microlathe_sim.servo import RunConfig, ServoLoop
+from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command
 from microlathe_sim.trajectories import TRAJECTORIES
 
 
@@ -114,7 +114,7 @@ def cmd_feed(args) -> dict:
         raise MicrolatheError(f"--stroke must be at most 1 (full stroke), got {args.stroke:g}")
     machine = _machine(args)
     config = RunConfig(duration_s=args.duration, hysteresis=not args.no_hysteresis)
-    full_u = machine.design.pzt_stroke_m * 1e6 / config.command_gain_um
+    full_u = full_stroke_command(machine, config)
     u = (-1.0 if args.reverse else 1.0) * args.stroke * full_u
     result = ServoLoop(machine, config).run({args.axis: OpenLoop(command=u)})
     tr = result.axes[args.axis]
@@ -145,12 +145,14 @@ def cmd_hold(args) -> dict:
         raise MicrolatheError(f"--feed-first must be >= 0, got {args.feed_first}")
     machine = _machine(args)
     period = RunConfig().servo_period_s
-    config = RunConfig(duration_s=args.duration + args.feed_first * period,
+    # one extra period: the last command's cycle ends a latency after its sample
+    lead = args.feed_first + 1 if args.feed_first else 0
+    config = RunConfig(duration_s=args.duration + lead * period,
                        hysteresis=not args.no_hysteresis)
-    full_u = machine.design.pzt_stroke_m * 1e6 / config.command_gain_um
+    full_u = full_stroke_command(machine, config)
     pushes = [full_u] * args.feed_first
     result = ServoLoop(machine, config).run({a: Playback(commands=pushes) for a in AXES})
-    start = args.feed_first  # first sample of the hold: the drive is idle from here on
+    start = lead  # first sample of the hold: the drive is idle from here on
     out = {"axis": args.axis, "feed_first_cycles": args.feed_first}
     for a in AXES:
         tr = result.axes[a]

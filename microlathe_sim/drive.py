@@ -66,6 +66,10 @@ class PhasePlan:
     extension_m: float
 
 
+IDLE_PLAN = PhasePlan((0.0, 0.0, 0.0, 0.0), (True, True, True, True), IDLE, 0.0, 0.0)
+"""Clamps engaged, no PZT motion: the plan before the first command."""
+
+
 class StepFeedDrive:
     """Turns one servo command into the four-phase plan of one axis.
 

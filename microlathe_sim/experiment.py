@@ -13,7 +13,7 @@ from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.machine import AXES, Machine, MachineParams
 from microlathe_sim.parameters import split
 from microlathe_sim.result import RunResult
-from microlathe_sim.servo import RunConfig, ServoLoop
+from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command
 from microlathe_sim.trajectories import TRAJECTORIES, radial_error_um
 
 CONTROLLERS = ("pi", "rm", "none")
@@ -31,11 +31,6 @@ class Experiment:
     metrics: dict
     warnings: list[str] = field(default_factory=list)
     controller_repr: dict[str, str] = field(default_factory=dict)
-
-
-def full_stroke_command(machine: Machine, config: RunConfig) -> float:
-    """The command |u| at which the drive saturates (the full step)."""
-    return machine.design.pzt_stroke_m * 1e6 / config.command_gain_um
 
 
 def make_controller(name: str, machine: Machine, config: RunConfig,

@@ -117,6 +117,9 @@ class Design:
     encoder_resolution_m: float
     cycle_hz: float
     spindle_voltage_v: float
+    drive_command_gain_um: float
+    drive_command_latency_s: float
+    drive_fine_threshold_um: float
 
     @property
     def main_friction_n(self) -> float:
@@ -140,7 +143,8 @@ class Design:
 _NUMERICS = (
     "guide_friction", "guide_preload_n", "guide_faces", "clamp_force_n", "clamp_release_force_n",
     "pzt_stroke_m", "pzt_range_m", "pzt_hysteresis_ratio", "encoder_resolution_m", "cycle_hz",
-    "spindle_voltage_v",
+    "spindle_voltage_v", "drive_command_gain_um", "drive_command_latency_s",
+    "drive_fine_threshold_um",
 )
 
 

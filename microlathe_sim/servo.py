@@ -8,6 +8,7 @@ except in the optional physics-rate trace window, which steps one step at a time
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -17,7 +18,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from microlathe_sim.drive import PHASES, StepFeedDrive
+from microlathe_sim.drive import IDLE_PLAN, PHASES, StepFeedDrive
 from microlathe_sim.encoder import Encoder
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.machine import AXES, Machine
@@ -42,40 +43,67 @@ class RunConfig:
     Attributes:
         duration_s: simulated time [s].
         servo_period_s: servo cycle [s]; a whole number of drive cycles (paper: 5 ms = 1 cycle).
-        command_gain_um: commanded move per unit of the servo command u [um].
-        fine_threshold_um: moves below this use the feed PZT alone, clamp engaged [um].
+        command_gain_um: commanded move per unit of the servo command u [um]; ``None`` = the
+            model's calibrated ``drive_command_gain_um``.
+        fine_threshold_um: moves below this use the feed PZT alone, clamp engaged [um];
+            ``None`` = the model's ``drive_fine_threshold_um``.
         hysteresis: feed PZT hysteresis on (the ratio is a model value).
         encoder_noise_um: standard deviation of encoder noise [um].
         seed: seed of the ``numpy.random.Generator`` for the noise.
         spindle_voltage_v: motor voltage [V]; ``None`` = the model's nominal, 0 = spindle off.
         trace_window_s: (start, stop) of the physics-rate trace [s], or ``None``.
+        command_latency_s: delay from the encoder sample to the start of the drive cycle that
+            executes the command computed from it (computation and transfer of the command
+            pulse train) [s]; a whole number of timesteps below one cycle; ``None`` = the
+            model's calibrated ``drive_command_latency_s``.
     """
 
     duration_s: float = 1.0
     servo_period_s: float = 0.005
-    command_gain_um: float = 0.005 / 0.0033
-    fine_threshold_um: float = 0.4
+    command_gain_um: float | None = None
+    fine_threshold_um: float | None = None
     hysteresis: bool = True
     encoder_noise_um: float = 0.0
     seed: int = 0
     spindle_voltage_v: float | None = None
     trace_window_s: tuple[float, float] | None = None
+    command_latency_s: float | None = None
 
     def __post_init__(self) -> None:
         checks = {
             "duration_s": self.duration_s > 0,
             "servo_period_s": self.servo_period_s > 0,
-            "command_gain_um": self.command_gain_um > 0,
-            "fine_threshold_um": self.fine_threshold_um >= 0,
+            "command_gain_um": self.command_gain_um is None or self.command_gain_um > 0,
+            "fine_threshold_um": self.fine_threshold_um is None or self.fine_threshold_um >= 0,
             "encoder_noise_um": self.encoder_noise_um >= 0,
+            "command_latency_s": self.command_latency_s is None or self.command_latency_s >= 0,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
-            if not (ok and math.isfinite(value)):
+            if not (ok and (value is None or math.isfinite(value))):
                 raise MicrolatheError(f"run setting {name} is out of range: {value!r}")
         if self.spindle_voltage_v is not None and not self.spindle_voltage_v >= 0:
             raise MicrolatheError(
                 f"run setting spindle_voltage_v must be >= 0, got {self.spindle_voltage_v!r}")
+
+
+    def resolve(self, machine: Machine) -> RunConfig:
+        """A copy with every ``None`` drive setting taken from the machine's model."""
+        d = machine.design
+        return dataclasses.replace(
+            self,
+            command_gain_um=d.drive_command_gain_um if self.command_gain_um is None
+            else self.command_gain_um,
+            fine_threshold_um=d.drive_fine_threshold_um if self.fine_threshold_um is None
+            else self.fine_threshold_um,
+            command_latency_s=d.drive_command_latency_s if self.command_latency_s is None
+            else self.command_latency_s)
+
+
+def full_stroke_command(machine: Machine, config: RunConfig | None = None) -> float:
+    """The command |u| at which the drive saturates (a full step)."""
+    cfg = (config or RunConfig()).resolve(machine)
+    return machine.design.pzt_stroke_m * 1e6 / cfg.command_gain_um
 
 
 class ServoLoop:
@@ -89,7 +117,7 @@ class ServoLoop:
 
     def __init__(self, machine: Machine, config: RunConfig | None = None) -> None:
         self.machine = machine
-        self.config = config or RunConfig()
+        self.config = (config or RunConfig()).resolve(machine)
         cycle = machine.cycle_period_s
         ratio = self.config.servo_period_s / cycle
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
@@ -158,6 +186,29 @@ class ServoLoop:
         saved_friction = {a: float(frictionloss[ids[a].clamp_dof]) for a in AXES}
         ctrl = d.ctrl
         tracer = _Tracer(mach, cfg, t) if cfg.trace_window_s else None
+        cycle_steps = PHASES * nstep
+        lat = int(round(cfg.command_latency_s / mach.timestep_s))
+        if abs(lat * mach.timestep_s - cfg.command_latency_s) > 1e-9 or not 0 <= lat < cycle_steps:
+            raise MicrolatheError(
+                f"command_latency_s={cfg.command_latency_s:g} must be a whole number of timesteps "
+                f"in [0, {mach.cycle_period_s:g}) s")
+        previous = {a: IDLE_PLAN for a in AXES}
+
+        def run_segment(plans, s0: int, s1: int, t_tick: float) -> None:
+            """Step the cycle of ``plans`` from step s0 to s1 (cycle-relative), phase by phase."""
+            tracing = tracer is not None and tracer.active(t_tick)
+            for j in range(PHASES):
+                a0, a1 = max(s0, j * nstep), min(s1, (j + 1) * nstep)
+                if a1 <= a0:
+                    continue
+                for a in AXES:
+                    p = plans[a]
+                    ctrl[ids[a].feed_actuator] = p.rates_m_s[j]
+                    frictionloss[ids[a].clamp_dof] = f_on if p.clamp[j] else f_off
+                if tracing:
+                    tracer.record(m, d, a1 - a0, j, plans)
+                else:
+                    mujoco.mj_step(m, d, nstep=a1 - a0)
 
         wall0 = time.perf_counter()
         try:
@@ -183,21 +234,16 @@ class ServoLoop:
                         r["move"][k] = plans[a].move_m * 1e6
                 if k == n - 1:
                     break
+                if lat:  # the tail of the previous command's cycle runs first
+                    run_segment(previous, cycle_steps - lat, cycle_steps, t[k])
                 for c in range(self.cycles_per_tick):
                     if c > 0:  # repeat the same move each further cycle of a long servo period
                         plans = {a: drives[a].plan(rec[a]["command"][k]) for a in AXES}
-                    tracing = tracer is not None and tracer.active(t[k])
-                    for j in range(PHASES):
-                        for a in AXES:
-                            p = plans[a]
-                            ctrl[ids[a].feed_actuator] = p.rates_m_s[j]
-                            frictionloss[ids[a].clamp_dof] = f_on if p.clamp[j] else f_off
-                        if tracing:
-                            tracer.record(m, d, nstep, j, plans)
-                        else:
-                            mujoco.mj_step(m, d, nstep=nstep)
-                    if not np.all(np.isfinite(d.qpos)):
-                        raise MicrolatheError(f"the simulation diverged at t={d.time:g} s")
+                    last = c == self.cycles_per_tick - 1
+                    run_segment(plans, 0, cycle_steps - lat if last else cycle_steps, t[k])
+                previous = plans
+                if not np.all(np.isfinite(d.qpos)):
+                    raise MicrolatheError(f"the simulation diverged at t={d.time:g} s")
         finally:
             for a in AXES:
                 frictionloss[ids[a].clamp_dof] = saved_friction[a]

@@ -31,6 +31,10 @@
     <numeric name="encoder_resolution_m" data="62.5e-9"/> <!-- [paper] -->
     <numeric name="cycle_hz" data="200"/>                 <!-- [paper] step-feed cycle -->
     <numeric name="spindle_voltage_v" data="6.0"/>        <!-- motor nominal voltage -->
+    <!-- the drive electronics: servo command u to PZT moves (calibrated, see README) -->
+    <numeric name="drive_command_gain_um" data="1.70"/>   <!-- commanded move per unit u -->
+    <numeric name="drive_command_latency_s" data="1.65e-3"/> <!-- encoder sample to cycle start -->
+    <numeric name="drive_fine_threshold_um" data="0.4"/>  <!-- below: feed PZT alone -->
   </custom>
 
   <!-- dt = 10 us: the feed PZT's explicit stiffness diverges at dt >= 50 us; see README. -->

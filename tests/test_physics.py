@@ -6,12 +6,13 @@ import pytest
 from controllers import OpenLoop, Playback
 from microlathe_sim import AXES, Machine, MachineParams, RunConfig, ServoLoop
 from microlathe_sim.drive import STEP
+from microlathe_sim.servo import full_stroke_command
 
 PAPER_FEED_MM_S = 0.4  # [paper] 200 Hz cycle, 0.4 mm/s
 
 
 def _full_command(machine, cfg):
-    return machine.design.pzt_stroke_m * 1e6 / cfg.command_gain_um
+    return full_stroke_command(machine, cfg)
 
 
 def test_holding_drift_below_one_nanometre(machine):
@@ -19,7 +20,8 @@ def test_holding_drift_below_one_nanometre(machine):
     push, the spindle running up) the true position drifts by less than 1 nm in 1 s."""
     cfg = RunConfig(duration_s=1.1)
     u = _full_command(machine, cfg)
-    pushes = [u] * 10 + [-u] * 3 + [0.2 / cfg.command_gain_um]  # end on a fine move
+    fine = 0.2 / cfg.resolve(machine).command_gain_um
+    pushes = [u] * 10 + [-u] * 3 + [fine]  # end on a fine move
     r = ServoLoop(machine, cfg).run({a: Playback(commands=pushes) for a in AXES})
     start = len(pushes) + 1  # first sample after the last driven cycle
     assert r.time_s[-1] - r.time_s[start] >= 1.0
@@ -63,7 +65,7 @@ def test_mean_step_converges_in_the_timestep(machine, axis):
 def test_fine_positioning_ends_within_the_dead_band(machine_linear, move_um):
     mach = machine_linear
     cfg = RunConfig(duration_s=0.1, hysteresis=False)
-    u = move_um / cfg.command_gain_um
+    u = move_um / cfg.resolve(mach).command_gain_um
     r = ServoLoop(mach, cfg).run({"x": Playback(commands=[u] + [0.0] * 9 + [-u] + [0.0] * 9)})
     x = r.axes["x"].true_um
     band_um = mach.design.dead_band_m * 1e6  # main friction / PZT stiffness = 0.12 um
