@@ -99,6 +99,22 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--model", metavar="PATH", default=None,
                      help="MJCF of the machine (default: the shipped model/microlathe.xml)")
     run.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+
+    rep = sub.add_parser(
+        "reproduce", help="the paper's experiment: identification, four trajectories, report",
+        description="Identify eq. 10 on each simulated axis, design PI and RM from the "
+                    "identified models, run the paper's four trajectories, and write "
+                    "REPORT.md, summary.json and PNG figures.")
+    rep.add_argument("--out", metavar="DIR", default="runs/reproduce",
+                     help="output folder (default runs/reproduce)")
+    rep.add_argument("--json", action="store_true", help="print summary.json to stdout")
+    rep.add_argument("--workers", type=int, default=None, metavar="N",
+                     help="parallel worker processes (default: all cores)")
+    rep.add_argument("--quick", action="store_true",
+                     help="shortened durations and scan (a smoke test, not the experiment)")
+    rep.add_argument("--model", metavar="PATH", default=None,
+                     help="MJCF of the machine (default: the shipped model/microlathe.xml)")
+    rep.add_argument("--no-progress", action="store_true", help="no progress display")
     return parser
 
 
@@ -182,7 +198,31 @@ def cmd_run(args) -> dict:
     return out
 
 
-COMMANDS = {"feed": cmd_feed, "hold": cmd_hold, "run": cmd_run}
+def cmd_reproduce(args) -> dict:
+    import time
+    from pathlib import Path
+
+    from microlathe_sim.reproduce import reproduce, write_outputs
+
+    if args.workers is not None and args.workers < 1:
+        raise MicrolatheError(f"--workers must be at least 1, got {args.workers}")
+    t0 = time.perf_counter()
+    out_dir = Path(args.out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise MicrolatheError(f"--out {out_dir} exists and is not a folder")
+    machine = Machine.load(args.model)
+    summary, data = reproduce(machine=machine, workers=args.workers, quick=args.quick,
+                              progress=not args.no_progress)
+    summary["wall_s"] = time.perf_counter() - t0
+    paths = write_outputs(summary, data, out_dir)
+    summary["wall_s"] = time.perf_counter() - t0
+    if not args.json:
+        print(f"wrote {', '.join(str(p) for p in paths)}")
+        print(f"wall {summary['wall_s']:.1f} s; open {out_dir / 'REPORT.md'}")
+    return summary
+
+
+COMMANDS = {"feed": cmd_feed, "hold": cmd_hold, "run": cmd_run, "reproduce": cmd_reproduce}
 
 
 def _print_human(out: dict) -> None:
@@ -215,10 +255,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"microlathe {args.command}: interrupted", file=sys.stderr)
         return 130
     if args.json:
-        print(json.dumps(out, indent=2))
-    else:
+        print(json.dumps(out, indent=2, default=_jsonable))
+    elif args.command != "reproduce":
         _print_human(out)
     return 0
+
+
+def _jsonable(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj)}")
 
 
 if __name__ == "__main__":

@@ -18,10 +18,10 @@ phase   step mode                   fine mode                  idle
 ======  ==========================  =========================  =========================
 
 Command mapping (the servo's ``u`` is the paper's eq. 10 input): the commanded move of a cycle is
-``d = u * command_gain_um`` micrometres, saturated at the full-step swing ``pzt_stroke`` (2.1 um:
-0.4 mm/s at 200 Hz). The default gain is the servo period over the paper's alpha2,
-0.005 / 0.0033 = 1.515 um per unit of ``u``, so that a constant ``u`` feeds at about ``u/alpha2``
-um/s as eq. 10 says for the steady state; ``microlathe reproduce`` identifies what it really is.
+``d = u * command_gain_um`` micrometres, saturated at the full-step swing ``pzt_stroke`` (2.06 um:
+0.4 mm/s at 200 Hz). The gain is the model's ``drive_command_gain_um`` (1.70 um per unit of
+``u``), calibrated so that identification on the machine gives the paper's alpha2; see
+model/README.md.
 Moves with ``|d|`` below ``fine_threshold_um`` are made by the feed PZT alone, clamp engaged
 (fine mode), as long as the PZT stays inside its range; otherwise the drive steps, which also
 re-centres the PZT. Friction gives fine positioning a dead band: the PZT must first change its

@@ -58,7 +58,8 @@ def make_controller(name: str, machine: Machine, config: RunConfig,
 def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
                    duration_s: float | None = None, settings: Mapping[str, object] | None = None,
                    machine: Machine | None = None, model_path=None,
-                   config_overrides: Mapping[str, object] | None = None) -> Experiment:
+                   config_overrides: Mapping[str, object] | None = None,
+                   axis_kwargs: Mapping[str, Mapping[str, object]] | None = None) -> Experiment:
     """Run one of the paper's trajectories with a controller on the simulated machine.
 
     Args:
@@ -70,6 +71,8 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
         machine: a machine to reuse (then machine settings must be empty); else it is loaded
             from ``model_path`` (default: the shipped model) with the machine settings.
         config_overrides: further RunConfig fields (seed, trace_window_s, ...).
+        axis_kwargs: per-axis controller keyword arguments, over those from ``settings`` (e.g.
+            gains designed from each axis's identified model).
     """
     if trajectory not in TRAJECTORIES:
         raise MicrolatheError(f"unknown trajectory '{trajectory}' "
@@ -98,7 +101,9 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         for a in axes:
-            controllers[a] = make_controller(controller, machine, config, ctl_kwargs)
+            kw = dict(ctl_kwargs)
+            kw.update((axis_kwargs or {}).get(a, {}))
+            controllers[a] = make_controller(controller, machine, config, kw)
     caught = sorted({str(x.message) for x in w})
     refs = traj.references(axis)
     result = ServoLoop(machine, config).run(controllers, references=refs)

@@ -1,0 +1,110 @@
+"""Independent simulations in worker processes, with a progress display.
+
+Workers receive the model XML and parameter values, never compiled models: each builds its own
+machine once (per process) from the XML and reuses it for every task with the same XML.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any
+
+_MACHINES: dict = {}
+
+
+def worker_machine(xml: str):
+    """The machine of ``xml`` in this process (built on first use)."""
+    from microlathe_sim.machine import Machine
+
+    key = hash(xml)
+    if key not in _MACHINES:
+        _MACHINES.clear()
+        _MACHINES[key] = Machine.from_xml(xml)
+    return _MACHINES[key]
+
+
+class Progress:
+    """A one-line progress display on stderr: count, elapsed time, ETA, the last task's label.
+
+    On a terminal the line is redrawn in place; otherwise a line is printed per task.
+    """
+
+    def __init__(self, total: int, *, prefix: str = "", stream=None, enabled: bool = True):
+        self.total, self.done, self.prefix = total, 0, prefix
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.t0 = time.perf_counter()
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+
+    def add(self, n: int) -> None:
+        self.total += n
+
+    def step(self, label: str) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.t0
+        eta = elapsed / self.done * (self.total - self.done) if self.done else 0.0
+        width = 24
+        filled = int(width * self.done / max(self.total, 1))
+        bar = "#" * filled + "-" * (width - filled)
+        text = (f"{self.prefix}[{bar}] {self.done}/{self.total}  {elapsed:5.1f} s  "
+                f"ETA {eta:4.1f} s  {label}")
+        if self.tty:
+            self.stream.write("\r" + text[:110].ljust(110))
+            if self.done >= self.total:
+                self.stream.write("\n")
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+def default_workers() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+class TaskPool:
+    """Runs independent tasks on ``workers`` processes (spawned once, reused by every batch).
+
+    ``workers <= 1`` runs in this process (no pickling, easiest to debug). Use as a context
+    manager; :meth:`run` takes ``(key, args)`` pairs and returns ``{key: fn(*args)}``.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.workers = max(1, int(workers))
+        self.pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> TaskPool:
+        if self.workers > 1:
+            self.pool = ProcessPoolExecutor(max_workers=self.workers,
+                                            mp_context=mp.get_context("spawn"))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=exc[0] is None, cancel_futures=exc[0] is not None)
+
+    def run(self, fn: Callable[..., Any], tasks: Iterable[tuple[str, tuple]],
+            progress: Progress | None = None) -> dict[str, Any]:
+        tasks = list(tasks)
+        out: dict[str, Any] = {}
+        if self.pool is None:
+            for key, args in tasks:
+                out[key] = fn(*args)
+                if progress:
+                    progress.step(key)
+            return out
+        pending = {self.pool.submit(fn, *args): key for key, args in tasks}
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                key = pending.pop(fut)
+                out[key] = fut.result()
+                if progress:
+                    progress.step(key)
+        return {key: out[key] for key, _ in tasks}

@@ -1,0 +1,189 @@
+"""REPORT.md of a reproduce run: the paper's numbers beside the simulated ones, and a discussion.
+
+Every number in the report is formatted from ``summary.json`` (three decimals for um); the tests
+parse the tables back and compare.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+
+
+def f3(x: float) -> str:
+    return f"{x:.3f}"
+
+
+def _run(summary, traj, ctrl):
+    for r in summary["runs"]:
+        if r["trajectory"] == traj and r["controller"] == ctrl:
+            return r
+    raise KeyError((traj, ctrl))
+
+
+def _x(summary, traj, ctrl, key):
+    return _run(summary, traj, ctrl)["axes"]["x"][key]
+
+
+CTRLS = ("pi", "rm", "rm_best", "rm_tustin")
+
+
+def results_rows(summary) -> list[tuple[str, str, str, str, list[float]]]:
+    """(test, metric, paper PI, paper RM, [values for CTRLS]) of the main table."""
+    rows = []
+
+    def row(test, metric, paper_pi, paper_rm, getter):
+        rows.append((test, metric, paper_pi, paper_rm, [getter(c) for c in CTRLS]))
+
+    row("linear", "max following error after 0.1 s [um]", "0.9", "< 0.5",
+        lambda c: _x(summary, "linear", c, "tracking_max_abs_error_um"))
+    row("linear", "max following error, whole run [um]", "", "",
+        lambda c: _x(summary, "linear", c, "max_abs_error_um"))
+    row("linear", "RMS following error [um]", "", "",
+        lambda c: _x(summary, "linear", c, "rms_error_um"))
+    row("sine", "max following error after 0.1 s [um]", "(oscillates more)", "< 0.5",
+        lambda c: _x(summary, "sine", c, "tracking_max_abs_error_um"))
+    row("sine", "RMS following error [um]", "", "",
+        lambda c: _x(summary, "sine", c, "rms_error_um"))
+    row("step", "steady-state error, mean of last 0.5 s [um]", "about 0.3", "< 0.1",
+        lambda c: _x(summary, "step", c, "steady_state_error_um"))
+    row("step", "peak-to-peak oscillation, last 0.5 s [um]", "less", "more",
+        lambda c: _x(summary, "step", c, "oscillation_pp_um"))
+    row("step", "overshoot [um]", "", "",
+        lambda c: _x(summary, "step", c, "overshoot_um"))
+    row("circle", "max radial error [um]", "worse", "fits better",
+        lambda c: _run(summary, "circle", c)["radial_error_max_um"])
+    row("circle", "RMS radial error [um]", "", "",
+        lambda c: _run(summary, "circle", c)["radial_error_rms_um"])
+    return rows
+
+
+def _verdict(ok: bool) -> str:
+    return "holds" if ok else "does not hold"
+
+
+def discussion(summary) -> list[str]:
+    """Short statements, each computed from the numbers, on every claim of the paper."""
+    out = []
+    best = summary["design"]["rm"]["omega_n_best"]
+    poles = summary["design"]["rm"]["max_pole_magnitude"]
+    lin_pi = _x(summary, "linear", "pi", "tracking_max_abs_error_um")
+    lin_rm = _x(summary, "linear", "rm", "tracking_max_abs_error_um")
+    lin_rmb = _x(summary, "linear", "rm_best", "tracking_max_abs_error_um")
+    lin_rmt = _x(summary, "linear", "rm_tustin", "tracking_max_abs_error_um")
+    out.append(
+        f"**Linear, PI 0.9 um -> RM < 0.5 um.** Simulated: PI {f3(lin_pi)} um, RM (eq. 12, "
+        f"wn = 320) {f3(lin_rm)} um, RM at the best wn = {best:g} {f3(lin_rmb)} um, RM Tustin "
+        f"{f3(lin_rmt)} um. RM better than PI: {_verdict(min(lin_rm, lin_rmb) < lin_pi)}; "
+        f"RM below 0.5 um: {_verdict(min(lin_rm, lin_rmb, lin_rmt) < 0.5)}. The largest part of "
+        "the following error is the reversal at 1.25 s, where the slide must stop and reverse "
+        "through the drive's dead band and the PZT's hysteresis.")
+    sin_rm = _x(summary, "sine", "rm", "tracking_max_abs_error_um")
+    sin_rmb = _x(summary, "sine", "rm_best", "tracking_max_abs_error_um")
+    sin_pi = _x(summary, "sine", "pi", "tracking_max_abs_error_um")
+    out.append(
+        f"**Sine, RM < 0.5 um.** Simulated RM {f3(sin_rm)} um (eq. 12, wn = 320), "
+        f"{f3(sin_rmb)} um (best wn), PI {f3(sin_pi)} um: RM below 0.5 um "
+        f"{_verdict(min(sin_rm, sin_rmb) < 0.5)}; RM better than PI "
+        f"{_verdict(min(sin_rm, sin_rmb) < sin_pi)}.")
+    ss_pi = abs(_x(summary, "step", "pi", "steady_state_error_um"))
+    ss_rm = abs(_x(summary, "step", "rm", "steady_state_error_um"))
+    pp_pi = _x(summary, "step", "pi", "oscillation_pp_um")
+    pp_rm = _x(summary, "step", "rm", "oscillation_pp_um")
+    pp_rmt = _x(summary, "step", "rm_tustin", "oscillation_pp_um")
+    out.append(
+        f"**Step: RM steady-state error < 0.1 um but more oscillation; PI about 0.3 um.** "
+        f"Simulated |mean error| over the last 0.5 s: PI {f3(ss_pi)} um, RM {f3(ss_rm)} um "
+        f"(RM < 0.1 um: {_verdict(ss_rm < 0.1)}; PI near 0.3 um: "
+        f"{_verdict(0.15 <= ss_pi <= 0.45)}). Oscillation peak to peak: PI {f3(pp_pi)} um, "
+        f"RM {f3(pp_rm)} um (RM oscillates more: {_verdict(pp_rm > pp_pi)}), RM Tustin "
+        f"{f3(pp_rmt)} um. The linear analysis explains it: eq. 12 at wn = 320 puts a "
+        f"closed-loop pole at |z| = {f3(poles['rm']['x'])} (x axis, identified model), outside "
+        "the unit circle; on the machine the command saturates at the full step, so the "
+        "instability becomes a bounded oscillation around the target whose mean is close to "
+        f"zero. Discretised by Tustin (|z| = {f3(poles['rm_tustin']['x'])}) the same R(s) "
+        "settles without it. The paper's PI error of 0.3 um points to a larger dead zone than "
+        f"the one count ({summary['design']['pi']['x']['dead_zone_um']:g} um) used here.")
+    if best == 320:
+        out.append(
+            "**The scan's best wn is the paper's 320**, although the linear analysis puts eq. "
+            "12's loop outside the unit circle there: on the machine the saturated, bounded "
+            "oscillation costs less tracking error than the slower stable settings. The columns "
+            "'RM eq. 12, wn 320' and the best wn are then the same runs.")
+    else:
+        out.append(
+            f"**The scan's best wn is {best:g}** (paper: 320); its largest closed-loop pole is "
+            f"|z| = {f3(poles['rm_best']['x'])}.")
+    c_pi = _run(summary, "circle", "pi")["radial_error_max_um"]
+    c_rm = _run(summary, "circle", "rm")["radial_error_max_um"]
+    c_rmb = _run(summary, "circle", "rm_best")["radial_error_max_um"]
+    out.append(
+        f"**Circle: RM fits better.** Max radial error: PI {f3(c_pi)} um, RM {f3(c_rm)} um, "
+        f"RM best wn {f3(c_rmb)} um: {_verdict(min(c_rm, c_rmb) < c_pi)}.")
+    ident = summary["identification"]
+    out.append(
+        "**Identification.** alpha1 and alpha2 land within "
+        f"{100 * max(abs(ident[a]['alpha1_vs_paper']) for a in ident):.0f} % and "
+        f"{100 * max(abs(ident[a]['alpha2_vs_paper']) for a in ident):.0f} % of the paper's. "
+        "This agreement is by construction, not a prediction: the drive's command gain and its "
+        "command latency were calibrated so that it holds (model/README.md, 'Calibration'). The "
+        "controllers are then designed from the identified values, as in the paper.")
+    out.append(
+        "**What the simulation cannot say.** The real machine's PI gains, its dead zone and "
+        "the circle's speed are not published; the gains here come from a tuning rule "
+        "(symmetric optimum), the dead zone is one encoder count and the circle takes 2 s. "
+        "Friction is Coulomb (no Stribeck effect) and the clamp is a switched friction force.")
+    return out
+
+
+def render(summary) -> str:
+    lines = []
+    q = " (quick: shortened durations)" if summary.get("quick") else ""
+    lines.append("# Reproduction: reference model control of the micro-lathe (simulated)\n")
+    lines.append(f"Made by `microlathe reproduce`{q} on "
+                 f"{_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M} UTC in "
+                 f"{summary['wall_s']:.1f} s wall with {summary['workers']} worker(s). Paper: "
+                 "Castillo-Castaneda and Okazaki, Meccanica 44 (2009) 457-464. All errors are "
+                 "taken on the true slide position; `summary.json` holds every number, and the "
+                 "encoder's view beside each.\n")
+    lines.append("## Identified plant (eq. 10, G = 1/(alpha1 s^2 + alpha2 s), output in um)\n")
+    lines.append("| axis | alpha1 | alpha2 | paper alpha1 | paper alpha2 | alpha1 vs paper | "
+                 "alpha2 vs paper | fit |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for a, i in summary["identification"].items():
+        lines.append(f"| {a} | {i['alpha1']:.4g} | {i['alpha2']:.4g} | 6.67e-06 | 0.0033 | "
+                     f"{100 * i['alpha1_vs_paper']:+.1f} % | {100 * i['alpha2_vs_paper']:+.1f} % | "
+                     f"{100 * i['fit_ratio']:.1f} % |")
+    sig = next(iter(summary["identification"].values()))["signal"]
+    lines.append(f"\nSignal: {sig} on the command, open loop; least squares on the ZOH-sampled "
+                 "eq. 10 (`controllers/identification.py`).\n")
+    lines.append("## Controllers designed from the identified models\n")
+    d = summary["design"]
+    for a, g in d["pi"].items():
+        lines.append(f"- PI, {a}: kp = {g['kp']:.4g}, ki = {g['ki']:.4g} 1/s "
+                     f"({g['rule']}), dead zone {g['dead_zone_um']:g} um (one encoder count).")
+    rm = d["rm"]
+    lines.append(f"- RM: order 2, discretisation {rm['discretization']}; wn = 320 (paper) and "
+                 f"wn = {rm['omega_n_best']:g} (best of the scan); also Tustin at wn = 320.")
+    lines.append(f"- Scan score: {rm['scan_score']}.\n")
+    lines.append("| omega_n | score [um] | linear [um] | sine [um] | largest closed-loop |z| |")
+    lines.append("|---|---|---|---|---|")
+    for s in rm["scan"]:
+        lines.append(f"| {s['omega_n']:g} | {f3(s['score_um'])} | "
+                     f"{f3(s['linear_tracking_max_abs_error_um'])} | "
+                     f"{f3(s['sine_tracking_max_abs_error_um'])} | "
+                     f"{f3(s['max_pole_magnitude'])} |")
+    lines.append("\n## Results beside the paper (x axis; circle: both axes)\n")
+    best = rm["omega_n_best"]
+    lines.append(f"| test | metric | paper PI | paper RM | PI | RM eq. 12, wn 320 | "
+                 f"RM eq. 12, wn {best:g} | RM Tustin, wn 320 |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for test, metric, ppi, prm, vals in results_rows(summary):
+        cells = " | ".join(f3(v) for v in vals)
+        lines.append(f"| {test} | {metric} | {ppi} | {prm} | {cells} |")
+    lines.append("\n## Discussion\n")
+    for para in discussion(summary):
+        lines.append(f"- {para}")
+    lines.append("\n## Figures\n")
+    for name in summary.get("figures", []):
+        lines.append(f"![{name}]({name})")
+    return "\n".join(lines) + "\n"

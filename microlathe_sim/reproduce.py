@@ -1,0 +1,243 @@
+"""``microlathe reproduce``: the paper's experiment redone on the simulated machine.
+
+1. Identification (as the paper did): each axis, open loop, is driven by a PRBS on the command
+   (maximum-length, order 7, each bit held 2 servo periods, amplitude +/- 0.8: a move of
+   1.36 um a cycle with the calibrated gain 1.70 um, inside the drive's step range) for 2 s;
+   eq. 10's alpha1, alpha2 are fitted by least squares to the encoder readings
+   (``controllers.identification.fit_eq10``).
+2. Design from the identified models: PI by the symmetric optimum (``controllers.pi``); RM with
+   the paper's discretisation (eq. 12) at the paper's wn = 320 and at the best wn of a scan
+   (score: mean of the tracking max-abs errors of the linear and sine tests on x); also RM
+   discretised by Tustin at wn = 320, to separate the control law from its discretisation.
+3. PI and the RMs on the four trajectories; metrics on the true position.
+
+Independent simulations run in parallel worker processes that receive the model XML.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from controllers import closed_loop
+from controllers.identification import fit_eq10, prbs
+from controllers.pi import symmetric_optimum
+from controllers.reference_model import ReferenceModel
+from microlathe_sim.experiment import run_trajectory
+from microlathe_sim.machine import AXES, Machine
+from microlathe_sim.parallel import Progress, TaskPool, default_workers, worker_machine
+from microlathe_sim.servo import RunConfig, ServoLoop
+
+PAPER_ALPHA1, PAPER_ALPHA2, PAPER_OMEGA_N = 6.67e-6, 0.0033, 320.0
+PAPER = {
+    "linear": {"pi_max_error_um": 0.9, "rm_max_error_um_below": 0.5},
+    "sine": {"rm_max_error_um_below": 0.5},
+    "step": {"pi_steady_state_error_um": 0.3, "rm_steady_state_error_um_below": 0.1,
+             "rm_oscillates_more": True},
+    "circle": {"rm_fits_better": True},
+}
+TRAJECTORY_ORDER = ("linear", "sine", "step", "circle")
+CONTROLLER_LABELS = {
+    "pi": "PI (symmetric optimum)",
+    "rm": "RM eq. 12, wn = 320",
+    "rm_best": "RM eq. 12, best wn",
+    "rm_tustin": "RM Tustin, wn = 320",
+}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Durations and grids of a reproduce run (``quick`` shortens everything for tests)."""
+
+    identification_s: float
+    prbs_amplitude: float
+    scan_omega_n: tuple[float, ...]
+    durations_s: dict
+    pi_dead_zone_um: float
+
+    @classmethod
+    def full(cls) -> Plan:
+        return cls(2.0, 0.8, (160.0, 200.0, 240.0, 260.0, 280.0, 300.0, 320.0, 360.0),
+                   {"linear": 2.5, "sine": 2.0, "step": 1.5, "circle": 2.0}, 0.0625)
+
+    @classmethod
+    def quick(cls) -> Plan:
+        return cls(1.0, 0.8, (240.0, 320.0),
+                   {"linear": 1.5, "sine": 1.0, "step": 0.8, "circle": 1.0}, 0.0625)
+
+
+# -- tasks (module level: they run in worker processes) -----------------------------------------
+def task_identify(xml: str, axis: str, duration_s: float, amplitude: float) -> dict:
+    machine = worker_machine(xml)
+    cfg = RunConfig(duration_s=duration_s)
+    n = int(round(duration_s / cfg.servo_period_s))
+    from controllers import Playback
+
+    u = prbs(n, amplitude=amplitude)
+    result = ServoLoop(machine, cfg).run({axis: Playback(commands=u)})
+    tr = result.axes[axis]
+    fit = fit_eq10(tr.command[:-1], tr.measured_um[:-1], cfg.servo_period_s)
+    return {"alpha1": fit.alpha1, "alpha2": fit.alpha2, "tau_s": fit.tau_s,
+            "fit_ratio": fit.fit_ratio, "rms_residual_um": fit.rms_residual_um,
+            "samples": fit.samples, "signal": f"PRBS order 7, hold 2, +/-{amplitude:g}, "
+                                              f"{duration_s:g} s",
+            "_time_s": result.time_s, "_command": tr.command, "_measured_um": tr.measured_um,
+            "wall_s": result.wall_s}
+
+
+def task_run(xml: str, trajectory: str, controller: str, axis_kwargs: dict,
+             duration_s: float):
+    machine = worker_machine(xml)
+    return run_trajectory(trajectory, controller, machine=machine, duration_s=duration_s,
+                          axis_kwargs=axis_kwargs)
+
+
+# -- the whole experiment ---------------------------------------------------------------------
+def _rm_kwargs(ident: dict, omega_n: float, discretization: str) -> dict:
+    return {"alpha1": ident["alpha1"], "alpha2": ident["alpha2"], "omega_n": omega_n,
+            "discretization": discretization}
+
+
+def _pi_kwargs(ident: dict, dead_zone_um: float) -> dict:
+    g = symmetric_optimum(alpha1=ident["alpha1"], alpha2=ident["alpha2"], period_s=0.005)
+    return {"kp": g["kp"], "ki": g["ki"], "dead_zone_um": dead_zone_um}
+
+
+def _stability(ident: dict, omega_n: float, discretization: str) -> float:
+    rm = ReferenceModel(warn=False, **_rm_kwargs(ident, omega_n, discretization))
+    return float(closed_loop(rm, alpha1=ident["alpha1"], alpha2=ident["alpha2"])
+                 .max_pole_magnitude)
+
+
+def reproduce(*, machine: Machine | None = None, workers: int | None = None, quick: bool = False,
+              progress: bool = True) -> tuple[dict, dict]:
+    """Run the whole experiment; return ``(summary, data)``: the JSON-able summary and the
+    arrays (identification records and Experiments) that figures and recordings need."""
+    t0 = time.perf_counter()
+    machine = machine or Machine.load()
+    xml = machine.xml
+    plan = Plan.quick() if quick else Plan.full()
+    workers = workers or default_workers()
+    n_runs = len(TRAJECTORY_ORDER) * len(CONTROLLER_LABELS)
+    bar = Progress(len(AXES) + 2 * len(plan.scan_omega_n) + n_runs, prefix="reproduce ",
+                   enabled=progress)
+    with TaskPool(workers) as pool:
+        idents = pool.run(task_identify, [
+            (f"identify {a}", (xml, a, plan.identification_s, plan.prbs_amplitude))
+            for a in AXES], bar)
+        ident = {a: idents[f"identify {a}"] for a in AXES}
+        pi_kw = {a: _pi_kwargs(ident[a], plan.pi_dead_zone_um) for a in AXES}
+        rm320 = {a: _rm_kwargs(ident[a], PAPER_OMEGA_N, "paper") for a in AXES}
+        rmt = {a: _rm_kwargs(ident[a], PAPER_OMEGA_N, "tustin") for a in AXES}
+        d = plan.durations_s
+        # stage 2: the scan and every run that does not depend on it
+        tasks = []
+        for wn in plan.scan_omega_n:
+            kw = {"x": _rm_kwargs(ident["x"], wn, "paper")}
+            tasks.append((f"scan {wn:g} linear", (xml, "linear", "rm", kw, d["linear"])))
+            tasks.append((f"scan {wn:g} sine", (xml, "sine", "rm", kw, min(d["sine"], 1.0))))
+        for traj in TRAJECTORY_ORDER:
+            tasks.append((f"{traj} pi", (xml, traj, "pi", pi_kw, d[traj])))
+            tasks.append((f"{traj} rm", (xml, traj, "rm", rm320, d[traj])))
+            tasks.append((f"{traj} rm_tustin", (xml, traj, "rm", rmt, d[traj])))
+        done = pool.run(task_run, tasks, bar)
+        scan = []
+        for wn in plan.scan_omega_n:
+            lin = done[f"scan {wn:g} linear"].metrics["axes"]["x"]
+            sin = done[f"scan {wn:g} sine"].metrics["axes"]["x"]
+            score = 0.5 * (lin["tracking_max_abs_error_um"] + sin["tracking_max_abs_error_um"])
+            scan.append({"omega_n": wn, "score_um": score,
+                         "linear_tracking_max_abs_error_um": lin["tracking_max_abs_error_um"],
+                         "sine_tracking_max_abs_error_um": sin["tracking_max_abs_error_um"],
+                         "max_pole_magnitude": _stability(ident["x"], wn, "paper")})
+        best = min(scan, key=lambda r: r["score_um"])["omega_n"]
+        rmb = {a: _rm_kwargs(ident[a], best, "paper") for a in AXES}
+        if best == PAPER_OMEGA_N:  # the same controller: reuse its runs
+            for traj in TRAJECTORY_ORDER:
+                done[f"{traj} rm_best"] = done[f"{traj} rm"]
+                bar.step(f"{traj} rm_best (= rm)")
+        else:
+            done.update(pool.run(task_run, [
+                (f"{traj} rm_best", (xml, traj, "rm", rmb, d[traj]))
+                for traj in TRAJECTORY_ORDER], bar))
+    experiments = {(traj, c): done[f"{traj} {c}"] for traj in TRAJECTORY_ORDER
+                   for c in CONTROLLER_LABELS}
+    runs = []
+    for (traj, c), ex in experiments.items():
+        entry = {"trajectory": traj, "controller": c, "label": CONTROLLER_LABELS[c],
+                 "duration_s": ex.result.sim_s, "axes": ex.metrics["axes"],
+                 "warnings": ex.warnings}
+        for key in ("radial_error_max_um", "radial_error_rms_um",
+                    "measured_radial_error_max_um", "measured_radial_error_rms_um"):
+            if key in ex.metrics:
+                entry[key] = ex.metrics[key]
+        entry["wall_s"] = ex.metrics["wall_s"]
+        runs.append(entry)
+    identification = {}
+    for a in AXES:
+        i = ident[a]
+        identification[a] = {k: v for k, v in i.items() if not k.startswith("_")}
+        identification[a]["paper_alpha1"] = PAPER_ALPHA1
+        identification[a]["paper_alpha2"] = PAPER_ALPHA2
+        identification[a]["alpha1_vs_paper"] = i["alpha1"] / PAPER_ALPHA1 - 1
+        identification[a]["alpha2_vs_paper"] = i["alpha2"] / PAPER_ALPHA2 - 1
+    cfg = RunConfig().resolve(machine)
+    summary = {
+        "identification": identification,
+        "design": {
+            "pi": {a: {"kp": pi_kw[a]["kp"], "ki": pi_kw[a]["ki"],
+                       "dead_zone_um": pi_kw[a]["dead_zone_um"],
+                       "rule": "symmetric optimum, T = alpha1/alpha2 + D"} for a in AXES},
+            "rm": {"discretization": "paper (eq. 12, forward difference)",
+                   "omega_n_paper": PAPER_OMEGA_N, "omega_n_best": best,
+                   "scan_score": "mean of tracking max-abs error (after 0.1 s), linear and "
+                                 "sine, x axis",
+                   "scan": scan,
+                   "max_pole_magnitude": {
+                       "rm": {a: _stability(ident[a], PAPER_OMEGA_N, "paper") for a in AXES},
+                       "rm_best": {a: _stability(ident[a], best, "paper") for a in AXES},
+                       "rm_tustin": {a: _stability(ident[a], PAPER_OMEGA_N, "tustin")
+                                     for a in AXES}}},
+        },
+        "runs": runs,
+        "paper": PAPER,
+        "machine": {"command_gain_um": cfg.command_gain_um,
+                    "command_latency_s": cfg.command_latency_s,
+                    "fine_threshold_um": cfg.fine_threshold_um,
+                    "timestep_s": machine.timestep_s},
+        "quick": quick,
+        "workers": workers,
+        "wall_s": time.perf_counter() - t0,
+    }
+    return summary, {"identification": ident, "experiments": experiments}
+
+
+def find_run(summary: dict, trajectory: str, controller: str) -> dict:
+    for r in summary["runs"]:
+        if r["trajectory"] == trajectory and r["controller"] == controller:
+            return r
+    raise KeyError((trajectory, controller))
+
+
+def write_outputs(summary: dict, data: dict, out_dir: Path) -> list[Path]:
+    """Write summary.json, REPORT.md and the PNG figures into ``out_dir``."""
+    from microlathe_sim import figures, report
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = figures.reproduce_figures(summary, data, out_dir)
+    summary["figures"] = [p.name for p in paths]
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_json))
+    (out_dir / "REPORT.md").write_text(report.render(summary))
+    return [out_dir / "summary.json", out_dir / "REPORT.md", *paths]
+
+
+def _json(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj)}")

@@ -1,0 +1,98 @@
+"""Identification and the shortened reproduce command, end to end."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+from helpers import microlathe
+
+from controllers import DirectForm, sampled_plant
+from controllers.identification import fit_eq10, prbs
+
+
+@pytest.mark.parametrize("alpha1, alpha2", [(6.67e-6, 0.0033), (2.0e-5, 0.005)])
+def test_identification_recovers_eq_10_through_a_noisy_quantising_encoder(alpha1, alpha2):
+    d = 0.005
+    u = prbs(400, amplitude=0.8)
+    num, den = sampled_plant(alpha1=alpha1, alpha2=alpha2, period_s=d)
+    plant = DirectForm(num[1:], den)  # step(u(k)) -> y(k+1)
+    y = np.concatenate([[0.0], [plant.step(uk) for uk in u[:-1]]])
+    rng = np.random.default_rng(7)
+    measured = 0.0625 * np.round((y + rng.normal(0.0, 0.02, y.size)) / 0.0625)
+    fit = fit_eq10(u, measured, d)
+    assert fit.alpha2 == pytest.approx(alpha2, rel=0.03)
+    assert fit.alpha1 == pytest.approx(alpha1, rel=0.10)
+    assert fit.fit_ratio > 0.9
+
+
+def test_prbs_is_balanced_binary_and_deterministic():
+    a, b = prbs(254, amplitude=0.8), prbs(254, amplitude=0.8)
+    np.testing.assert_array_equal(a, b)
+    assert set(np.unique(a)) == {-0.8, 0.8}
+    assert abs(np.mean(a)) < 0.8 * 2 / 127 + 1e-12  # maximum-length: one more 1 than -1
+
+
+def _cell(value):
+    return f"{value:.3f}"
+
+
+def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tmp_path):
+    out_dir = tmp_path / "rep"
+    proc = microlathe("reproduce", "--quick", "--out", str(out_dir), "--workers", "2", "--json")
+    printed = json.loads(proc.stdout)
+    summary = json.loads((out_dir / "summary.json").read_text())
+    for name in ["REPORT.md", "summary.json", "identification.png", "scan.png", "linear.png",
+                 "sine.png", "step.png", "circle.png"]:
+        path = out_dir / name
+        assert path.is_file() and path.stat().st_size > 1000, name
+        if name.endswith(".png"):
+            assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert printed["runs"] == summary["runs"]
+    assert "progress" not in proc.stdout.lower()
+    # the schema the issue names
+    assert {"x", "z"} <= set(summary["identification"])
+    for axis in ("x", "z"):
+        ident = summary["identification"][axis]
+        assert ident["alpha1"] > 0 and ident["alpha2"] > 0
+    runs = {(r["trajectory"], r["controller"]): r for r in summary["runs"]}
+    assert set(runs) >= {(t, c) for t in ("linear", "sine", "step", "circle")
+                         for c in ("pi", "rm")}
+    for r in runs.values():
+        x = r["axes"]["x"]
+        for key in ("max_abs_error_um", "rms_error_um", "steady_state_error_um",
+                    "oscillation_pp_um"):
+            assert np.isfinite(x[key])
+    assert "radial_error_max_um" in runs[("circle", "pi")]
+    assert set(runs[("circle", "rm")]["axes"]) == {"x", "z"}
+    assert summary["wall_s"] > 0
+    # every number in the report's tables equals the summary's
+    report = (out_dir / "REPORT.md").read_text()
+    rows = {}
+    for line in report.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 8 and cells[0] in ("linear", "sine", "step", "circle"):
+            rows[(cells[0], cells[1])] = cells[4:]
+    expect = {
+        ("linear", "max following error after 0.1 s [um]"): ("linear", "tracking_max_abs_error_um"),
+        ("linear", "RMS following error [um]"): ("linear", "rms_error_um"),
+        ("sine", "max following error after 0.1 s [um]"): ("sine", "tracking_max_abs_error_um"),
+        ("step", "steady-state error, mean of last 0.5 s [um]"): ("step", "steady_state_error_um"),
+        ("step", "peak-to-peak oscillation, last 0.5 s [um]"): ("step", "oscillation_pp_um"),
+    }
+    ctrls = ("pi", "rm", "rm_best", "rm_tustin")
+    for row, (traj, key) in expect.items():
+        assert rows[row] == [_cell(runs[(traj, c)]["axes"]["x"][key]) for c in ctrls], row
+    assert rows[("circle", "max radial error [um]")] == [
+        _cell(runs[("circle", c)]["radial_error_max_um"]) for c in ctrls]
+    for axis in ("x", "z"):
+        ident = summary["identification"][axis]
+        assert re.search(rf"\| {axis} \| {ident['alpha1']:.4g} \| {ident['alpha2']:.4g} \|",
+                         report)
+
+
+def test_reproduce_refuses_a_file_as_output_folder(tmp_path):
+    target = tmp_path / "file.txt"
+    target.write_text("x")
+    out = microlathe("reproduce", "--quick", "--out", str(target), check=False)
+    assert out.returncode == 2 and "--out" in out.stderr and "Traceback" not in out.stderr
