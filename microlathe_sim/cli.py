@@ -38,6 +38,14 @@ def _positive_float(name: str):
     return parse
 
 
+def _rrd(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rrd", metavar="PATH", default=None,
+                   help="write a rerun recording of the run (open it with 'microlathe view PATH')")
+    p.add_argument("--magnification", type=_positive_float("--magnification"), default=1000.0,
+                   metavar="K", help="slide displacement magnification in the recording's 3D "
+                                     "view (default 1000)")
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", metavar="PATH", default=None,
                    help="MJCF of the machine (default: the shipped model/microlathe.xml)")
@@ -65,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     feed.add_argument("--stroke", type=_positive_float("--stroke"), default=1.0, metavar="F",
                       help="fraction of the full step (0 < F <= 1, default 1: full stroke)")
     _common(feed)
+    _rrd(feed)
 
     hold = sub.add_parser("hold", help="hold under the preload with the drive idle",
                           description="Clamp engaged, no drive: report the drift of the true "
@@ -76,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="full-stroke cycles on both axes before holding, which leave the feed "
                            "PZTs loaded by their last push (default 10; 0 holds from rest)")
     _common(hold)
+    _rrd(hold)
 
     run = sub.add_parser(
         "run", help="closed loop: a controller on one of the paper's trajectories",
@@ -99,6 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--model", metavar="PATH", default=None,
                      help="MJCF of the machine (default: the shipped model/microlathe.xml)")
     run.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    _rrd(run)
 
     rep = sub.add_parser(
         "reproduce", help="the paper's experiment: identification, four trajectories, report",
@@ -115,7 +126,32 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--model", metavar="PATH", default=None,
                      help="MJCF of the machine (default: the shipped model/microlathe.xml)")
     rep.add_argument("--no-progress", action="store_true", help="no progress display")
+    _rrd(rep)
+
+    view = sub.add_parser("view", help="open a recording in the rerun viewer",
+                          description="Open a .rrd recording in the rerun viewer. Without a "
+                                      "display, say so and print the command to open it "
+                                      "elsewhere.")
+    view.add_argument("path", metavar="PATH", help="the .rrd recording")
+    view.add_argument("--web", action="store_true",
+                      help="serve the web viewer on localhost instead of opening a window")
     return parser
+
+
+def trace_window(duration_s: float, start_s: float = 0.1) -> tuple[float, float]:
+    """Physics-rate window recorded for --rrd: four cycles (20 ms), inside the run."""
+    start = start_s if duration_s >= start_s + 0.02 else 0.0
+    return (start, min(start + 0.02, duration_s))
+
+
+def _record(args, machine, result, *, circle: bool = False) -> None:
+    if not getattr(args, "rrd", None):
+        return
+    from microlathe_sim.recording import RecordedRun, write_recording
+
+    write_recording(args.rrd, [RecordedRun("/run", machine, result, circle=circle)],
+                    magnification=args.magnification)
+    print(f"wrote {args.rrd}", file=sys.stderr)
 
 
 def _machine(args) -> Machine:
@@ -129,10 +165,12 @@ def cmd_feed(args) -> dict:
     if args.stroke > 1.0:
         raise MicrolatheError(f"--stroke must be at most 1 (full stroke), got {args.stroke:g}")
     machine = _machine(args)
-    config = RunConfig(duration_s=args.duration, hysteresis=not args.no_hysteresis)
+    config = RunConfig(duration_s=args.duration, hysteresis=not args.no_hysteresis,
+                       trace_window_s=trace_window(args.duration) if args.rrd else None)
     full_u = full_stroke_command(machine, config)
     u = (-1.0 if args.reverse else 1.0) * args.stroke * full_u
     result = ServoLoop(machine, config).run({args.axis: OpenLoop(command=u)})
+    _record(args, machine, result)
     tr = result.axes[args.axis]
     travel = float(tr.true_um[-1] - tr.true_um[0])
     steps = np.diff(tr.true_um)
@@ -163,11 +201,13 @@ def cmd_hold(args) -> dict:
     period = RunConfig().servo_period_s
     # one extra period: the last command's cycle ends a latency after its sample
     lead = args.feed_first + 1 if args.feed_first else 0
-    config = RunConfig(duration_s=args.duration + lead * period,
-                       hysteresis=not args.no_hysteresis)
+    total = args.duration + lead * period
+    config = RunConfig(duration_s=total, hysteresis=not args.no_hysteresis,
+                       trace_window_s=trace_window(total, lead * period) if args.rrd else None)
     full_u = full_stroke_command(machine, config)
     pushes = [full_u] * args.feed_first
     result = ServoLoop(machine, config).run({a: Playback(commands=pushes) for a in AXES})
+    _record(args, machine, result)
     start = lead  # first sample of the hold: the drive is idle from here on
     out = {"axis": args.axis, "feed_first_cycles": args.feed_first}
     for a in AXES:
@@ -185,9 +225,21 @@ def cmd_hold(args) -> dict:
 
 def cmd_run(args) -> dict:
     settings = parse_assignments(args.set)
+    overrides = {"seed": args.seed}
+    if args.rrd:
+        duration = args.duration or TRAJECTORIES[args.trajectory].default_duration_s
+        overrides["trace_window_s"] = trace_window(duration)
     ex = run_trajectory(args.trajectory, args.controller, axis=args.axis,
                         duration_s=args.duration, settings=settings, model_path=args.model,
-                        config_overrides={"seed": args.seed})
+                        config_overrides=overrides)
+    if args.rrd:
+        from microlathe_sim.recording import RecordedRun, write_recording
+
+        # the machine of the run: rebuilt from the same settings (physics is deterministic)
+        write_recording(args.rrd, [RecordedRun("/run", ex.machine, ex.result,
+                                               circle=args.trajectory == "circle")],
+                        magnification=args.magnification)
+        print(f"wrote {args.rrd}", file=sys.stderr)
     for message in ex.warnings:
         print(f"microlathe run: warning: {message}", file=sys.stderr)
     out = {"trajectory": args.trajectory, "controller": args.controller}
@@ -212,9 +264,15 @@ def cmd_reproduce(args) -> dict:
         raise MicrolatheError(f"--out {out_dir} exists and is not a folder")
     machine = Machine.load(args.model)
     summary, data = reproduce(machine=machine, workers=args.workers, quick=args.quick,
-                              progress=not args.no_progress)
+                              progress=not args.no_progress, trace=bool(args.rrd))
     summary["wall_s"] = time.perf_counter() - t0
     paths = write_outputs(summary, data, out_dir)
+    if args.rrd:
+        from microlathe_sim.recording import RecordedRun, write_recording
+
+        runs = [RecordedRun(f"/{traj}/{ctrl}", machine, ex.result, circle=traj == "circle")
+                for (traj, ctrl), ex in data["experiments"].items()]
+        paths.append(write_recording(args.rrd, runs, magnification=args.magnification))
     summary["wall_s"] = time.perf_counter() - t0
     if not args.json:
         print(f"wrote {', '.join(str(p) for p in paths)}")
@@ -222,7 +280,38 @@ def cmd_reproduce(args) -> dict:
     return summary
 
 
-COMMANDS = {"feed": cmd_feed, "hold": cmd_hold, "run": cmd_run, "reproduce": cmd_reproduce}
+def cmd_view(args) -> dict:
+    import os
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    path = Path(args.path)
+    if not path.is_file():
+        raise MicrolatheError(f"recording {path} does not exist")
+    exe = shutil.which("rerun")
+    cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
+    if args.web:
+        cmd += ["--web-viewer", str(path)]
+    else:
+        has_display = sys.platform in ("darwin", "win32") or bool(
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+        if not has_display:
+            raise NoDisplay(
+                f"no display here (DISPLAY and WAYLAND_DISPLAY are unset); open the recording "
+                f"on a machine with one: rerun {path}  (or here, in a browser: "
+                f"microlathe view --web {path})")
+        cmd += [str(path)]
+    subprocess.run(cmd, check=False)
+    return {}
+
+
+class NoDisplay(MicrolatheError):
+    """The viewer cannot open a window here (exit code 1: not a usage error)."""
+
+
+COMMANDS = {"feed": cmd_feed, "hold": cmd_hold, "run": cmd_run, "reproduce": cmd_reproduce,
+            "view": cmd_view}
 
 
 def _print_human(out: dict) -> None:
@@ -248,15 +337,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         out = COMMANDS[args.command](args)
+    except NoDisplay as err:
+        print(f"microlathe {args.command}: {err}", file=sys.stderr)
+        return 1
     except MicrolatheError as err:
         print(f"microlathe {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"microlathe {args.command}: interrupted", file=sys.stderr)
         return 130
-    if args.json:
+    if getattr(args, "json", False):
         print(json.dumps(out, indent=2, default=_jsonable))
-    elif args.command != "reproduce":
+    elif args.command not in ("reproduce", "view"):
         _print_human(out)
     return 0
 

@@ -31,6 +31,7 @@ class Experiment:
     metrics: dict
     warnings: list[str] = field(default_factory=list)
     controller_repr: dict[str, str] = field(default_factory=dict)
+    machine: Machine | None = field(default=None, repr=False, compare=False)
 
 
 def make_controller(name: str, machine: Machine, config: RunConfig,
@@ -109,7 +110,8 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
     result = ServoLoop(machine, config).run(controllers, references=refs)
     return Experiment(trajectory=trajectory, controller=controller, axes=axes, result=result,
                       metrics=metrics(result, trajectory, axes), warnings=caught,
-                      controller_repr={a: repr(c) for a, c in controllers.items()})
+                      controller_repr={a: repr(c) for a, c in controllers.items()},
+                      machine=machine)
 
 
 def axis_metrics(result: RunResult, axis: str, trajectory: str) -> dict[str, float]:

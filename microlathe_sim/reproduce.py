@@ -90,10 +90,13 @@ def task_identify(xml: str, axis: str, duration_s: float, amplitude: float) -> d
 
 
 def task_run(xml: str, trajectory: str, controller: str, axis_kwargs: dict,
-             duration_s: float):
+             duration_s: float, trace: bool = False):
     machine = worker_machine(xml)
-    return run_trajectory(trajectory, controller, machine=machine, duration_s=duration_s,
-                          axis_kwargs=axis_kwargs)
+    overrides = {"trace_window_s": (0.1, 0.12)} if trace else None
+    ex = run_trajectory(trajectory, controller, machine=machine, duration_s=duration_s,
+                        axis_kwargs=axis_kwargs, config_overrides=overrides)
+    ex.machine = None  # the caller has the same machine; do not pickle it back
+    return ex
 
 
 # -- the whole experiment ---------------------------------------------------------------------
@@ -114,7 +117,7 @@ def _stability(ident: dict, omega_n: float, discretization: str) -> float:
 
 
 def reproduce(*, machine: Machine | None = None, workers: int | None = None, quick: bool = False,
-              progress: bool = True) -> tuple[dict, dict]:
+              progress: bool = True, trace: bool = False) -> tuple[dict, dict]:
     """Run the whole experiment; return ``(summary, data)``: the JSON-able summary and the
     arrays (identification records and Experiments) that figures and recordings need."""
     t0 = time.perf_counter()
@@ -141,9 +144,9 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
             tasks.append((f"scan {wn:g} linear", (xml, "linear", "rm", kw, d["linear"])))
             tasks.append((f"scan {wn:g} sine", (xml, "sine", "rm", kw, min(d["sine"], 1.0))))
         for traj in TRAJECTORY_ORDER:
-            tasks.append((f"{traj} pi", (xml, traj, "pi", pi_kw, d[traj])))
-            tasks.append((f"{traj} rm", (xml, traj, "rm", rm320, d[traj])))
-            tasks.append((f"{traj} rm_tustin", (xml, traj, "rm", rmt, d[traj])))
+            tasks.append((f"{traj} pi", (xml, traj, "pi", pi_kw, d[traj], trace)))
+            tasks.append((f"{traj} rm", (xml, traj, "rm", rm320, d[traj], trace)))
+            tasks.append((f"{traj} rm_tustin", (xml, traj, "rm", rmt, d[traj], trace)))
         done = pool.run(task_run, tasks, bar)
         scan = []
         for wn in plan.scan_omega_n:
@@ -162,7 +165,7 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                 bar.step(f"{traj} rm_best (= rm)")
         else:
             done.update(pool.run(task_run, [
-                (f"{traj} rm_best", (xml, traj, "rm", rmb, d[traj]))
+                (f"{traj} rm_best", (xml, traj, "rm", rmb, d[traj], trace))
                 for traj in TRAJECTORY_ORDER], bar))
     experiments = {(traj, c): done[f"{traj} {c}"] for traj in TRAJECTORY_ORDER
                    for c in CONTROLLER_LABELS}

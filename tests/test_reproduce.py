@@ -5,6 +5,7 @@ import re
 
 import numpy as np
 import pytest
+import rerun.chunk as rc
 from helpers import microlathe
 
 from controllers import DirectForm, sampled_plant
@@ -39,7 +40,8 @@ def _cell(value):
 
 def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tmp_path):
     out_dir = tmp_path / "rep"
-    proc = microlathe("reproduce", "--quick", "--out", str(out_dir), "--workers", "2", "--json")
+    proc = microlathe("reproduce", "--quick", "--out", str(out_dir), "--workers", "2", "--json",
+                      "--rrd", str(out_dir / "reproduce.rrd"))
     printed = json.loads(proc.stdout)
     summary = json.loads((out_dir / "summary.json").read_text())
     for name in ["REPORT.md", "summary.json", "identification.png", "scan.png", "linear.png",
@@ -89,6 +91,16 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
         ident = summary["identification"][axis]
         assert re.search(rf"\| {axis} \| {ident['alpha1']:.4g} \| {ident['alpha2']:.4g} \|",
                          report)
+    # one recording of every run from the parallel workers: each trajectory's PI and RM under
+    # their own prefixes, every servo sample present
+    reader = rc.RrdReader(str(out_dir / "reproduce.rrd"))
+    rows = {}
+    for ch in reader.store().stream():
+        if ch.entity_path.endswith("/x/true"):
+            rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
+    for (traj, ctrl), r in runs.items():
+        n = int(round(r["duration_s"] / 0.005)) + 1
+        assert rows[f"/{traj}/{ctrl}/x/true"] == n, (traj, ctrl)
 
 
 def test_reproduce_refuses_a_file_as_output_folder(tmp_path):

@@ -1,0 +1,220 @@
+"""Rerun recordings of runs: the only module that imports rerun.
+
+Compute first, then log: a run fills arrays (:class:`~microlathe_sim.result.RunResult`) and
+:func:`write_recording` writes them columnar with ``send_columns``. Layout, for a run under the
+entity prefix ``P`` (``/run`` for one run; ``/<trajectory>/<controller>`` in reproduce):
+
+* ``P/scene/<body>/<geom>``: the lathe built from the model's own geoms (boxes, cylinders,
+  spheres, with their colours); ``P/scene/<body>`` carries the body's pose over time. Slide
+  motion is magnified (default x1000, stated in ``P/scene/magnification`` and the view name).
+* ``P/<axis>/{reference,measured,true,error,command}``: servo-rate series per axis [um].
+* ``P/spindle/speed_rpm``.
+* ``P/cycle/phase``, ``P/cycle/<axis>/{extension_um,clamp_engaged,main_um,clamp_stage_um,
+  feed_force_n}``: the clamp/push cycle at physics rate over the trace window.
+* ``P/circle/{reference,actual,radial_error}``: the circle test in the x-z plane [um], the
+  radial error magnified; ``P/circle/position`` is the current point over time.
+
+Timelines: ``sim_time`` (a duration) everywhere, ``servo_tick`` (a sequence) on servo-rate data.
+A default blueprint is saved in the recording.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from microlathe_sim.machine import AXES, Machine
+from microlathe_sim.result import RunResult
+from microlathe_sim.trajectories import CIRCLE_CENTRE_UM, CIRCLE_RADIUS_UM, radial_error_um
+
+APPLICATION_ID = "microlathe"
+SERIES = ("reference", "measured", "true", "error", "command")
+CIRCLE_MAGNIFICATION = 20.0
+
+
+@dataclass(frozen=True)
+class RecordedRun:
+    """One run to record: its entity prefix, the machine it ran on and its result."""
+
+    prefix: str
+    machine: Machine
+    result: RunResult
+    label: str = ""
+    circle: bool = False
+
+
+def _times(result: RunResult):
+    return [rr.TimeColumn("sim_time", duration=result.time_s),
+            rr.TimeColumn("servo_tick", sequence=np.arange(result.time_s.size))]
+
+
+def _rgba(rgba) -> list[int]:
+    return [int(round(255 * float(c))) for c in rgba]
+
+
+def log_scene_static(rec: rr.RecordingStream, machine: Machine, prefix: str,
+                     magnification: float) -> None:
+    """The lathe's geoms, static, each under its body's entity with its local pose."""
+    m = machine.model
+    rec.log(f"{prefix}/scene", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(f"{prefix}/scene/magnification",
+            rr.TextDocument(f"Slide displacements are magnified x{magnification:g} in this "
+                            "3D view (the spindle's rotation is not). Lengths in metres."),
+            static=True)
+    for g in range(m.ngeom):
+        if m.geom_group[g] > 2:
+            continue
+        body = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g]) or "world"
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+        path = f"{prefix}/scene/{body}/{name}"
+        q = m.geom_quat[g]
+        rec.log(path, rr.Transform3D(translation=m.geom_pos[g],
+                                     quaternion=[q[1], q[2], q[3], q[0]]), static=True)
+        size, color = m.geom_size[g], [_rgba(m.geom_rgba[g])]
+        kind = m.geom_type[g]
+        if kind == mujoco.mjtGeom.mjGEOM_BOX:
+            rec.log(path, rr.Boxes3D(half_sizes=[size], colors=color, fill_mode="solid"),
+                    static=True)
+        elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            rec.log(path, rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=color,
+                                         fill_mode="solid"), static=True)
+        elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            rec.log(path, rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=color,
+                                          fill_mode="solid"), static=True)
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            rec.log(path, rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], colors=color),
+                    static=True)
+
+
+def body_poses(machine: Machine, qpos: np.ndarray, magnification: float):
+    """World poses of every body for each row of ``qpos``, slide joints magnified.
+
+    Returns (translation, quaternion_xyzw) of shapes (n, nbody, 3) and (n, nbody, 4).
+    """
+    m = machine.model
+    d = mujoco.MjData(m)
+    slide = np.array([m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE for j in range(m.njnt)])
+    scale = np.ones(m.nq)
+    for j in np.flatnonzero(slide):
+        scale[m.jnt_qposadr[j]] = magnification
+    n = qpos.shape[0]
+    trans = np.zeros((n, m.nbody, 3))
+    quat = np.zeros((n, m.nbody, 4))
+    for k in range(n):
+        d.qpos[:] = qpos[k] * scale
+        mujoco.mj_kinematics(m, d)
+        trans[k] = d.xpos
+        quat[k] = d.xquat[:, [1, 2, 3, 0]]
+    return trans, quat
+
+
+def log_run(rec: rr.RecordingStream, run: RecordedRun, *, magnification: float) -> None:
+    """Every array of one run, columnar, under ``run.prefix``."""
+    p, res, mach = run.prefix, run.result, run.machine
+    idx = _times(res)
+    log_scene_static(rec, mach, p, magnification)
+    trans, quat = body_poses(mach, res.qpos, magnification)
+    m = mach.model
+    for b in range(1, m.nbody):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+        rec.send_columns(f"{p}/scene/{name}", indexes=[idx[0]],
+                         columns=rr.Transform3D.columns(translation=trans[:, b],
+                                                        quaternion=quat[:, b]))
+    for axis, tr in res.axes.items():
+        values = {"reference": tr.reference_um, "measured": tr.measured_um, "true": tr.true_um,
+                  "error": tr.error_um, "command": tr.command}
+        for key in SERIES:
+            rec.send_columns(f"{p}/{axis}/{key}", indexes=idx,
+                             columns=rr.Scalars.columns(scalars=values[key]))
+    rec.send_columns(f"{p}/spindle/speed_rpm", indexes=idx,
+                     columns=rr.Scalars.columns(scalars=res.spindle_speed_rpm))
+    if res.trace is not None and res.trace.time_s.size:
+        tr = res.trace
+        tidx = [rr.TimeColumn("sim_time", duration=tr.time_s)]
+        rec.send_columns(f"{p}/cycle/phase", indexes=tidx,
+                         columns=rr.Scalars.columns(scalars=tr.phase.astype(float)))
+        for axis in AXES:
+            for key, arr in (("extension_um", tr.extension_um[axis]),
+                             ("clamp_engaged", tr.clamp_engaged[axis].astype(float)),
+                             ("main_um", tr.main_um[axis]),
+                             ("clamp_stage_um", tr.clamp_stage_um[axis]),
+                             ("feed_force_n", tr.feed_force_n[axis])):
+                rec.send_columns(f"{p}/cycle/{axis}/{key}", indexes=tidx,
+                                 columns=rr.Scalars.columns(scalars=arr))
+    if run.circle:
+        log_circle(rec, p, res, idx)
+
+
+def log_circle(rec: rr.RecordingStream, prefix: str, res: RunResult, idx) -> None:
+    th = np.linspace(0, 2 * np.pi, 361)
+    cx, cz, r0 = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"], CIRCLE_RADIUS_UM
+    rec.log(f"{prefix}/circle/reference",
+            rr.LineStrips2D([np.c_[cx + r0 * np.cos(th), cz + r0 * np.sin(th)]],
+                            colors=[[120, 120, 120]], labels=["reference"]), static=True)
+    x, z = res.axes["x"].true_um, res.axes["z"].true_um
+    rec.log(f"{prefix}/circle/actual", rr.LineStrips2D([np.c_[x, z]], labels=["true path"]),
+            static=True)
+    er = radial_error_um(x, z)
+    ang = np.arctan2(z - cz, x - cx)
+    k = CIRCLE_MAGNIFICATION
+    rec.log(f"{prefix}/circle/radial_error",
+            rr.LineStrips2D([np.c_[cx + (r0 + k * er) * np.cos(ang),
+                                   cz + (r0 + k * er) * np.sin(ang)]],
+                            labels=[f"radial error x{k:g}"]), static=True)
+    rec.send_columns(f"{prefix}/circle/position", indexes=idx,
+                     columns=rr.Points2D.columns(positions=np.c_[x, z]))
+    rec.send_columns(f"{prefix}/circle/radial_error_um", indexes=idx,
+                     columns=rr.Scalars.columns(scalars=er))
+
+
+def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Blueprint:
+    """Default layout: 3D view, a time-series view per axis, the circle view, the cycle view.
+
+    With several runs (reproduce), one tab per trajectory whose series views overlay its runs.
+    """
+    groups: dict[str, list[RecordedRun]] = {}
+    for r in runs:
+        groups.setdefault(r.prefix.rsplit("/", 1)[0] if r.prefix.count("/") > 1 else r.prefix,
+                          []).append(r)
+    tabs = []
+    for group, members in groups.items():
+        first = members[0].prefix
+        title = group.strip("/") or "run"
+        axes = [a for a in AXES if any(a in r.result.axes for r in members)]
+        series = [rrb.TimeSeriesView(origin=group, name=f"{title}: {a} axis [um]",
+                                     contents=[f"+ {r.prefix}/{a}/**" for r in members] +
+                                              [f"- {r.prefix}/{a}/command" for r in members])
+                  for a in axes]
+        circle = rrb.Spatial2DView(origin=group, name=f"{title}: circle [um]",
+                                   contents=[f"+ {r.prefix}/circle/**" for r in members])
+        cycle = rrb.TimeSeriesView(origin=f"{first}/cycle",
+                                   name=f"{title}: clamp/push cycle (physics rate)")
+        scene = rrb.Spatial3DView(origin=f"{first}/scene",
+                                  name=f"{title}: lathe 3D (slides x{magnification:g})")
+        tabs.append(rrb.Horizontal(scene, rrb.Vertical(*series),
+                                   rrb.Vertical(circle, cycle), name=title))
+    root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs)
+    return rrb.Blueprint(root, collapse_panels=False)
+
+
+def write_recording(path: str | Path, runs: Sequence[RecordedRun], *,
+                    magnification: float = 1000.0, recording_id: str | None = None) -> Path:
+    """Write ``runs`` into one .rrd file with a default blueprint; return its path."""
+    path = Path(path)
+    if path.parent and not path.parent.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    try:
+        rec.save(str(path), default_blueprint=blueprint(runs, magnification=magnification))
+        for run in runs:
+            log_run(rec, run, magnification=magnification)
+        rec.flush()
+    finally:
+        rec.disconnect()
+    return path
