@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from collections.abc import Sequence
 
@@ -16,6 +17,7 @@ from microlathe_sim.experiment import CONTROLLERS, run_trajectory
 from microlathe_sim.machine import AXES, Machine, MachineParams
 from microlathe_sim.parameters import REGISTRY, parse_assignments
 from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command
+from microlathe_sim.study import StudyInterrupted
 from microlathe_sim.trajectories import TRAJECTORIES
 
 
@@ -127,6 +129,26 @@ def build_parser() -> argparse.ArgumentParser:
                      help="MJCF of the machine (default: the shipped model/microlathe.xml)")
     rep.add_argument("--no-progress", action="store_true", help="no progress display")
     _rrd(rep)
+
+    study = sub.add_parser(
+        "study", help="parameter sensitivity study (Morris, Sobol, one-at-a-time, grid)",
+        description="Run a sensitivity study described by a TOML spec on a local process "
+                    "pool (default) or a Dask cluster. Every finished sample is appended to "
+                    "DIR/results.csv at once; --resume finishes an interrupted study.",
+        epilog="Parameters: " + ", ".join(sorted(REGISTRY)) + ".")
+    study.add_argument("spec", metavar="SPEC.toml", help="the study spec (see studies/)")
+    study.add_argument("--out", metavar="DIR", default=None,
+                       help="output folder (default runs/study/<spec name>)")
+    study.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="local worker processes (default: all cores)")
+    study.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                       help="run on a Dask distributed cluster, e.g. tcp://127.0.0.1:8786")
+    study.add_argument("--resume", action="store_true",
+                       help="finish a study stopped before, without repeating samples")
+    study.add_argument("--model", metavar="PATH", default=None,
+                       help="MJCF of the machine (default: the shipped model)")
+    study.add_argument("--json", action="store_true", help="print the summary as JSON")
+    study.add_argument("--no-progress", action="store_true", help="no progress display")
 
     view = sub.add_parser("view", help="open a recording in the rerun viewer",
                           description="Open a .rrd recording in the rerun viewer. Without a "
@@ -280,6 +302,32 @@ def cmd_reproduce(args) -> dict:
     return summary
 
 
+def cmd_study(args) -> dict:
+    from pathlib import Path
+
+    from microlathe_sim.study import format_table, load_spec, run_study
+
+    spec = load_spec(args.spec)
+    if args.workers is not None and args.workers < 1:
+        raise MicrolatheError(f"--workers must be at least 1, got {args.workers}")
+    if args.scheduler and args.workers:
+        raise MicrolatheError("--workers applies to the local pool; a Dask cluster has its own")
+    if args.scheduler and not re.match(r"^(tcp|tls|inproc|ucx)://", args.scheduler):
+        raise MicrolatheError(f"--scheduler must look like tcp://HOST:PORT, got "
+                              f"'{args.scheduler}'")
+    out = Path(args.out) if args.out else Path("runs/study") / Path(args.spec).stem
+    xml = Machine.load(args.model).xml
+    summary = run_study(spec, out, workers=args.workers, scheduler=args.scheduler,
+                        resume=args.resume, progress=not args.no_progress, machine_xml=xml)
+    if not args.json:
+        print(format_table(summary["indices"], spec))
+        print(f"{summary['samples_ok']} ok, {summary['samples_failed']} failed of "
+              f"{summary['samples_total']} samples ({summary['ran_now']} run now, "
+              f"{summary['resumed_from']} from before) in {summary['wall_s']:.1f} s on "
+              f"{summary['executor']}; results in {out}")
+    return summary
+
+
 def cmd_view(args) -> dict:
     import os
     import shutil
@@ -311,7 +359,7 @@ class NoDisplay(MicrolatheError):
 
 
 COMMANDS = {"feed": cmd_feed, "hold": cmd_hold, "run": cmd_run, "reproduce": cmd_reproduce,
-            "view": cmd_view}
+            "study": cmd_study, "view": cmd_view}
 
 
 def _print_human(out: dict) -> None:
@@ -337,6 +385,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         out = COMMANDS[args.command](args)
+    except StudyInterrupted as err:
+        print(f"microlathe {args.command}: {err}", file=sys.stderr)
+        return 130
     except NoDisplay as err:
         print(f"microlathe {args.command}: {err}", file=sys.stderr)
         return 1
@@ -348,7 +399,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     if getattr(args, "json", False):
         print(json.dumps(out, indent=2, default=_jsonable))
-    elif args.command not in ("reproduce", "view"):
+    elif args.command not in ("reproduce", "view", "study"):
         _print_human(out)
     return 0
 

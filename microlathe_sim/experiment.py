@@ -135,10 +135,9 @@ def axis_metrics(result: RunResult, axis: str, trajectory: str) -> dict[str, flo
         target = float(tr.reference_um[-1])
         out["overshoot_um"] = float(max(0.0, np.sign(target) * (tr.true_um - target).max()))
         out["overshoot_pct"] = 100.0 * out["overshoot_um"] / abs(target) if target else 0.0
-    if len(t) > 1:
-        # tracking error once the reference is under way (after the first 0.1 s)
-        settled = t >= 0.1
-        out["tracking_max_abs_error_um"] = float(np.max(np.abs(e[settled])))
+    # tracking error once the reference is under way (after the first 0.1 s)
+    settled = t >= min(0.1, t[-1])
+    out["tracking_max_abs_error_um"] = float(np.max(np.abs(e[settled])))
     return out
 
 

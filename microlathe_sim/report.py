@@ -140,7 +140,7 @@ def render(summary) -> str:
     q = " (quick: shortened durations)" if summary.get("quick") else ""
     lines.append("# Reproduction: reference model control of the micro-lathe (simulated)\n")
     lines.append(f"Made by `microlathe reproduce`{q} on "
-                 f"{_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M} UTC in "
+                 f"{_dt.datetime.now(_dt.UTC):%Y-%m-%d %H:%M} UTC in "
                  f"{summary['wall_s']:.1f} s wall with {summary['workers']} worker(s). Paper: "
                  "Castillo-Castaneda and Okazaki, Meccanica 44 (2009) 457-464. All errors are "
                  "taken on the true slide position; `summary.json` holds every number, and the "

@@ -193,6 +193,8 @@ class ServoLoop:
                 f"command_latency_s={cfg.command_latency_s:g} must be a whole number of timesteps "
                 f"in [0, {mach.cycle_period_s:g}) s")
         previous = {a: IDLE_PLAN for a in AXES}
+        bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        bad0 = d.warning[bad_qacc].number
 
         def run_segment(plans, s0: int, s1: int, t_tick: float) -> None:
             """Step the cycle of ``plans`` from step s0 to s1 (cycle-relative), phase by phase."""
@@ -242,8 +244,11 @@ class ServoLoop:
                     last = c == self.cycles_per_tick - 1
                     run_segment(plans, 0, cycle_steps - lat if last else cycle_steps, t[k])
                 previous = plans
-                if not np.all(np.isfinite(d.qpos)):
-                    raise MicrolatheError(f"the simulation diverged at t={d.time:g} s")
+                if d.warning[bad_qacc].number > bad0 or not np.all(np.isfinite(d.qpos)):
+                    # MuJoCo resets the state on a non-finite acceleration: never go on silently
+                    raise MicrolatheError(
+                        f"the simulation diverged at t={t[k]:g} s (MuJoCo: unstable "
+                        f"acceleration; timestep {m.opt.timestep:g} s too large for the model)")
         finally:
             for a in AXES:
                 frictionloss[ids[a].clamp_dof] = saved_friction[a]

@@ -1,0 +1,194 @@
+"""Sensitivity studies: specs, a tiny study end to end, resume, failures, Dask equal to local."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import microlathe
+
+from microlathe_sim import MicrolatheError
+from microlathe_sim.study import columns, parse_spec, run_study, sample_matrix
+
+MINIMAL = """\
+method = "morris"      # "morris" and "sobol" via SALib; also "oat" (one at a time) and "grid"
+samples = 4            # Morris trajectories r (num_levels 4); Sobol base samples N (a power of 2)
+seed = 11
+trajectory = "step"
+controller = "rm"
+duration_s = 0.3
+metrics = ["max_abs_error_um"]
+[parameters]
+"guide.friction" = [0.15, 0.35]
+"rm.omega_n" = [200.0, 320.0]
+"""
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_minimal_spec_parses_and_samples_as_salib_does():
+    spec = parse_spec(MINIMAL)
+    rows = sample_matrix(spec)
+    assert len(rows) == 4 * (2 + 1)  # Morris: r (D + 1)
+    assert all(0.15 <= r["guide.friction"] <= 0.35 and 200 <= r["rm.omega_n"] <= 320
+               for r in rows)
+    assert sample_matrix(parse_spec(MINIMAL)) == rows  # seeded: the same matrix again
+    sobol = parse_spec(MINIMAL.replace('"morris"', '"sobol"'))
+    assert len(sample_matrix(sobol)) == 4 * (2 * 2 + 2)  # N (2D + 2)
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (('"rm.omega_n" = [200.0, 320.0]', '"rm.wn" = [200.0, 320.0]'), ":10: rm.wn: unknown"),
+    (('"guide.friction" = [0.15, 0.35]', '"guide.friction" = [0.0, 0.35]'),
+     ":9: guide.friction: bound 0 is outside physical sense"),
+    (('"rm.omega_n" = [200.0, 320.0]', '"slide.mass_kg" = [-0.01, 0.02]'),
+     ":10: slide.mass_kg: bound -0.01"),
+    (('"rm.omega_n" = [200.0, 320.0]', '"rm.omega_n" = [320.0, 200.0]'), ":10: rm.omega_n: low"),
+    (('samples = 4 ', 'samples = 0 '), ":2: samples"),
+    (('"morris"      #', '"sobol"      #'), None),  # valid: 4 is a power of 2
+    (('samples = 4 ', 'samples = 6 '), None),
+    (('["max_abs_error_um"]', '["max_error"]'), ":7: metrics: unknown metric 'max_error'"),
+    (('duration_s = 0.3', 'duration_s = -1'), ":6: duration_s"),
+    (('[parameters]', '[parameters'), "malformed TOML"),
+    (('trajectory = "step"', 'trajectory = "square"'), ":4: trajectory"),
+])
+def test_bad_specs_are_refused_naming_the_line(edit, needle):
+    text = MINIMAL.replace(*edit)
+    if needle is None:
+        parse_spec(text, "s.toml")
+        if "samples = 6" in text:
+            with pytest.raises(MicrolatheError, match="power of 2"):
+                parse_spec(text.replace('"morris"      #', '"sobol"      #'), "s.toml")
+        return
+    with pytest.raises(MicrolatheError) as info:
+        parse_spec(text, "s.toml")
+    assert needle in str(info.value) and "\n" not in str(info.value)
+
+
+def test_bad_spec_from_the_command_line(tmp_path):
+    spec = tmp_path / "bad.toml"
+    spec.write_text(MINIMAL.replace('"rm.omega_n"', '"rm.omega"'))
+    out = microlathe("study", str(spec), "--out", str(tmp_path / "o"), check=False)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    line = out.stderr.strip()
+    assert "bad.toml:10" in line and "rm.omega" in line and "\n" not in line
+    assert not (tmp_path / "o" / "results.csv").exists()  # refused before anything ran
+
+
+def test_tiny_study_end_to_end(tmp_path):
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(MINIMAL.replace("duration_s = 0.3", "duration_s = 0.2").replace(
+        '["max_abs_error_um"]', '["rms_error_um", "oscillation_pp_um"]').replace(
+        'trajectory = "step"', 'trajectory = "sine"'))
+    out_dir = tmp_path / "out"
+    proc = microlathe("study", str(spec), "--out", str(out_dir), "--workers", "2")
+    rows = _rows(out_dir / "results.csv")
+    assert sorted(int(r["sample"]) for r in rows) == list(range(12))
+    assert list(rows[0]) == ["sample", "guide.friction", "rm.omega_n", "rms_error_um",
+                             "oscillation_pp_um", "status", "error", "wall_s"]
+    assert all(r["status"] == "ok" for r in rows)
+    indices = _rows(out_dir / "indices.csv")
+    assert list(indices[0]) == ["parameter", "metric", "mu_star", "sigma", "mu", "mu_star_conf"]
+    assert {(r["parameter"], r["metric"]) for r in indices} == {
+        (p, m) for p in ("guide.friction", "rm.omega_n")
+        for m in ("rms_error_um", "oscillation_pp_um")}
+    assert (out_dir / "indices.png").read_bytes()[:4] == b"\x89PNG"
+    summary = json.loads((out_dir / "summary.json").read_text())
+    assert summary["samples_ok"] == 12 and summary["samples_failed"] == 0
+    assert "mu_star" in proc.stdout and "12 ok, 0 failed" in proc.stdout
+    # rm.omega_n matters for the RM's tracking; its mu* is positive
+    mu = {(r["parameter"], r["metric"]): float(r["mu_star"]) for r in indices}
+    assert mu[("rm.omega_n", "rms_error_um")] > 0
+
+
+SLOW = MINIMAL.replace("samples = 4 ", "samples = 8 ").replace("duration_s = 0.3",
+                                                                 "duration_s = 0.6")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_an_interrupted_study_resumes_without_repeating_or_losing_samples(tmp_path, sig):
+    spec = tmp_path / "slow.toml"
+    spec.write_text(SLOW)
+    out_dir = tmp_path / "out"
+    results = out_dir / "results.csv"
+    cmd = [sys.executable, "-m", "microlathe_sim.cli", "study", str(spec), "--out", str(out_dir),
+           "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if results.exists() and len(results.read_text().splitlines()) >= 5:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, sig)
+    _, err = proc.communicate(timeout=60)
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130 and "--resume" in err
+    before = {r["sample"]: r for r in _rows(results)}
+    assert 4 <= len(before) < 24
+    out = microlathe("study", str(spec), "--out", str(out_dir), "--resume", "--workers", "2")
+    after = _rows(results)
+    samples = [int(r["sample"]) for r in after]
+    assert sorted(samples) == list(range(24))  # every sample, each exactly once
+    for r in after:  # the rows from before were kept as they were, not run again
+        if r["sample"] in before:
+            assert r == before[r["sample"]]
+    assert f"{24 - len(before)} run now" in out.stdout
+    # without --resume the finished study is not overwritten
+    again = microlathe("study", str(spec), "--out", str(out_dir), check=False)
+    assert again.returncode == 2 and "--resume" in again.stderr
+
+
+def test_failed_samples_are_recorded_and_the_study_goes_on(tmp_path, monkeypatch):
+    spec = parse_spec(MINIMAL.replace('"morris"', '"grid"').replace("samples = 4 ", "samples = 2 ")
+                      .replace('"rm.omega_n" = [200.0, 320.0]',
+                               '"pzt.stiffness_n_per_m" = [1e7, 1e9]')
+                      .replace("duration_s = 0.3", "duration_s = 0.05"), "fail.toml")
+    monkeypatch.setenv("MICROLATHE_STUDY_CRASH_SAMPLE", "0")  # sample 0's worker dies
+    summary = run_study(spec, tmp_path / "o", workers=2, progress=False)
+    rows = {int(r["sample"]): r for r in _rows(tmp_path / "o" / "results.csv")}
+    assert sorted(rows) == [0, 1, 2, 3]
+    assert rows[0]["status"] == "failed" and "worker died" in rows[0]["error"]
+    # 1e9 N/m at dt = 10 us: the PZT mode is far beyond the explicit stability limit
+    stiff = [i for i in (1, 3) if float(rows[i]["pzt.stiffness_n_per_m"]) == 1e9]
+    assert stiff and all(rows[i]["status"] == "failed" and "diverged" in rows[i]["error"]
+                         for i in stiff)
+    assert rows[2]["status"] == "ok"
+    assert summary["samples_failed"] == 3 and summary["samples_ok"] == 1
+    assert list(rows[2]) == columns(spec)
+
+
+def test_dask_cluster_gives_the_same_numbers_as_the_local_pool(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    text = MINIMAL.replace("duration_s = 0.3", "duration_s = 0.1").replace(
+        '["max_abs_error_um"]', '["rms_error_um"]')
+    spec = parse_spec(text, "dask.toml")
+    local = run_study(spec, tmp_path / "local", workers=2, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1",
+                                  dashboard_address=None, processes=True) as cluster:
+        remote = run_study(spec, tmp_path / "dask", scheduler=cluster.scheduler_address,
+                           progress=False)
+    assert remote["executor"].startswith("dask tcp://127.0.0.1")
+    a = {r["sample"]: r for r in _rows(tmp_path / "local" / "results.csv")}
+    b = {r["sample"]: r for r in _rows(tmp_path / "dask" / "results.csv")}
+    assert set(a) == set(b) == {str(i) for i in range(12)}
+    for k in a:
+        assert a[k]["rms_error_um"] == b[k]["rms_error_um"]  # bit for bit
+        assert a[k]["guide.friction"] == b[k]["guide.friction"]
+    np.testing.assert_array_equal([i["mu_star"] for i in local["indices"]],
+                                  [i["mu_star"] for i in remote["indices"]])
+
+
+def test_example_specs_parse():
+    for path in sorted(Path(__file__).resolve().parents[1].joinpath("studies").glob("*.toml")):
+        spec = parse_spec(path.read_text(), str(path))
+        assert sample_matrix(spec)
