@@ -43,9 +43,9 @@ def _positive_float(name: str):
 def _rrd(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", metavar="PATH", default=None,
                    help="write a rerun recording of the run (open it with 'microlathe view PATH')")
-    p.add_argument("--magnification", type=_positive_float("--magnification"), default=1000.0,
+    p.add_argument("--magnification", type=_positive_float("--magnification"), default=100.0,
                    metavar="K", help="slide displacement magnification in the recording's 3D "
-                                     "view (default 1000)")
+                                     "view (default 100: 10 um show as 1 mm)")
 
 
 def _common(p: argparse.ArgumentParser) -> None:

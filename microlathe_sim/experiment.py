@@ -154,3 +154,55 @@ def metrics(result: RunResult, trajectory: str, axes) -> dict:
     out["wall_s"] = result.wall_s
     out["rtf"] = result.rtf
     return out
+
+
+def run_program(path, controller: str, *, scale: float = 1.0,
+                settings: Mapping[str, object] | None = None, machine: Machine | None = None,
+                model_path=None, config_overrides: Mapping[str, object] | None = None,
+                tail_s: float = 0.2) -> Experiment:
+    """Run an NC part program (both axes and the spindle) with ``controller``.
+
+    The reference of each axis is the program's pulse train (whole 0.1 um pulses), sampled at
+    the servo period; the run lasts the program's duration plus ``tail_s`` to settle. Metrics add
+    ``contour_error_max_um`` / ``contour_error_rms_um`` (distance of the true tool path from the
+    programmed path) and ``program_duration_s``.
+    """
+    from microlathe_sim import nc
+
+    program = nc.load(path, scale=scale)
+    if not program.segments:
+        raise MicrolatheError(f"program {path} has no motion")
+    parts = split(settings or {})
+    if machine is None:
+        machine = Machine.load(model_path, MachineParams(**parts.machine))
+    elif parts.machine:
+        raise MicrolatheError("machine settings need a freshly loaded machine")
+    run_kw = dict(parts.run)
+    run_kw.update(config_overrides or {})
+    run_kw.setdefault("hysteresis", machine.params.pzt_hysteresis)
+    period = run_kw.get("servo_period_s", 0.005)
+    motion = nc.plan(program, period, tail_s=tail_s)
+    run_kw["duration_s"] = motion.time_s[-1]
+    config = RunConfig(**run_kw)
+    ctl_kwargs = parts.pi if controller == "pi" else parts.rm if controller == "rm" else {}
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        controllers = {a: make_controller(controller, machine, config, ctl_kwargs) for a in AXES}
+    caught = sorted({str(x.message) for x in w}) + program.warnings
+    volts = motion.spindle_rpm / 15000.0 * machine.design.spindle_voltage_v
+    result = ServoLoop(machine, config).run(
+        controllers, references={"x": motion.x_ref_um, "z": motion.z_ref_um},
+        spindle_voltage_v=volts)
+    m = metrics(result, "program", AXES)
+    ce = nc.contour_error_um(program, result.axes["x"].true_um, result.axes["z"].true_um)
+    m["contour_error_max_um"] = float(np.max(ce))
+    m["contour_error_rms_um"] = float(np.sqrt(np.mean(ce ** 2)))
+    m["program_duration_s"] = motion.duration_s
+    m["pulses"] = {"x": int(np.abs(motion.pulses_x).sum()), "z": int(np.abs(motion.pulses_z).sum())}
+    ex = Experiment(trajectory=str(path), controller=controller, axes=AXES, result=result,
+                    metrics=m, warnings=caught,
+                    controller_repr={a: repr(c) for a, c in controllers.items()},
+                    machine=machine)
+    ex.program = program
+    ex.motion = motion
+    return ex

@@ -6,11 +6,12 @@ entity prefix ``P`` (``/run`` for one run; ``/<trajectory>/<controller>`` in rep
 
 * ``P/scene/<body>/<geom>``: the lathe built from the model's own geoms (boxes, cylinders,
   spheres, with their colours); ``P/scene/<body>`` carries the body's pose over time. Slide
-  motion is magnified (default x1000, stated in ``P/scene/magnification`` and the view name).
+  motion is magnified (default x100, stated in ``P/scene/magnification`` and the view name).
 * ``P/<axis>/{reference,measured,true,error,command}``: servo-rate series per axis [um].
 * ``P/spindle/speed_rpm``.
-* ``P/cycle/phase``, ``P/cycle/<axis>/{extension_um,clamp_engaged,main_um,clamp_stage_um,
-  feed_force_n}``: the clamp/push cycle at physics rate over the trace window.
+* ``P/cycle/phase``, ``P/cycle/<axis>/{extension_um,clamp_engaged,main_disp_um,
+  clamp_stage_disp_um,feed_force_n}``: the clamp/push cycle at physics rate over the trace window
+  (the slide displacements relative to the window's start, so they share a scale with the PZT).
 * ``P/circle/{reference,actual,radial_error}``: the circle test in the x-z plane [um], the
   radial error magnified; ``P/circle/position`` is the current point over time.
 
@@ -140,10 +141,11 @@ def log_run(rec: rr.RecordingStream, run: RecordedRun, *, magnification: float) 
         rec.send_columns(f"{p}/cycle/phase", indexes=tidx,
                          columns=rr.Scalars.columns(scalars=tr.phase.astype(float)))
         for axis in AXES:
+            main, stage = tr.main_um[axis], tr.clamp_stage_um[axis]
             for key, arr in (("extension_um", tr.extension_um[axis]),
                              ("clamp_engaged", tr.clamp_engaged[axis].astype(float)),
-                             ("main_um", tr.main_um[axis]),
-                             ("clamp_stage_um", tr.clamp_stage_um[axis]),
+                             ("main_disp_um", main - main[0]),
+                             ("clamp_stage_disp_um", stage - stage[0]),
                              ("feed_force_n", tr.feed_force_n[axis])):
                 rec.send_columns(f"{p}/cycle/{axis}/{key}", indexes=tidx,
                                  columns=rr.Scalars.columns(scalars=arr))
@@ -156,9 +158,9 @@ def log_circle(rec: rr.RecordingStream, prefix: str, res: RunResult, idx) -> Non
     cx, cz, r0 = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"], CIRCLE_RADIUS_UM
     rec.log(f"{prefix}/circle/reference",
             rr.LineStrips2D([np.c_[cx + r0 * np.cos(th), cz + r0 * np.sin(th)]],
-                            colors=[[120, 120, 120]], labels=["reference"]), static=True)
+                            colors=[[120, 120, 120]]), static=True)
     x, z = res.axes["x"].true_um, res.axes["z"].true_um
-    rec.log(f"{prefix}/circle/actual", rr.LineStrips2D([np.c_[x, z]], labels=["true path"]),
+    rec.log(f"{prefix}/circle/actual", rr.LineStrips2D([np.c_[x, z]], colors=[[31, 119, 180]]),
             static=True)
     er = radial_error_um(x, z)
     ang = np.arctan2(z - cz, x - cx)
@@ -166,7 +168,7 @@ def log_circle(rec: rr.RecordingStream, prefix: str, res: RunResult, idx) -> Non
     rec.log(f"{prefix}/circle/radial_error",
             rr.LineStrips2D([np.c_[cx + (r0 + k * er) * np.cos(ang),
                                    cz + (r0 + k * er) * np.sin(ang)]],
-                            labels=[f"radial error x{k:g}"]), static=True)
+                            colors=[[214, 39, 40]]), static=True)
     rec.send_columns(f"{prefix}/circle/position", indexes=idx,
                      columns=rr.Points2D.columns(positions=np.c_[x, z]))
     rec.send_columns(f"{prefix}/circle/radial_error_um", indexes=idx,
@@ -193,8 +195,15 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
                   for a in axes]
         circle = rrb.Spatial2DView(origin=group, name=f"{title}: circle [um]",
                                    contents=[f"+ {r.prefix}/circle/**" for r in members])
-        cycle = rrb.TimeSeriesView(origin=f"{first}/cycle",
-                                   name=f"{title}: clamp/push cycle (physics rate)")
+        c = f"{first}/cycle"
+        cycle = rrb.Vertical(
+            rrb.TimeSeriesView(origin=c, name=f"{title}: clamp/push cycle, PZT and slides [um]",
+                               contents=[f"+ {c}/*/extension_um", f"+ {c}/*/main_disp_um",
+                                         f"+ {c}/*/clamp_stage_disp_um"]),
+            rrb.TimeSeriesView(origin=c, name=f"{title}: clamp/push cycle, phase and clamp",
+                               contents=[f"+ {c}/phase", f"+ {c}/*/clamp_engaged"]),
+            rrb.TimeSeriesView(origin=c, name=f"{title}: clamp/push cycle, feed force [N]",
+                               contents=[f"+ {c}/*/feed_force_n"]))
         scene = rrb.Spatial3DView(origin=f"{first}/scene",
                                   name=f"{title}: lathe 3D (slides x{magnification:g})")
         tabs.append(rrb.Horizontal(scene, rrb.Vertical(*series),
@@ -204,7 +213,7 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
 
 
 def write_recording(path: str | Path, runs: Sequence[RecordedRun], *,
-                    magnification: float = 1000.0, recording_id: str | None = None) -> Path:
+                    magnification: float = 100.0, recording_id: str | None = None) -> Path:
     """Write ``runs`` into one .rrd file with a default blueprint; return its path."""
     path = Path(path)
     if path.parent and not path.parent.exists():

@@ -133,7 +133,8 @@ class ServoLoop:
     # ------------------------------------------------------------------------------------------
     def run(self, controllers: Mapping[str, Controller],
             references: Mapping[str, Reference] | None = None,
-            *, data: mujoco.MjData | None = None) -> RunResult:
+            *, data: mujoco.MjData | None = None,
+            spindle_voltage_v: np.ndarray | None = None) -> RunResult:
         """Run for ``config.duration_s``.
 
         Args:
@@ -141,6 +142,8 @@ class ServoLoop:
             references: axis name -> reference in um: a function of the sample times (array of
                 shape (n,) in s), an array of shape (n,), or a constant. Default 0.
             data: an ``MjData`` to start from (default: the model's reference pose, at rest).
+            spindle_voltage_v: motor voltage per sample, shape (n,) (an NC program's S and
+                M3/M4/M5); default the config's constant voltage.
         """
         m, cfg, mach = self.machine.model, self.config, self.machine
         for axis in controllers:
@@ -157,6 +160,11 @@ class ServoLoop:
         volts = mach.design.spindle_voltage_v if cfg.spindle_voltage_v is None \
             else cfg.spindle_voltage_v
         d.ctrl[mach.spindle_actuator] = volts
+        if spindle_voltage_v is not None:
+            spindle_voltage_v = np.asarray(spindle_voltage_v, dtype=float)
+            if spindle_voltage_v.shape != t.shape:
+                raise MicrolatheError(f"spindle_voltage_v has shape {spindle_voltage_v.shape}, "
+                                      f"expected {t.shape}")
 
         rng = np.random.default_rng(cfg.seed)
         res_um = mach.design.encoder_resolution_m * 1e6
@@ -215,6 +223,8 @@ class ServoLoop:
         wall0 = time.perf_counter()
         try:
             for k in range(n):
+                if spindle_voltage_v is not None:
+                    d.ctrl[mach.spindle_actuator] = spindle_voltage_v[k]
                 speed[k] = d.sensordata[mach.spindle_speed_sensor]
                 qpos[k] = d.qpos
                 plans = {}

@@ -85,9 +85,10 @@
       <geom name="x_guide_front" class="guide" type="box" size="0.0125 0.0012 0.0015" pos="0 -0.0088 0.0055" mass="0.0045"/>
       <geom name="x_guide_back" class="guide" type="box" size="0.0125 0.0012 0.0015" pos="0 0.0088 0.0055" mass="0.0045"/>
       <geom name="x_encoder_scale" class="guide" type="box" size="0.008 0.0004 0.0008" pos="0.002 -0.0104 0.0048" mass="0.0004" rgba="0.2 0.5 0.2 1"/>
-      <geom name="tool_post" class="steel" type="box" size="0.0035 0.0025 0.01325" pos="0.009 0.0135 0.01725" mass="0.0090"/>
-      <geom name="tool_shank" class="steel" type="box" size="0.0025 0.0010 0.0010" pos="0.0040 0.0135 0.0195" mass="0.0001"/>
-      <geom name="diamond_tool" type="box" size="0.0003 0.0003 0.0003" pos="0.0012 0.0135 0.0195" euler="0 0 0.785" mass="0.00001" rgba="0.85 0.95 1.0 1"/>
+      <geom name="tool_post" class="steel" type="box" size="0.0035 0.0020 0.01325" pos="0.009 0.0140 0.01725" mass="0.0090"/>
+      <!-- tool shank and diamond at spindle height; the diamond's face 5 um off the 2 mm workpiece -->
+      <geom name="tool_shank" class="steel" type="box" size="0.00145 0.0005 0.0005" pos="0.00405 0.0130 0.0204" mass="0.0001"/>
+      <geom name="diamond_tool" type="box" size="0.00015 0.00015 0.00015" pos="0.002355 0.0130 0.0204" mass="0.00001" rgba="0.85 0.95 1.0 1"/>
 
       <!-- lower slider: lathe x axis (world X). -->
       <body name="x_clamp" pos="-0.0112 0 0.0055">
@@ -103,7 +104,7 @@
         <geom name="z_guide_right" class="guide" type="box" size="0.0012 0.0115 0.0015" pos="0.0088 0 0.003" mass="0.0020"/>
 
         <!-- upper slider: lathe z axis (world Y, the spindle axis). -->
-        <body name="z_clamp" pos="0 -0.0125 0.003">
+        <body name="z_clamp" pos="0 -0.0104 0.003">
           <joint name="z_clamp" class="clamp_stage" axis="0 1 0"/>
           <geom name="z_clamp_stage" class="steel" type="box" size="0.0075 0.0010 0.0015" mass="0.0012"/>
           <geom name="z_clamp_pzt" class="pzt" type="box" size="0.0015 0.0010 0.0010" pos="0.0062 0 0" mass="0.0002"/>
@@ -111,7 +112,7 @@
         </body>
         <body name="z_main" pos="0 0.0010 0.0030">
           <joint name="z_main" class="main_slide" axis="0 1 0"/>
-          <geom name="z_main_slide" class="alu" type="box" size="0.0075 0.0105 0.0015" mass="0.0080"/>
+          <geom name="z_main_slide" class="alu" type="box" size="0.0075 0.0090 0.0015" mass="0.0080"/>
           <geom name="motor_bracket" class="alu" type="box" size="0.0050 0.0060 0.0012" pos="0 -0.0020 0.0027" mass="0.0030"/>
           <!-- 1.2 W coreless d.c. motor, 13 mm class housing [paper: 1.2 W, 15,000 rpm]. -->
           <geom name="motor_housing" type="cylinder" size="0.0065 0.0080" pos="0 -0.0020 0.0104" euler="1.5708 0 0" mass="0.0070" rgba="0.15 0.15 0.17 1"/>
@@ -146,7 +147,7 @@
     <general name="x_feed_pzt" class="feed_pzt" tendon="x_feed"/>
     <general name="z_feed_pzt" class="feed_pzt" tendon="z_feed"/>
     <!-- d.c. motor: torque = (Kt/R) V - (Kt Ke/R) w; Kt = Ke = 3.820e-3 N m/A, R = 7.5 ohm. -->
-    <general name="spindle_motor" joint="spindle" ctrlrange="0 6" gainprm="5.093e-4" biastype="affine" biasprm="0 0 -1.9454e-6"/>
+    <general name="spindle_motor" joint="spindle" ctrlrange="-6 6" gainprm="5.093e-4" biastype="affine" biasprm="0 0 -1.9454e-6"/>
   </actuator>
 
   <sensor>

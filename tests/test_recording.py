@@ -80,17 +80,17 @@ def test_recording_holds_every_series_equal_to_the_result(tmp_path, machine, cir
     clamp = _flat(column(chunks, "/run/cycle/z/clamp_engaged", "Scalars:scalars"))
     np.testing.assert_array_equal(clamp, res.trace.clamp_engaged["z"].astype(float))
     assert len(column(chunks, "/run/cycle/phase", "Scalars:scalars")) == steps
-    # the 3D scene: static geoms and body poses over time (slides magnified x1000)
+    # the 3D scene: static geoms and body poses over time (slides magnified x100)
     assert column(chunks, "/run/scene/x_main/x_main_slide", "Boxes3D:half_sizes")
     assert column(chunks, "/run/scene/spindle/workpiece", "Cylinders3D:radii")
     pos = np.array(column(chunks, "/run/scene/x_main", "Transform3D:translation")).reshape(-1, 3)
     assert pos.shape == (n, 3)
     x0 = machine.model.body("x_main").pos[0]
-    np.testing.assert_allclose(pos[:, 0] - x0, res.axes["x"].true_um * 1e-6 * 1000, atol=1e-6)
+    np.testing.assert_allclose(pos[:, 0] - x0, res.axes["x"].true_um * 1e-6 * 100, atol=1e-6)
     # the circle in the plane
     assert column(chunks, "/run/circle/reference", "LineStrips2D:strips")
     assert len(column(chunks, "/run/circle/position", "Points2D:positions")) == n
-    assert "magnified x1000" in _scalar(column(chunks, "/run/scene/magnification",
+    assert "magnified x100 " in _scalar(column(chunks, "/run/scene/magnification",
                                                "TextDocument:text"))
 
 
@@ -101,8 +101,8 @@ def test_blueprint_has_3d_series_circle_and_cycle_views(tmp_path, machine, circl
     kinds = [v[0] for v in views]
     names = " | ".join(v[1] for v in views)
     assert kinds.count("3D") == 1 and kinds.count("2D") == 1
-    assert kinds.count("TimeSeries") == 3  # x axis, z axis, cycle
-    for needle in ("x axis", "z axis", "circle", "clamp/push cycle", "slides x1000"):
+    assert kinds.count("TimeSeries") == 5  # x axis, z axis, three cycle views
+    for needle in ("x axis", "z axis", "circle", "clamp/push cycle", "slides x100)"):
         assert needle in names
 
 

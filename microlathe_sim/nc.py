@@ -1,0 +1,531 @@
+"""NC part programs: the lathe subset of RS274/NGC (as LinuxCNC reads it) to a servo reference.
+
+Supported, and nothing else (any other word is refused with its line and column):
+
+* motion ``G0`` (rapid), ``G1`` (line), ``G2``/``G3`` (arcs, centre ``I``/``K`` or radius ``R``;
+  ``R`` < 0 asks for the arc longer than a half turn), ``G4 P<seconds>`` (dwell);
+* planes ``G17`` (XY: no arcs possible, this lathe has no Y axis) and ``G18`` (XZ, the default);
+* units ``G20`` (inch) / ``G21`` (mm, the default); distance ``G90`` (absolute, default) /
+  ``G91`` (incremental; ``I``/``K`` are always incremental, as LinuxCNC's default G91.1);
+  ``G94`` (units per minute feed, the default and only mode);
+* ``F`` feed, ``S`` spindle speed [rpm], ``M3``/``M4``/``M5`` spindle cw/ccw/stop, ``M2``/``M30``
+  end (what follows is not read), ``N`` line numbers, comments in parentheses and after ``;``,
+  ``%`` delimiter lines, case-insensitive words, spaces anywhere.
+
+Coordinates: program X and Z are the displacements of the x and z slides from the start pose (the
+program zero), X in radius (not diameter) mode. The slides' travel is +/- 2.5 mm (assumed: the
+paper does not give it); a program that leaves it is refused before any motion.
+
+Motion: the path is followed at the programmed feed, clamped to the machine's 0.4 mm/s (with a
+warning); ``G0`` moves at 0.4 mm/s. Speed changes are limited to 80 mm/s^2: a change of one full
+step (2 um) per 5 ms cycle in one cycle, what the step-feed drive can do. The planner stops at
+corners and runs through tangent junctions at speed (exact stop at a corner, like G61; no corner
+blending). Arcs are interpolated exactly (points on the true circle). The reference reaches the
+servo as a pulse train at the 0.1 um system resolution [paper]: each axis's reference is a whole
+number of pulses.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from microlathe_sim.errors import MicrolatheError
+
+TRAVEL_UM = 2500.0
+FEED_LIMIT_UM_S = 400.0
+ACCEL_LIMIT_UM_S2 = 80_000.0
+PULSE_UM = 0.1
+UNITS_UM = {"G20": 25400.0, "G21": 1000.0}
+SPINDLE_MAX_RPM = 15000.0
+TANGENT_TOL_RAD = 1e-3
+
+_WORD = re.compile(r"([A-Za-z])\s*([+-]?\s*(?:\d+\.?\d*|\.\d+))")
+
+
+class ProgramError(MicrolatheError):
+    """An NC program error, naming the file, line and column."""
+
+
+@dataclass
+class Segment:
+    """One move of the tool path in um; arcs carry centre, radius and sweep."""
+
+    kind: str  # "line", "arc", "dwell"
+    start: np.ndarray
+    end: np.ndarray
+    feed_um_s: float
+    line: int
+    centre: np.ndarray | None = None
+    radius: float = 0.0
+    theta0: float = 0.0
+    sweep: float = 0.0  # signed, radians; angle measured in the (z, x) plane
+    dwell_s: float = 0.0
+    rapid: bool = False
+
+    @property
+    def length(self) -> float:
+        if self.kind == "arc":
+            return abs(self.sweep) * self.radius
+        if self.kind == "line":
+            return float(np.linalg.norm(self.end - self.start))
+        return 0.0
+
+    def point(self, s: float | np.ndarray) -> np.ndarray:
+        """Point(s) at arc length s from the start, shape (..., 2) as (x, z)."""
+        s = np.asarray(s, dtype=float)
+        if self.kind == "arc":
+            th = self.theta0 + np.sign(self.sweep) * s / self.radius
+            # angle in the (z, x) plane: z = zc + R cos, x = xc + R sin
+            return np.stack([self.centre[0] + self.radius * np.sin(th),
+                             self.centre[1] + self.radius * np.cos(th)], axis=-1)
+        if self.kind == "line" and self.length > 0:
+            u = (self.end - self.start) / self.length
+            return self.start + s[..., None] * u
+        return np.broadcast_to(self.start, s.shape + (2,)).copy()
+
+    def tangent(self, at_end: bool) -> np.ndarray | None:
+        if self.kind == "line" and self.length > 0:
+            return (self.end - self.start) / self.length
+        if self.kind == "arc":
+            th = self.theta0 + (self.sweep if at_end else 0.0)
+            sgn = np.sign(self.sweep)
+            return sgn * np.array([np.cos(th), -np.sin(th)])
+        return None
+
+    def distance(self, pts: np.ndarray) -> np.ndarray:
+        """Distance of points (n, 2) from this segment's geometry."""
+        if self.kind == "line":
+            d = self.end - self.start
+            ll = float(d @ d)
+            if ll == 0:
+                return np.linalg.norm(pts - self.start, axis=1)
+            t = np.clip((pts - self.start) @ d / ll, 0, 1)
+            return np.linalg.norm(pts - (self.start + t[:, None] * d), axis=1)
+        if self.kind == "arc":
+            rel = pts - self.centre
+            ang = np.arctan2(rel[:, 0], rel[:, 1])  # (z, x) plane angle
+            r = np.linalg.norm(rel, axis=1)
+            # is the angle inside the swept range?
+            off = (ang - self.theta0) * np.sign(self.sweep)
+            off = np.mod(off, 2 * np.pi)
+            inside = off <= abs(self.sweep) + 1e-12
+            ends = np.minimum(np.linalg.norm(pts - self.start, axis=1),
+                              np.linalg.norm(pts - self.end, axis=1))
+            return np.where(inside, np.abs(r - self.radius), ends)
+        return np.linalg.norm(pts - self.start, axis=1)
+
+
+@dataclass
+class SpindleEvent:
+    line: int
+    rpm: float  # signed: M4 negative, M5 zero
+    at_segment: int  # takes effect before this segment
+
+
+@dataclass
+class Program:
+    path: str
+    segments: list[Segment]
+    spindle: list[SpindleEvent]
+    warnings: list[str] = field(default_factory=list)
+    end_line: int | None = None
+
+    def bounds_um(self) -> tuple[np.ndarray, np.ndarray]:
+        pts = [np.zeros(2)]
+        for s in self.segments:
+            if s.kind == "arc":
+                pts.append(s.point(np.linspace(0, s.length, 721)))
+            else:
+                pts.append(np.atleast_2d(s.end))
+        allp = np.vstack([np.atleast_2d(p) for p in pts])
+        return allp.min(axis=0), allp.max(axis=0)
+
+
+def _err(where: str, line: int, col: int, msg: str) -> ProgramError:
+    return ProgramError(f"{where}:{line}:{col}: {msg}")
+
+
+def _strip_comments(text: str, where: str, lineno: int) -> list[tuple[int, str]]:
+    """Characters outside comments with their 1-based columns."""
+    out, depth = [], 0
+    for col, ch in enumerate(text, 1):
+        if depth:
+            if ch == "(":
+                raise _err(where, lineno, col, "nested comment")
+            if ch == ")":
+                depth = 0
+            continue
+        if ch == "(":
+            depth = 1
+            continue
+        if ch == ";":
+            break
+        if ch == ")":
+            raise _err(where, lineno, col, "')' without '('")
+        out.append((col, ch))
+    if depth:
+        raise _err(where, lineno, len(text), "comment not closed")
+    return out
+
+
+def _words(chars: list[tuple[int, str]], where: str, lineno: int) -> list[tuple[str, float, int]]:
+    text = "".join(c for _, c in chars)
+    cols = [c for c, _ in chars]
+    words, pos = [], 0
+    while pos < len(text):
+        if text[pos].isspace():
+            pos += 1
+            continue
+        m = _WORD.match(text, pos)
+        if not m:
+            col = cols[pos] if pos < len(cols) else (cols[-1] + 1 if cols else 1)
+            bad = text[pos:pos + 8].split()[0] if text[pos:].strip() else text[pos]
+            raise _err(where, lineno, col, f"cannot read '{bad}': expected a word such as G1 "
+                                           "or X0.5")
+        words.append((m.group(1).upper(), float(m.group(2).replace(" ", "")), cols[pos]))
+        pos = m.end()
+    return words
+
+
+def parse(text: str, where: str = "program", *, scale: float = 1.0) -> Program:
+    """Parse a program into tool-path segments (um) and spindle events."""
+    if not (math.isfinite(scale) and scale > 0):
+        raise ProgramError(f"--scale must be positive, got {scale!r}")
+    state = {"motion": None, "plane": "G18", "units": "G21", "distance": "G90", "feed": None,
+             "rpm": 0.0, "spindle": "M5"}
+    pos = np.zeros(2)  # (x, z) in um
+    segments: list[Segment] = []
+    spindle: list[SpindleEvent] = []
+    warnings: list[str] = []
+    end_line = None
+    seen_percent = 0
+    for lineno, raw in enumerate(text.splitlines(), 1):
+        stripped = raw.strip()
+        if stripped == "%":
+            seen_percent += 1
+            if seen_percent == 2:
+                end_line = lineno
+                break
+            continue
+        chars = _strip_comments(raw, where, lineno)
+        words = _words(chars, where, lineno)
+        if not words:
+            continue
+        if words[0][0] == "N":
+            words = words[1:]
+        vals: dict[str, tuple[float, int]] = {}
+        gcodes, mcodes = [], []
+        for letter, value, col in words:
+            if letter == "G":
+                code = f"G{value:g}"
+                if code not in ("G0", "G1", "G2", "G3", "G4", "G17", "G18", "G20", "G21",
+                                "G90", "G91", "G94"):
+                    raise _err(where, lineno, col, f"unsupported word {code}")
+                gcodes.append((code, col))
+            elif letter == "M":
+                code = f"M{value:g}"
+                if code not in ("M2", "M3", "M4", "M5", "M30"):
+                    raise _err(where, lineno, col, f"unsupported word {code}")
+                mcodes.append((code, col))
+            elif letter in "XZIKRFSP":
+                if letter in vals:
+                    raise _err(where, lineno, col, f"word {letter} twice on one line")
+                vals[letter] = (value, col)
+            elif letter == "N":
+                raise _err(where, lineno, col, "a line number N must come first on its line")
+            elif letter == "Y":
+                raise _err(where, lineno, col, "word Y: this lathe has no Y axis")
+            else:
+                raise _err(where, lineno, col, f"unsupported word {letter}{value:g}")
+        modal_groups = {"motion": ("G0", "G1", "G2", "G3"), "plane": ("G17", "G18"),
+                        "units": ("G20", "G21"), "distance": ("G90", "G91")}
+        dwell = False
+        for group, members in modal_groups.items():
+            these = [(c, col) for c, col in gcodes if c in members]
+            if len(these) > 1:
+                raise _err(where, lineno, these[1][1],
+                           f"{these[0][0]} and {these[1][0]} on one line (same modal group)")
+            if these:
+                state[group] = these[0][0]
+        if any(c == "G4" for c, _ in gcodes):
+            dwell = True
+        u = UNITS_UM[state["units"]] * scale
+        if "F" in vals:
+            f, col = vals["F"]
+            if f <= 0:
+                raise _err(where, lineno, col, f"feed F must be positive, got {f:g}")
+            state["feed"] = f * UNITS_UM[state["units"]] / 60.0  # um/s (feeds are not scaled)
+        if "S" in vals:
+            srpm, col = vals["S"]
+            if srpm < 0:
+                raise _err(where, lineno, col, f"spindle speed S must be >= 0, got {srpm:g}")
+            if srpm > SPINDLE_MAX_RPM:
+                warnings.append(f"{where}:{lineno}: S{srpm:g} above the spindle's "
+                                f"{SPINDLE_MAX_RPM:g} rpm, clamped")
+                srpm = SPINDLE_MAX_RPM
+            state["rpm"] = srpm
+        spindle_change = None
+        for code, col in mcodes:
+            if code in ("M3", "M4", "M5"):
+                state["spindle"] = code
+                spindle_change = code
+            if code in ("M2", "M30"):
+                end_line = lineno
+        if spindle_change or ("S" in vals and state["spindle"] != "M5"):
+            sign = {"M3": 1.0, "M4": -1.0, "M5": 0.0}[state["spindle"]]
+            spindle.append(SpindleEvent(lineno, sign * state["rpm"], len(segments)))
+        if dwell:
+            if "P" not in vals:
+                raise _err(where, lineno, [c for g, c in gcodes if g == "G4"][0],
+                           "G4 needs P (seconds)")
+            p, col = vals["P"]
+            if p < 0:
+                raise _err(where, lineno, col, f"dwell P must be >= 0, got {p:g}")
+            segments.append(Segment("dwell", pos.copy(), pos.copy(), 0.0, lineno, dwell_s=p))
+        axes_given = [k for k in ("X", "Z") if k in vals]
+        motion = state["motion"]
+        if axes_given and not dwell:
+            if motion is None:
+                raise _err(where, lineno, vals[axes_given[0]][1],
+                           "axis words without a motion mode (G0, G1, G2 or G3)")
+            target = pos.copy()
+            for k, i in (("X", 0), ("Z", 1)):
+                if k in vals:
+                    v = vals[k][0] * u
+                    target[i] = target[i] + v if state["distance"] == "G91" else v
+            if motion in ("G0", "G1"):
+                if motion == "G1":
+                    if state["feed"] is None:
+                        raise _err(where, lineno, vals[axes_given[0]][1],
+                                   "G1 without a feed: give F first")
+                    feed = state["feed"]
+                else:
+                    feed = FEED_LIMIT_UM_S
+                if feed > FEED_LIMIT_UM_S * (1 + 1e-9):
+                    warnings.append(f"{where}:{lineno}: feed {feed * 60 / 1000:g} mm/min above "
+                                    f"the machine's {FEED_LIMIT_UM_S * 60 / 1000:g} mm/min "
+                                    "(0.4 mm/s), clamped")
+                    feed = FEED_LIMIT_UM_S
+                segments.append(Segment("line", pos.copy(), target, feed, lineno,
+                                        rapid=motion == "G0"))
+            else:
+                segments.append(_arc(where, lineno, motion, state, pos, target, vals, u,
+                                     warnings))
+            pos = target
+        elif motion in ("G2", "G3") and any(k in vals for k in "IKR") and not axes_given:
+            col = min(vals[k][1] for k in "IKR" if k in vals)
+            raise _err(where, lineno, col, f"{motion} needs an end point (X and/or Z)")
+        for k in ("I", "K", "R"):
+            if k in vals and (motion not in ("G2", "G3") or not axes_given):
+                raise _err(where, lineno, vals[k][1], f"word {k} is only read with G2/G3")
+        if "P" in vals and not dwell:
+            raise _err(where, lineno, vals["P"][1], "word P is only read with G4")
+        if end_line is not None:
+            break
+    prog = Program(where, segments, spindle, warnings, end_line)
+    lo, hi = prog.bounds_um()
+    for i, name in ((0, "X"), (1, "Z")):
+        if lo[i] < -TRAVEL_UM - 1e-6 or hi[i] > TRAVEL_UM + 1e-6:
+            worst = next((s for s in segments
+                          if np.any(np.abs(np.atleast_2d(
+                              s.point(np.linspace(0, s.length, 181)))[:, i]) > TRAVEL_UM + 1e-6)),
+                         None)
+            line = worst.line if worst else 0
+            raise ProgramError(f"{where}:{line}: the move leaves the {name} slide's travel "
+                               f"(+/-{TRAVEL_UM / 1000:g} mm from the start): {name} reaches "
+                               f"{(lo[i] if lo[i] < -TRAVEL_UM else hi[i]) / 1000:.4g} mm")
+    return prog
+
+
+def _arc(where, lineno, motion, state, start, end, vals, u, warnings) -> Segment:
+    col0 = min(c for _, c in vals.values())
+    if state["plane"] != "G18":
+        raise _err(where, lineno, col0, f"{motion} in the G17 (XY) plane: this lathe has no Y "
+                                        "axis; select G18 (XZ)")
+    if state["feed"] is None:
+        raise _err(where, lineno, col0, f"{motion} without a feed: give F first")
+    feed = state["feed"]
+    if feed > FEED_LIMIT_UM_S * (1 + 1e-9):
+        warnings.append(f"{where}:{lineno}: feed {feed * 60 / 1000:g} mm/min above the "
+                        f"machine's {FEED_LIMIT_UM_S * 60 / 1000:g} mm/min (0.4 mm/s), clamped")
+        feed = FEED_LIMIT_UM_S
+    cw = motion == "G2"
+    # work in the (z, x) plane: u = z (first axis of G18), v = x
+    s_uv = np.array([start[1], start[0]])
+    e_uv = np.array([end[1], end[0]])
+    if "R" in vals:
+        if "I" in vals or "K" in vals:
+            raise _err(where, lineno, vals["R"][1], "give either R or I/K, not both")
+        r_signed = vals["R"][0] * u
+        r = abs(r_signed)
+        chord = e_uv - s_uv
+        c = float(np.linalg.norm(chord))
+        if c == 0:
+            raise _err(where, lineno, vals["R"][1], "R form cannot make a full circle; use I/K")
+        if c > 2 * r + 1e-9:
+            raise _err(where, lineno, vals["R"][1],
+                       f"R{vals['R'][0]:g} is smaller than half the distance to the end point")
+        h = math.sqrt(max(r * r - c * c / 4, 0.0))
+        mid = (s_uv + e_uv) / 2
+        perp = np.array([-chord[1], chord[0]]) / c  # left of the chord (CCW side)
+        # centre on the right of the chord for a short CW arc, left for a short CCW arc
+        side = -1.0 if cw else 1.0
+        if r_signed < 0:
+            side = -side
+        centre = mid + side * h * perp
+    else:
+        if "I" not in vals and "K" not in vals:
+            raise _err(where, lineno, col0, f"{motion} needs I/K (centre) or R (radius)")
+        i_off = vals["I"][0] * u if "I" in vals else 0.0
+        k_off = vals["K"][0] * u if "K" in vals else 0.0
+        centre = s_uv + np.array([k_off, i_off])
+        r = float(np.linalg.norm(s_uv - centre))
+        r_end = float(np.linalg.norm(e_uv - centre))
+        if r == 0:
+            raise _err(where, lineno, col0, "arc of zero radius")
+        if abs(r - r_end) > max(0.1, 1e-3 * r):
+            raise _err(where, lineno, col0,
+                       f"radius to the end ({r_end / 1000:.6g} mm) differs from the radius to "
+                       f"the start ({r / 1000:.6g} mm)")
+    th0 = math.atan2(s_uv[1] - centre[1], s_uv[0] - centre[0])
+    th1 = math.atan2(e_uv[1] - centre[1], e_uv[0] - centre[0])
+    sweep = th1 - th0
+    if cw:
+        while sweep >= -1e-12:
+            sweep -= 2 * math.pi
+        if np.allclose(s_uv, e_uv, atol=1e-9):
+            sweep = -2 * math.pi
+    else:
+        while sweep <= 1e-12:
+            sweep += 2 * math.pi
+        if np.allclose(s_uv, e_uv, atol=1e-9):
+            sweep = 2 * math.pi
+    if sweep < -2 * math.pi or sweep > 2 * math.pi:
+        sweep = math.copysign(2 * math.pi, sweep)
+    # Segment.point uses z = zc + R cos(th), x = xc + R sin(th): th is the angle from +z to +x,
+    # the same as atan2(v, u) above
+    seg = Segment("arc", start.copy(), end.copy(), feed, lineno,
+                  centre=np.array([centre[1], centre[0]]), radius=r, theta0=th0, sweep=sweep)
+    # snap the end to the exact arc end (within the radius tolerance)
+    seg.end = seg.point(seg.length)
+    return seg
+
+
+# -- planning ------------------------------------------------------------------------------------
+@dataclass
+class Motion:
+    """The servo reference of a program, sampled at the servo period.
+
+    Attributes:
+        time_s: (n,). x_um, z_um: exact path points (n,). x_ref_um, z_ref_um: the pulse train
+        (whole pulses of 0.1 um). pulses_x, pulses_z: pulses per period (n,). spindle_rpm: (n,)
+        signed. duration_s: end of motion.
+    """
+
+    time_s: np.ndarray
+    x_um: np.ndarray
+    z_um: np.ndarray
+    x_ref_um: np.ndarray
+    z_ref_um: np.ndarray
+    pulses_x: np.ndarray
+    pulses_z: np.ndarray
+    spindle_rpm: np.ndarray
+    duration_s: float
+
+
+def _profile(length, v0, vc, v1, a):
+    """Trapezoidal profile over ``length``: returns (times, function t -> s)."""
+    if length <= 0:
+        return 0.0, lambda t: np.zeros_like(t)
+    vc = max(vc, 1e-12)
+    d1 = (vc * vc - v0 * v0) / (2 * a)
+    d3 = (vc * vc - v1 * v1) / (2 * a)
+    if d1 + d3 > length:  # triangle: peak below the feed
+        vc = math.sqrt(max((2 * a * length + v0 * v0 + v1 * v1) / 2, 0.0))
+        d1 = (vc * vc - v0 * v0) / (2 * a)
+        d3 = (vc * vc - v1 * v1) / (2 * a)
+    d2 = max(length - d1 - d3, 0.0)
+    t1 = (vc - v0) / a
+    t2 = d2 / vc
+    t3 = (vc - v1) / a
+    total = t1 + t2 + t3
+
+    def s_of(t):
+        t = np.clip(t, 0, total)
+        return np.where(t < t1, v0 * t + 0.5 * a * t * t,
+               np.where(t < t1 + t2, d1 + vc * (t - t1),
+                        d1 + d2 + vc * (t - t1 - t2) - 0.5 * a * (t - t1 - t2) ** 2))
+    return total, s_of
+
+
+def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCEL_LIMIT_UM_S2,
+         tail_s: float = 0.0) -> Motion:
+    """Time the program's path and sample it at the servo period."""
+    segs = program.segments
+    n = len(segs)
+    vj = np.zeros(n + 1)  # junction speeds
+    for i in range(n - 1):
+        a, b = segs[i], segs[i + 1]
+        ta, tb = a.tangent(True), b.tangent(False)
+        if ta is not None and tb is not None and \
+                math.acos(float(np.clip(ta @ tb, -1, 1))) < TANGENT_TOL_RAD:
+            vj[i + 1] = min(a.feed_um_s, b.feed_um_s)
+    lengths = [s.length for s in segs]
+    for i in range(n):  # forward: reachable from the previous junction
+        vj[i + 1] = min(vj[i + 1], math.sqrt(vj[i] ** 2 + 2 * accel_um_s2 * lengths[i]))
+    for i in range(n - 1, -1, -1):  # backward: able to stop / slow for the next
+        vj[i] = min(vj[i], math.sqrt(vj[i + 1] ** 2 + 2 * accel_um_s2 * lengths[i]))
+    pieces = []  # (t_start, duration, segment, s_of)
+    t = 0.0
+    for i, s in enumerate(segs):
+        if s.kind == "dwell":
+            pieces.append((t, s.dwell_s, s, lambda tt: np.zeros_like(tt)))
+            t += s.dwell_s
+            continue
+        dur, s_of = _profile(s.length, vj[i], s.feed_um_s, vj[i + 1], accel_um_s2)
+        pieces.append((t, dur, s, s_of))
+        t += dur
+    duration = t
+    total = duration + tail_s
+    ticks = np.arange(int(math.floor(total / period_s + 1e-9)) + 1) * period_s
+    pts = np.zeros((ticks.size, 2))
+    idx = 0
+    for k, tk in enumerate(ticks):
+        while idx < len(pieces) - 1 and tk >= pieces[idx][0] + pieces[idx][1]:
+            idx += 1
+        if not pieces:
+            continue
+        t0, dur, seg, s_of = pieces[idx]
+        local = min(max(tk - t0, 0.0), dur)
+        pts[k] = seg.point(float(s_of(np.array(local)))) if seg.kind != "dwell" else seg.start
+    ref = PULSE_UM * np.round(pts / PULSE_UM)
+    pulses = np.diff(np.round(pts / PULSE_UM), axis=0, prepend=0.0).astype(np.int64)
+    rpm = np.zeros(ticks.size)
+    seg_start = [p[0] for p in pieces] + [duration]
+    for ev in program.spindle:
+        t_on = seg_start[ev.at_segment] if ev.at_segment < len(seg_start) else duration
+        rpm[ticks >= t_on - 1e-12] = ev.rpm
+    return Motion(time_s=ticks, x_um=pts[:, 0], z_um=pts[:, 1], x_ref_um=ref[:, 0],
+                  z_ref_um=ref[:, 1], pulses_x=pulses[:, 0], pulses_z=pulses[:, 1],
+                  spindle_rpm=rpm, duration_s=duration)
+
+
+def load(path: str | Path, *, scale: float = 1.0) -> Program:
+    p = Path(path)
+    if not p.is_file():
+        raise ProgramError(f"program {p} does not exist")
+    return parse(p.read_text(), str(p), scale=scale)
+
+
+def contour_error_um(program: Program, x_um: np.ndarray, z_um: np.ndarray) -> np.ndarray:
+    """Distance of each point from the programmed path (all motion segments)."""
+    pts = np.c_[x_um, z_um]
+    segs = [s for s in program.segments if s.kind != "dwell"]
+    if not segs:
+        return np.linalg.norm(pts, axis=1)
+    return np.min(np.vstack([s.distance(pts) for s in segs]), axis=0)
