@@ -95,9 +95,14 @@ def build_parser() -> argparse.ArgumentParser:
                     "trajectories with PI, RM or no control, and report the following errors "
                     "(on the true position; the encoder's beside them).",
         epilog="Parameters for --set: " + ", ".join(sorted(REGISTRY)) + ".")
-    run.add_argument("--trajectory", required=True, choices=tuple(TRAJECTORIES),
+    run.add_argument("--trajectory", choices=tuple(TRAJECTORIES), default=None,
                      help="linear (100 um/s, reversal at 1.25 s), sine (20 um, 1 s), step "
                           "(100 um), circle (20 um radius, both axes)")
+    run.add_argument("--program", metavar="FILE.ngc", default=None,
+                     help="an NC part program (RS274/NGC lathe subset) instead of a trajectory: "
+                          "both axes and the spindle follow it")
+    run.add_argument("--scale", type=_positive_float("--scale"), default=1.0, metavar="S",
+                     help="scale the program's coordinates (not its feeds) by S (default 1)")
     run.add_argument("--controller", required=True, choices=CONTROLLERS,
                      help="pi (eq. 1 with dead zone), rm (reference model, eq. 12), none")
     run.add_argument("--duration", type=_positive_float("--duration"), default=None, metavar="S",
@@ -246,7 +251,11 @@ def cmd_hold(args) -> dict:
 
 
 def cmd_run(args) -> dict:
+    if (args.trajectory is None) == (args.program is None):
+        raise MicrolatheError("give either --trajectory or --program")
     settings = parse_assignments(args.set)
+    if args.program:
+        return _run_program(args, settings)
     overrides = {"seed": args.seed}
     if args.rrd:
         duration = args.duration or TRAJECTORIES[args.trajectory].default_duration_s
@@ -265,6 +274,29 @@ def cmd_run(args) -> dict:
     for message in ex.warnings:
         print(f"microlathe run: warning: {message}", file=sys.stderr)
     out = {"trajectory": args.trajectory, "controller": args.controller}
+    out.update(ex.metrics)
+    out["settings"] = settings
+    out["controllers"] = ex.controller_repr
+    out["warnings"] = ex.warnings
+    return out
+
+
+def _run_program(args, settings) -> dict:
+    from microlathe_sim.experiment import run_program
+
+    overrides = {"seed": args.seed}
+    ex = run_program(args.program, args.controller, scale=args.scale, settings=settings,
+                     model_path=args.model, config_overrides=overrides)
+    for message in ex.warnings:
+        print(f"microlathe run: warning: {message}", file=sys.stderr)
+    if args.rrd:
+        from microlathe_sim.recording import RecordedRun, write_recording
+
+        write_recording(args.rrd, [RecordedRun("/run", ex.machine, ex.result,
+                                               program=ex.program)],
+                        magnification=args.magnification)
+        print(f"wrote {args.rrd}", file=sys.stderr)
+    out = {"program": args.program, "controller": args.controller, "scale": args.scale}
     out.update(ex.metrics)
     out["settings"] = settings
     out["controllers"] = ex.controller_repr

@@ -152,7 +152,7 @@ def _err(where: str, line: int, col: int, msg: str) -> ProgramError:
 
 def _strip_comments(text: str, where: str, lineno: int) -> list[tuple[int, str]]:
     """Characters outside comments with their 1-based columns."""
-    out, depth = [], 0
+    out, depth, opened = [], 0, 0
     for col, ch in enumerate(text, 1):
         if depth:
             if ch == "(":
@@ -161,7 +161,7 @@ def _strip_comments(text: str, where: str, lineno: int) -> list[tuple[int, str]]
                 depth = 0
             continue
         if ch == "(":
-            depth = 1
+            depth, opened = 1, col
             continue
         if ch == ";":
             break
@@ -169,7 +169,7 @@ def _strip_comments(text: str, where: str, lineno: int) -> list[tuple[int, str]]
             raise _err(where, lineno, col, "')' without '('")
         out.append((col, ch))
     if depth:
-        raise _err(where, lineno, len(text), "comment not closed")
+        raise _err(where, lineno, opened, "comment not closed")
     return out
 
 
@@ -270,7 +270,7 @@ def parse(text: str, where: str = "program", *, scale: float = 1.0) -> Program:
                 srpm = SPINDLE_MAX_RPM
             state["rpm"] = srpm
         spindle_change = None
-        for code, col in mcodes:
+        for code, _col in mcodes:
             if code in ("M3", "M4", "M5"):
                 state["spindle"] = code
                 spindle_change = code

@@ -48,6 +48,7 @@ class RecordedRun:
     result: RunResult
     label: str = ""
     circle: bool = False
+    program: object | None = None  # an nc.Program: its path is logged beside the true path
 
 
 def _times(result: RunResult):
@@ -151,6 +152,25 @@ def log_run(rec: rr.RecordingStream, run: RecordedRun, *, magnification: float) 
                                  columns=rr.Scalars.columns(scalars=arr))
     if run.circle:
         log_circle(rec, p, res, idx)
+    if run.program is not None:
+        log_program(rec, p, res, run.program, idx)
+
+
+def log_program(rec: rr.RecordingStream, prefix: str, res: RunResult, program, idx) -> None:
+    """The programmed path and the true tool path in the x-z plane [um]."""
+    strips = []
+    for seg in program.segments:
+        if seg.kind == "dwell":
+            continue
+        n = max(2, int(np.ceil(seg.length / 0.5)) + 1) if seg.kind == "arc" else 2
+        strips.append(seg.point(np.linspace(0.0, seg.length, n)))
+    rec.log(f"{prefix}/program/path", rr.LineStrips2D(strips, colors=[[120, 120, 120]]),
+            static=True)
+    x, z = res.axes["x"].true_um, res.axes["z"].true_um
+    rec.log(f"{prefix}/program/actual", rr.LineStrips2D([np.c_[x, z]], colors=[[31, 119, 180]]),
+            static=True)
+    rec.send_columns(f"{prefix}/program/position", indexes=idx,
+                     columns=rr.Points2D.columns(positions=np.c_[x, z]))
 
 
 def log_circle(rec: rr.RecordingStream, prefix: str, res: RunResult, idx) -> None:
@@ -193,8 +213,12 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
                                      contents=[f"+ {r.prefix}/{a}/**" for r in members] +
                                               [f"- {r.prefix}/{a}/command" for r in members])
                   for a in axes]
-        circle = rrb.Spatial2DView(origin=group, name=f"{title}: circle [um]",
-                                   contents=[f"+ {r.prefix}/circle/**" for r in members])
+        if any(r.program is not None for r in members):
+            circle = rrb.Spatial2DView(origin=group, name=f"{title}: program path, x-z [um]",
+                                       contents=[f"+ {r.prefix}/program/**" for r in members])
+        else:
+            circle = rrb.Spatial2DView(origin=group, name=f"{title}: circle [um]",
+                                       contents=[f"+ {r.prefix}/circle/**" for r in members])
         c = f"{first}/cycle"
         cycle = rrb.Vertical(
             rrb.TimeSeriesView(origin=c, name=f"{title}: clamp/push cycle, PZT and slides [um]",

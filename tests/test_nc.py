@@ -1,0 +1,194 @@
+"""NC part programs: words, modal state, geometry, planning, pulses, errors, examples."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import microlathe
+
+from microlathe_sim import nc
+from microlathe_sim.experiment import run_program, run_trajectory
+from microlathe_sim.nc import ProgramError, parse, plan
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def segs(text, **kw):
+    return parse(text, "t.ngc", **kw).segments
+
+
+def test_words_modal_state_units_and_distance_modes():
+    s = segs("G21 G90 G1 X0.1 F6\nZ0.05\nG91 X0.02 Z-0.01\nG20 G90 X0.001\nG0 Z0\n")
+    assert [x.kind for x in s] == ["line"] * 5
+    np.testing.assert_allclose(s[0].end, [100, 0])
+    np.testing.assert_allclose(s[1].end, [100, 50])  # G1 and F are modal
+    np.testing.assert_allclose(s[2].end, [120, 40])  # G91: incremental
+    np.testing.assert_allclose(s[3].end, [25.4, 40])  # G20: inch, G90 absolute again
+    assert s[0].feed_um_s == pytest.approx(100.0)  # 6 mm/min
+    assert s[3].feed_um_s == pytest.approx(100.0)  # F keeps the speed it had when given
+    assert s[4].rapid and s[4].feed_um_s == pytest.approx(400.0)  # G0 at the machine's limit
+
+
+def test_feed_is_modal_in_its_units_and_clamped_with_a_warning():
+    p = parse("G20 G1 X0.001 F0.5\nG21 X0.05 F60\nX0.06\n", "t.ngc")
+    assert p.segments[0].feed_um_s == pytest.approx(0.5 * 25400 / 60)  # 0.5 in/min = 212 um/s
+    assert p.segments[1].feed_um_s == pytest.approx(400.0)  # 60 mm/min = 1 mm/s: clamped
+    assert p.segments[2].feed_um_s == pytest.approx(400.0)
+    assert len(p.warnings) == 2 and all("clamped" in w for w in p.warnings)
+    assert "t.ngc:2" in p.warnings[0] and "t.ngc:3" in p.warnings[1]
+
+
+def test_comments_line_numbers_case_spaces_and_delimiters():
+    text = ("%\n(header comment)\nn10 g21 (inline) g90 ; trailing comment G0 X9\n"
+            "N20 g 1 x 0.1 f 6\nN30 G4 P0.25\nN40 M2\nG1 X5 (never read: after M2)\n%\n")
+    p = parse(text, "t.ngc")
+    assert [s.kind for s in p.segments] == ["line", "dwell"]
+    np.testing.assert_allclose(p.segments[0].end, [100, 0])
+    assert p.segments[1].dwell_s == 0.25 and p.end_line == 6
+
+
+def test_spindle_words():
+    p = parse("S12000 M3\nG1 X0.01 F6\nM4\nG1 X0\nS20000\nM5\nG4 P0.1\n", "t.ngc")
+    assert [e.rpm for e in p.spindle] == [12000, -12000, -15000, 0]
+    assert "above the spindle" in p.warnings[0]
+    m = plan(p)
+    assert m.spindle_rpm[0] == 12000 and m.spindle_rpm[-1] == 0
+    assert -12000 in m.spindle_rpm
+
+
+@pytest.mark.parametrize("text, line, col, needle", [
+    ("G21\nG41 X1\n", 2, 1, "unsupported word G41"),
+    ("G1 X0.1 F6 T1\n", 1, 12, "unsupported word T1"),
+    ("G1 Y0.1 F6\n", 1, 4, "no Y axis"),
+    ("G1 X0.1 F6 M8\n", 1, 12, "unsupported word M8"),
+    ("G1 X0.1 F6 (open\n", 1, 12, "comment not closed"),
+    ("G1 X0.1\n", 1, 4, "without a feed"),
+    ("G0 X0.1 G1\n", 1, 9, "same modal group"),
+    ("X0.1\n", 1, 1, "without a motion mode"),
+    ("G1 X0.1 F6 X0.2\n", 1, 12, "twice"),
+    ("G1 X0.1 F6 $\n", 1, 12, "cannot read '$'"),
+    ("G17 G2 X0.1 Z0.1 R0.1 F6\n", 1, 8, "no Y axis; select G18"),
+    ("G2 X0.1 Z0.1 R0.01 F6\n", 1, 14, "smaller than half"),
+    ("G2 X0.1 Z0 I0.03 K0 F6\n", 1, 4, "differs from the radius"),
+    ("G2 X0.1 Z0 R0.1 I0.05 F6\n", 1, 12, "either R or I/K"),
+    ("G4\n", 1, 1, "needs P"),
+    ("G1 X0.1 P2 F6\n", 1, 9, "only read with G4"),
+])
+def test_errors_name_the_word_line_and_column(text, line, col, needle):
+    with pytest.raises(ProgramError) as info:
+        parse(text, "bad.ngc")
+    msg = str(info.value)
+    assert msg.startswith(f"bad.ngc:{line}:{col}:"), msg
+    assert needle in msg and "\n" not in msg
+
+
+def test_moves_beyond_travel_are_refused_before_any_motion():
+    with pytest.raises(ProgramError, match=r"bad.ngc:3: .*X slide's travel"):
+        parse("G21 G1 F6 X1\nX2\nX2.6\nX0\n", "bad.ngc")
+    with pytest.raises(ProgramError, match="Z slide"):  # an arc bulging past the travel
+        parse("G1 F6 Z2.4\nG3 X0 Z2.4 I0 K0.1\n", "bad.ngc")
+
+
+def test_arcs_are_exact_and_turn_the_right_way():
+    # G2 is clockwise seen from +Y in the X-Z plane: from the origin towards +X first
+    cw = segs("G18 G21 G2 X0 Z0.04 R0.02 F3.7699\n")[0]
+    ccw = segs("G18 G21 G3 X0 Z0.04 R0.02 F3.7699\n")[0]
+    assert cw.point(1.0)[0] > 0 and ccw.point(1.0)[0] < 0
+    for arc in (cw, ccw):
+        s = np.linspace(0, arc.length, 1001)
+        p = arc.point(s)
+        assert np.max(np.abs(np.hypot(p[:, 0] - 0, p[:, 1] - 20) - 20)) < 0.01
+        assert arc.length == pytest.approx(math.pi * 20)
+    # the radius form: R > 0 the short arc, R < 0 the long one, same end points
+    short = segs("G21 G2 X0.02 Z0.02 R0.02 F6\n")[0]
+    long_ = segs("G21 G2 X0.02 Z0.02 R-0.02 F6\n")[0]
+    assert short.length == pytest.approx(math.pi * 20 / 2)
+    assert long_.length == pytest.approx(3 * math.pi * 20 / 2)
+    np.testing.assert_allclose(short.end, [20, 20], atol=1e-9)
+    np.testing.assert_allclose(long_.end, [20, 20], atol=1e-9)
+    full = segs("G21 G3 X0 Z0 I0.01 K0 F6\n")[0]  # centre form, full circle
+    assert full.length == pytest.approx(2 * math.pi * 10)
+    np.testing.assert_allclose(full.centre, [10, 0])
+
+
+def test_planned_motion_keeps_the_feed_and_acceleration_limits():
+    p = parse("G21 G0 X0.1\nG1 Z0.05 F3\nG2 X0.1 Z0.09 R0.02\nG4 P0.1\nG0 X0 Z0\n", "t.ngc")
+    m = plan(p)
+    v = np.hypot(np.diff(m.x_um), np.diff(m.z_um)) / 0.005
+    assert np.max(v) <= 400.0 + 1e-6
+    # between samples the speed changes by at most a*D (plus sampling of the ramps)
+    assert np.max(np.abs(np.diff(v))) <= 80_000 * 0.005 * 1.01 + 1e-9
+    # every sample lies on the programmed path (arcs exact)
+    assert np.max(nc.contour_error_um(p, m.x_um, m.z_um)) < 0.01
+    assert m.duration_s > 0.1 + (50 / 50) + math.pi * 20 / 2 / 50
+
+
+def test_the_reference_is_a_pulse_train_of_0_1_um():
+    p = nc.load(EXAMPLES / "circle.ngc")
+    m = plan(p)
+    counts = m.x_ref_um / 0.1
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
+    assert np.all(np.abs(m.x_ref_um - m.x_um) <= 0.05 + 1e-9)
+    assert m.pulses_x.dtype.kind == "i"
+    np.testing.assert_allclose(np.cumsum(m.pulses_x) * 0.1, m.x_ref_um, atol=1e-9)
+    np.testing.assert_allclose(np.cumsum(m.pulses_z) * 0.1, m.z_ref_um, atol=1e-9)
+
+
+def test_a_linuxcnc_style_lathe_program_with_arcs_in_the_xz_plane():
+    p = nc.load(EXAMPLES / "turning.ngc")
+    kinds = [(s.kind, s.line) for s in p.segments]
+    assert kinds[3] == ("arc", 10) and kinds[5] == ("arc", 12)
+    fillet, corner = p.segments[3], p.segments[5]
+    assert fillet.radius == pytest.approx(40) and fillet.sweep < 0  # G2
+    assert corner.radius == pytest.approx(20) and corner.sweep > 0  # G3
+    assert abs(fillet.sweep) == pytest.approx(math.pi / 2)
+    np.testing.assert_allclose(fillet.end, [40, -340], atol=1e-9)
+    np.testing.assert_allclose(corner.end, [100, -360], atol=1e-9)
+    assert p.segments[7].kind == "dwell" and p.segments[7].dwell_s == 0.1
+    assert [e.rpm for e in p.spindle] == [12000, 0]
+    assert not p.warnings
+
+
+def test_scale_scales_coordinates_not_feeds():
+    a = segs("G21 G1 X1 F6\n", scale=0.1)[0]
+    np.testing.assert_allclose(a.end, [100, 0])
+    assert a.feed_um_s == pytest.approx(100.0)
+
+
+def test_example_programs_give_the_builtin_trajectories_results(machine):
+    settings = {"rm.discretization": "tustin"}
+    for traj in ("linear", "sine", "circle"):
+        built = run_trajectory(traj, "rm", machine=machine, settings=settings)
+        prog = run_program(EXAMPLES / f"{traj}.ngc", "rm", machine=machine, settings=settings,
+                           tail_s=0.0)
+        if traj == "circle":
+            a, b = built.metrics["radial_error_rms_um"], prog.metrics["contour_error_rms_um"]
+        else:
+            a, b = (built.metrics["axes"]["x"]["rms_error_um"],
+                    prog.metrics["axes"]["x"]["rms_error_um"])
+        assert b == pytest.approx(a, rel=0.15), traj
+    step = run_program(EXAMPLES / "step.ngc", "pi", machine=machine, tail_s=0.0)
+    assert abs(step.metrics["axes"]["x"]["steady_state_error_um"]) < 0.1
+    assert step.result.axes["x"].true_um[-1] == pytest.approx(100.0, abs=0.2)
+
+
+def test_run_program_command(tmp_path):
+    out = microlathe("run", "--program", str(EXAMPLES / "circle.ngc"), "--controller", "pi",
+                     "--json", "--rrd", str(tmp_path / "p.rrd"))
+    data = json.loads(out.stdout)
+    assert 0 < data["contour_error_max_um"] < 2 and 0 < data["contour_error_rms_um"]
+    assert data["program_duration_s"] == pytest.approx(2.0, abs=0.01)
+    assert set(data["axes"]) == {"x", "z"}
+    import rerun.chunk as rc
+
+    ents = {ch.entity_path for ch in rc.RrdReader(str(tmp_path / "p.rrd")).store().stream()}
+    assert {"/run/program/path", "/run/program/actual", "/run/x/reference"} <= ents
+    bad = tmp_path / "bad.ngc"
+    bad.write_text("G21\nG1 X0.1 F6 T3\n")
+    res = microlathe("run", "--program", str(bad), "--controller", "pi", check=False)
+    assert res.returncode == 2 and f"{bad}:2:12: unsupported word T3" in res.stderr
+    both = microlathe("run", "--program", str(bad), "--trajectory", "step", "--controller", "pi",
+                      check=False)
+    assert both.returncode == 2 and "either --trajectory or --program" in both.stderr
