@@ -388,7 +388,8 @@ class _Local:
 
         self.workers = workers
         self._make = lambda: ProcessPoolExecutor(max_workers=workers,
-                                                 mp_context=mp.get_context("spawn"))
+                                                 mp_context=mp.get_context("spawn"),
+                                                 initializer=_ignore_sigint)
         self.pool = self._make()
 
     def run(self, fn, jobs, on_result):
@@ -456,6 +457,13 @@ class _Dask:
 
     def close(self, cancel: bool = False) -> None:
         self.client.close()
+
+
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the main process, which stops the study in order."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _died(job, why: str = "worker died while running this sample") -> dict:

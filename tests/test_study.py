@@ -111,7 +111,7 @@ def test_tiny_study_end_to_end(tmp_path):
 
 
 SLOW = MINIMAL.replace("samples = 4 ", "samples = 8 ").replace("duration_s = 0.3",
-                                                                 "duration_s = 0.6")
+                                                                 "duration_s = 1.0")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
