@@ -14,6 +14,7 @@ from controllers.reference_model import (
     desired_response,
     rm_continuous,
 )
+from controllers.rejection import WithRejection, r1_continuous
 
 __all__ = [
     "PI",
@@ -23,9 +24,11 @@ __all__ = [
     "OpenLoop",
     "Playback",
     "ReferenceModel",
+    "WithRejection",
     "closed_loop",
     "desired_response",
     "discretize",
+    "r1_continuous",
     "rm_continuous",
     "sampled_plant",
     "symmetric_optimum",

@@ -49,6 +49,7 @@ class RecordedRun:
     label: str = ""
     circle: bool = False
     program: object | None = None  # an nc.Program: its path is logged beside the true path
+    cut: object | None = None  # a machining.CutResult: surface and cutting forces
 
 
 def _times(result: RunResult):
@@ -154,6 +155,58 @@ def log_run(rec: rr.RecordingStream, run: RecordedRun, *, magnification: float) 
         log_circle(rec, p, res, idx)
     if run.program is not None:
         log_program(rec, p, res, run.program, idx)
+    if run.cut is not None:
+        log_cut(rec, p, run.cut, magnification=magnification)
+
+
+def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
+            n_theta: int = 90, n_axial: int = 300) -> None:
+    """The machined surface as a mesh on the spindle (deviation from the programmed surface
+    magnified), and the cutting forces over time."""
+    s = cut.surface
+    ti = np.linspace(0, s.n_theta - 1, n_theta).astype(int)
+    ai = np.linspace(0, s.n_a - 1, min(n_axial, s.n_a)).astype(int)
+    r = s.r[np.ix_(ti, ai)]
+    nominal = cut.nominal_um[ai]
+    k = magnification * 10.0
+    r_vis = (nominal[None, :] + k * (r - nominal[None, :])) * 1e-6  # m
+    th = ti * s.dtheta
+    # spindle body frame: axis +y, free end at y = 8 mm, the cut's angle psi = spindle angle
+    m = cut.experiment.machine.model
+    wp = m.geom("workpiece").id
+    y_end = m.geom_pos[wp][1] + m.geom_size[wp][1]
+    y = y_end - s.a_um[ai] * 1e-6
+    xs = r_vis * np.cos(th)[:, None]
+    zs = r_vis * np.sin(th)[:, None]
+    ys = np.broadcast_to(y[None, :], xs.shape)
+    verts = np.stack([xs, ys, zs], axis=-1).reshape(-1, 3)
+    na = len(ai)
+    tris = []
+    for i in range(n_theta):
+        i2 = (i + 1) % n_theta
+        for j in range(na - 1):
+            a0, a1 = i * na + j, i2 * na + j
+            tris.append([a0, a1, a0 + 1])
+            tris.append([a1, a1 + 1, a0 + 1])
+    dev = (r - nominal[None, :]).reshape(-1)
+    span = max(float(np.max(np.abs(dev))), 1e-6)
+    u = np.clip(0.5 + 0.5 * dev / span, 0, 1)
+    colors = np.stack([255 * u, 80 + 0 * u, 255 * (1 - u)], axis=-1).astype(np.uint8)
+    rec.log(f"{prefix}/scene/spindle/machined_surface",
+            rr.Mesh3D(vertex_positions=verts, triangle_indices=np.array(tris),
+                      vertex_colors=colors), static=True)
+    rec.log(f"{prefix}/scene/spindle/machined_surface/note",
+            rr.TextDocument(f"Machined surface: deviation from the programmed surface "
+                            f"magnified x{k:g} (red: above, blue: below)."), static=True)
+    f = cut.forces
+    tidx = [rr.TimeColumn("sim_time", duration=f["time_s"])]
+    for key in ("main_force_n", "thrust_force_n", "feed_force_n", "chip_area_um2",
+                "chip_thickness_um"):
+        rec.send_columns(f"{prefix}/cutting/{key}", indexes=tidx,
+                         columns=rr.Scalars.columns(scalars=f[key]))
+    rec.send_columns(f"{prefix}/cutting/spindle_rpm", indexes=tidx,
+                     columns=rr.Scalars.columns(scalars=f["spindle_speed_rad_s"] * 60 /
+                                                (2 * np.pi)))
 
 
 def log_program(rec: rr.RecordingStream, prefix: str, res: RunResult, program, idx) -> None:
@@ -230,8 +283,13 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
                                contents=[f"+ {c}/*/feed_force_n"]))
         scene = rrb.Spatial3DView(origin=f"{first}/scene",
                                   name=f"{title}: lathe 3D (slides x{magnification:g})")
-        tabs.append(rrb.Horizontal(scene, rrb.Vertical(*series),
-                                   rrb.Vertical(circle, cycle), name=title))
+        right = [circle, cycle]
+        if any(r.cut is not None for r in members):
+            right.insert(1, rrb.TimeSeriesView(
+                origin=group, name=f"{title}: cutting forces [N]",
+                contents=[f"+ {r.prefix}/cutting/*_force_n" for r in members]))
+        tabs.append(rrb.Horizontal(scene, rrb.Vertical(*series), rrb.Vertical(*right),
+                                   name=title))
     root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs)
     return rrb.Blueprint(root, collapse_panels=False)
 

@@ -134,7 +134,7 @@ class ServoLoop:
     def run(self, controllers: Mapping[str, Controller],
             references: Mapping[str, Reference] | None = None,
             *, data: mujoco.MjData | None = None,
-            spindle_voltage_v: np.ndarray | None = None) -> RunResult:
+            spindle_voltage_v: np.ndarray | None = None, process=None) -> RunResult:
         """Run for ``config.duration_s``.
 
         Args:
@@ -144,6 +144,9 @@ class ServoLoop:
             data: an ``MjData`` to start from (default: the model's reference pose, at rest).
             spindle_voltage_v: motor voltage per sample, shape (n,) (an NC program's S and
                 M3/M4/M5); default the config's constant voltage.
+            process: an object acting on the machine between chunks of physics steps (the
+                cutting process): ``chunks_per_phase``, ``before(m, d)``, ``after(m, d)`` and
+                ``end(m, d)``. Python then runs between chunks, never inside a physics step.
         """
         m, cfg, mach = self.machine.model, self.config, self.machine
         for axis in controllers:
@@ -215,7 +218,19 @@ class ServoLoop:
                     p = plans[a]
                     ctrl[ids[a].feed_actuator] = p.rates_m_s[j]
                     frictionloss[ids[a].clamp_dof] = f_on if p.clamp[j] else f_off
-                if tracing:
+                if process is not None:
+                    k = max(1, int(process.chunks_per_phase))
+                    edges = np.linspace(a0, a1, k + 1).round().astype(int)
+                    for c0, c1 in zip(edges[:-1], edges[1:], strict=True):
+                        if c1 <= c0:
+                            continue
+                        process.before(m, d)
+                        if tracing:
+                            tracer.record(m, d, c1 - c0, j, plans)
+                        else:
+                            mujoco.mj_step(m, d, nstep=c1 - c0)
+                        process.after(m, d)
+                elif tracing:
                     tracer.record(m, d, a1 - a0, j, plans)
                 else:
                     mujoco.mj_step(m, d, nstep=a1 - a0)
@@ -263,6 +278,8 @@ class ServoLoop:
             for a in AXES:
                 frictionloss[ids[a].clamp_dof] = saved_friction[a]
                 ctrl[ids[a].feed_actuator] = 0.0
+            if process is not None:
+                process.end(m, d)
         wall = time.perf_counter() - wall0
 
         axes = {a: AxisTrace(reference_um=ref[a], measured_um=rec[a]["measured"],

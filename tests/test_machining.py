@@ -1,0 +1,155 @@
+"""Machining: the force model's limits, the surface generator against theory, R1, the command."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from helpers import microlathe
+
+from controllers import ReferenceModel, WithRejection, sampled_plant
+from controllers.discrete import DirectForm
+from microlathe_sim import MicrolatheError
+from microlathe_sim.machining import CuttingModel, Surface, machine_program, surface_metrics
+
+
+def test_force_model_limits():
+    m = CuttingModel()
+    assert m.forces_n(0.0, 1.0) == (0.0, 0.0, 0.0)  # no chip, no force
+    linear = CuttingModel(size_exponent=0.0)  # no size effect: force proportional to area
+    f1, f2 = linear.forces_n(10.0, 1.0)[0], linear.forces_n(20.0, 2.0)[0]
+    assert f2 == pytest.approx(2 * f1)
+    assert f1 == pytest.approx(800.0 * 10.0 * 1e-6)  # Kc [N/mm^2] x area [mm^2]
+    # the size effect: a thinner chip costs more energy per volume, up to the cap
+    assert m.specific_energy_n_mm2(0.5) > m.specific_energy_n_mm2(5.0) > 800.0
+    assert m.specific_energy_n_mm2(1e-6) == m.kc_max_n_mm2
+    fc, ft, ff = m.forces_n(10.0, 1.0)
+    assert ft == pytest.approx(0.7 * fc) and ff == pytest.approx(0.3 * fc)
+
+
+def _ideal_turning(feed_um, nose_um, revs=40, depth_um=5.0, n_theta=360, da=0.02):
+    """An ideal tool path: constant radius, continuous feed per revolution."""
+    s = Surface(0.0, da, int((revs * feed_um + 2 * nose_um) / da), n_theta=n_theta,
+                r0_um=1000.0)
+    steps = revs * n_theta * 2
+    th = np.linspace(0, revs * 2 * math.pi, steps)
+    a = -nose_um + feed_um * th / (2 * math.pi)
+    s.cut(th, a, np.full(steps, 1000.0 - depth_um), nose_um)
+    nominal = np.full(s.n_a, 1000.0 - depth_um)
+    return s, nominal, (a.min(), a.max())
+
+
+def test_surface_recovers_the_feed_mark_roughness_f2_over_8r():
+    f, r = 4.0, 50.0
+    s, nominal, rng = _ideal_turning(f, r)
+    m = surface_metrics(s, nominal, rng, margin_um=r)
+    assert m.rz_um == pytest.approx(f * f / (8 * r), rel=0.05)  # 40 nm
+    # the marks are (nearly) parabolic arcs: Ra = 4 Rt / (9 sqrt 3)
+    assert m.ra_um == pytest.approx(4 * f * f / (8 * r) / (9 * math.sqrt(3)), rel=0.05)
+    # a helical groove: every cross-section sees the whole mark once per revolution
+    assert m.roundness_um == pytest.approx(m.rz_um, rel=0.05)
+
+
+def test_roundness_of_a_perfect_circle_path_is_zero():
+    s = Surface(0.0, 0.05, 2000, n_theta=360, r0_um=1000.0)
+    th = np.linspace(0, 4 * math.pi, 4000)
+    s.cut(th, np.full(th.size, 50.0), np.full(th.size, 995.0), 100.0)
+    m = surface_metrics(s, np.where(np.abs(s.a_um - 50) < 100,
+                                    np.minimum(1000, 995 + 100 - np.sqrt(np.maximum(
+                                        100 ** 2 - (s.a_um - 50) ** 2, 0))), 1000),
+                        (49.0, 51.0), margin_um=-5.0)
+    assert m.roundness_max_um < 1e-9
+    assert abs(m.diameter_error_um) < 1e-9
+
+
+def test_r1_rejects_a_known_disturbance_on_the_linear_plant():
+    """Y = G (U + P): G1 = G, so R1 = G1/G = 1 cancels a known input disturbance."""
+    d = 0.005
+    num, den = sampled_plant(alpha1=6.67e-6, alpha2=0.0033, period_s=d)
+    rng = np.random.default_rng(0)
+    p = np.repeat(rng.normal(0, 0.3, 40), 10)  # a piecewise-constant, known disturbance
+
+    def run(ctl):
+        plant = DirectForm(num[1:], den)
+        ctl.reset()
+        y, err = 0.0, []
+        for k in range(p.size):
+            ref = 0.0  # regulation: all of the error is the disturbance's
+            err.append(ref - y)
+            u = ctl.update(ref, y)
+            y = plant.step(u + p[k])
+        return np.array(err[50:])
+
+    rm = ReferenceModel(discretization="tustin", warn=False)
+    without = run(rm)
+    with_r1 = run(WithRejection(ReferenceModel(discretization="tustin", warn=False), 1.0,
+                                schedule=p))
+    assert np.sqrt(np.mean(without ** 2)) > 0.1  # the disturbance moves the output
+    assert np.sqrt(np.mean(with_r1 ** 2)) < 1e-9 * np.sqrt(np.mean(without ** 2)) + 1e-12
+
+
+PASS = """G18 G21 G90 G94
+M3 S15000
+G4 P0.12
+G0 X{x}
+G1 Z0.25 F15
+G0 X0.0
+M5
+M30
+"""
+
+
+def test_machine_command_writes_metrics_and_figures(tmp_path):
+    prog = tmp_path / "pass.ngc"
+    prog.write_text(PASS.format(x="0.010"))
+    out = microlathe("machine", "--program", str(prog), "--controller", "rm", "--set",
+                     "rm.discretization=tustin", "--out", str(tmp_path / "o"), "--json",
+                     "--rrd", str(tmp_path / "cut.rrd"))
+    m = json.loads(out.stdout)
+    for key in ("ra_um", "rz_um", "roundness_um", "diameter_error_um", "max_cutting_force_n"):
+        assert np.isfinite(m[key]), key
+    assert 0 < m["max_cutting_force_n"] < 0.5  # a 5 um deep, 1 um/rev cut in brass: mN-class
+    assert 0 <= m["ra_um"] < m["rz_um"] < 1.0
+    assert m["spindle_droop_rpm"] > 0  # the cutting torque slows the spindle
+    for name in ("machining.json", "profile.png", "roundness.png"):
+        assert (tmp_path / "o" / name).stat().st_size > 500
+    import rerun.chunk as rc
+
+    ents = {ch.entity_path for ch in rc.RrdReader(str(tmp_path / "cut.rrd")).store().stream()}
+    assert "/run/scene/spindle/machined_surface" in ents
+    assert {"/run/cutting/main_force_n", "/run/cutting/thrust_force_n"} <= ents
+
+
+def test_deeper_cut_makes_more_force(machine, tmp_path):
+    prog_a, prog_b = tmp_path / "a.ngc", tmp_path / "b.ngc"
+    prog_a.write_text(PASS.format(x="0.008"))  # 3 um deep
+    prog_b.write_text(PASS.format(x="0.015"))  # 10 um deep
+    a = machine_program(prog_a, "pi", machine=machine)
+    b = machine_program(prog_b, "pi", machine=machine)
+    assert b.metrics["max_main_force_n"] > 2 * a.metrics["max_main_force_n"]
+
+
+@pytest.mark.parametrize("text, needle", [
+    (PASS.format(x="0.030"), ":5: the cut is 2"),
+    (PASS.format(x="0.010").replace("M3 S15000", "M5"),
+     ":5: the tool engages the workpiece while the spindle"),
+])
+def test_impossible_cuts_are_refused(machine, tmp_path, text, needle):
+    prog = tmp_path / "bad.ngc"
+    prog.write_text(text)
+    with pytest.raises(MicrolatheError, match=needle):
+        machine_program(prog, "pi", machine=machine)
+
+
+def test_the_chuck_is_refused(machine, tmp_path):
+    """The slides' travel keeps this pin's chuck out of reach; a shorter stick-out is not."""
+    from microlathe_sim import nc
+    from microlathe_sim.machining import Cutting, check_program
+
+    prog = nc.parse(PASS.format(x="0.010"), "chuck.ngc")
+    motion = nc.plan(prog)
+    cutting = Cutting(machine, Surface(0.0, 1.0, 10))
+    check_program(prog, motion, cutting)  # the 5 mm stick-out: fine
+    cutting.stickout_um = 200.0  # a pin sticking out 0.2 mm: the pass runs into the chuck
+    with pytest.raises(MicrolatheError, match=r"chuck\.ngc:5: the tool would reach the chuck"):
+        check_program(prog, motion, cutting)
