@@ -16,6 +16,7 @@ from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiment import CONTROLLERS, run_trajectory
 from microlathe_sim.machine import AXES, Machine, MachineParams
 from microlathe_sim.parameters import REGISTRY, parse_assignments
+from microlathe_sim.result import jsonable
 from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command
 from microlathe_sim.study import StudyInterrupted
 from microlathe_sim.trajectories import TRAJECTORIES
@@ -490,18 +491,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"microlathe {args.command}: interrupted", file=sys.stderr)
         return 130
     if getattr(args, "json", False):
-        print(json.dumps(out, indent=2, default=_jsonable))
+        print(json.dumps(out, indent=2, default=jsonable))
     elif args.command not in ("reproduce", "view", "study", "machine"):
         _print_human(out)
     return 0
-
-
-def _jsonable(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serialisable: {type(obj)}")
 
 
 if __name__ == "__main__":

@@ -21,8 +21,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from controllers import closed_loop
 from controllers.identification import fit_eq10, prbs
 from controllers.pi import symmetric_optimum
@@ -30,6 +28,7 @@ from controllers.reference_model import ReferenceModel
 from microlathe_sim.experiment import run_trajectory
 from microlathe_sim.machine import AXES, Machine
 from microlathe_sim.parallel import Progress, TaskPool, default_workers, worker_machine
+from microlathe_sim.result import jsonable
 from microlathe_sim.servo import RunConfig, ServoLoop
 
 PAPER_ALPHA1, PAPER_ALPHA2, PAPER_OMEGA_N = 6.67e-6, 0.0033, 320.0
@@ -233,14 +232,6 @@ def write_outputs(summary: dict, data: dict, out_dir: Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = figures.reproduce_figures(summary, data, out_dir)
     summary["figures"] = [p.name for p in paths]
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_json))
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=jsonable))
     (out_dir / "REPORT.md").write_text(report.render(summary))
     return [out_dir / "summary.json", out_dir / "REPORT.md", *paths]
-
-
-def _json(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serialisable: {type(obj)}")

@@ -69,3 +69,12 @@ class RunResult:
     @property
     def spindle_speed_rpm(self) -> np.ndarray:
         return self.spindle_speed_rad_s * 60.0 / (2 * np.pi)
+
+
+def jsonable(obj):
+    """``json.dumps(default=...)`` for numpy scalars and arrays."""
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj)}")

@@ -29,7 +29,8 @@ def test_hold_json_reports_drift_in_nanometres():
     assert out["drift_nm"] == out["drift_nm_z"]
 
 
-@pytest.mark.parametrize("args", [[], ["feed"], ["hold"]])
+@pytest.mark.parametrize("args", [[], ["feed"], ["hold"], ["run"], ["reproduce"], ["study"],
+                                  ["machine"], ["view"]])
 def test_help_on_every_command(args):
     out = microlathe(*args, "--help")
     assert "usage: microlathe" in out.stdout

@@ -122,8 +122,11 @@ def test_an_interrupted_study_resumes_without_repeating_or_losing_samples(tmp_pa
     results = out_dir / "results.csv"
     cmd = [sys.executable, "-m", "microlathe_sim.cli", "study", str(spec), "--out", str(out_dir),
            "--workers", "2", "--no-progress"]
+    # a shell running us in the background may have set SIGINT to "ignored", which children
+    # inherit (and Python then keeps): give the study the default Ctrl-C, as in a terminal
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     while time.time() < deadline:
         if results.exists() and len(results.read_text().splitlines()) >= 5:
