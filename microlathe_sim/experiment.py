@@ -156,17 +156,24 @@ def metrics(result: RunResult, trajectory: str, axes) -> dict:
     return out
 
 
-def run_program(path, controller: str, *, scale: float = 1.0,
-                settings: Mapping[str, object] | None = None, machine: Machine | None = None,
-                model_path=None, config_overrides: Mapping[str, object] | None = None,
-                tail_s: float = 0.2) -> Experiment:
-    """Run an NC part program (both axes and the spindle) with ``controller``.
+@dataclass
+class ProgramSetup:
+    """A part program made ready to run: its motion, the machine, config and controllers."""
 
-    The reference of each axis is the program's pulse train (whole 0.1 um pulses), sampled at
-    the servo period; the run lasts the program's duration plus ``tail_s`` to settle. Metrics add
-    ``contour_error_max_um`` / ``contour_error_rms_um`` (distance of the true tool path from the
-    programmed path) and ``program_duration_s``.
-    """
+    program: object
+    machine: Machine
+    motion: object
+    config: RunConfig
+    controllers: dict
+    parts: object
+    warnings: list[str]
+
+
+def program_setup(path, controller: str, *, scale: float = 1.0,
+                  settings: Mapping[str, object] | None = None, machine: Machine | None = None,
+                  model_path=None, config_overrides: Mapping[str, object] | None = None,
+                  tail_s: float = 0.2) -> ProgramSetup:
+    """Load, check and plan a program; build the machine, run config and controllers."""
     from microlathe_sim import nc
 
     program = nc.load(path, scale=scale)
@@ -180,8 +187,7 @@ def run_program(path, controller: str, *, scale: float = 1.0,
     run_kw = dict(parts.run)
     run_kw.update(config_overrides or {})
     run_kw.setdefault("hysteresis", machine.params.pzt_hysteresis)
-    period = run_kw.get("servo_period_s", 0.005)
-    motion = nc.plan(program, period, tail_s=tail_s)
+    motion = nc.plan(program, run_kw.get("servo_period_s", 0.005), tail_s=tail_s)
     run_kw["duration_s"] = motion.time_s[-1]
     config = RunConfig(**run_kw)
     ctl_kwargs = parts.pi if controller == "pi" else parts.rm if controller == "rm" else {}
@@ -189,6 +195,28 @@ def run_program(path, controller: str, *, scale: float = 1.0,
         warnings.simplefilter("always")
         controllers = {a: make_controller(controller, machine, config, ctl_kwargs) for a in AXES}
     caught = sorted({str(x.message) for x in w}) + program.warnings
+    return ProgramSetup(program, machine, motion, config, controllers, parts, caught)
+
+
+def run_program(path, controller: str, *, scale: float = 1.0,
+                settings: Mapping[str, object] | None = None, machine: Machine | None = None,
+                model_path=None, config_overrides: Mapping[str, object] | None = None,
+                tail_s: float = 0.2) -> Experiment:
+    """Run an NC part program (both axes and the spindle) with ``controller``.
+
+    The reference of each axis is the program's pulse train (whole 0.1 um pulses), sampled at
+    the servo period; the run lasts the program's duration plus ``tail_s`` to settle. Metrics add
+    ``contour_error_max_um`` / ``contour_error_rms_um`` (distance of the true tool path from the
+    programmed path) and ``program_duration_s``.
+    """
+    from microlathe_sim import nc
+
+    setup = program_setup(path, controller, scale=scale, settings=settings, machine=machine,
+                          model_path=model_path, config_overrides=config_overrides,
+                          tail_s=tail_s)
+    program, machine, motion, config, controllers = (
+        setup.program, setup.machine, setup.motion, setup.config, setup.controllers)
+    caught = setup.warnings
     volts = motion.spindle_rpm / 15000.0 * machine.design.spindle_voltage_v
     result = ServoLoop(machine, config).run(
         controllers, references={"x": motion.x_ref_um, "z": motion.z_ref_um},

@@ -381,27 +381,18 @@ def machine_program(path, controller: str = "rm", *, settings=None, machine=None
     """Cut the part program ``path`` with ``controller`` (pi, rm, rm_r1 or none)."""
     from controllers import WithRejection
     from microlathe_sim import nc
-    from microlathe_sim.experiment import make_controller
-    from microlathe_sim.machine import AXES, Machine, MachineParams
-    from microlathe_sim.parameters import split
-    from microlathe_sim.servo import RunConfig, ServoLoop
+    from microlathe_sim.experiment import program_setup
+    from microlathe_sim.machine import AXES
+    from microlathe_sim.servo import ServoLoop
 
     if controller not in CONTROLLERS:
         raise MicrolatheError(f"unknown controller '{controller}' (choose from "
                               f"{', '.join(CONTROLLERS)})")
-    program = nc.load(path, scale=scale)
-    if not program.segments:
-        raise MicrolatheError(f"program {path} has no motion")
-    parts = split(settings or {})
-    if machine is None:
-        machine = Machine.load(None, MachineParams(**parts.machine))
-    run_kw = dict(parts.run)
-    run_kw.setdefault("hysteresis", machine.params.pzt_hysteresis)
-    motion = nc.plan(program, run_kw.get("servo_period_s", 0.005), tail_s=tail_s)
-    run_kw["duration_s"] = motion.time_s[-1]
-    config = RunConfig(**run_kw)
-    at = motion.z_um
-    a_lo = max(0.0, float(np.min(at)) - nose_um - 5) if at.size else 0.0
+    base = "rm" if controller == "rm_r1" else controller
+    setup = program_setup(path, base, scale=scale, settings=settings, machine=machine,
+                          tail_s=tail_s)
+    program, machine, motion, config, controllers = (
+        setup.program, setup.machine, setup.motion, setup.config, setup.controllers)
     probe = Cutting(machine, Surface(0.0, 1.0, 1, 1), nose_um=nose_um, model=model)
     a_min = probe.a0_tool_um + float(np.min(motion.z_um)) - nose_um - 5
     a_max = probe.a0_tool_um + float(np.max(motion.z_um)) + nose_um + 5
@@ -412,13 +403,6 @@ def machine_program(path, controller: str = "rm", *, settings=None, machine=None
                       r0_um=probe.r_stock_um)
     cutting = Cutting(machine, surface, nose_um=nose_um, model=model)
     predicted = check_program(program, motion, cutting)
-    base = "rm" if controller == "rm_r1" else controller
-    ctl_kwargs = parts.pi if base == "pi" else parts.rm if base == "rm" else {}
-    import warnings as _w
-
-    with _w.catch_warnings(record=True) as caught:
-        _w.simplefilter("always")
-        controllers = {a: make_controller(base, machine, config, ctl_kwargs) for a in AXES}
     if controller == "rm_r1":
         # R1 = G1/G for the z slide: each step is shortened by F/k (the feed PZT's compliance),
         # G1 = (1/k)/(D s) [um/N] while stepping; its static part alpha2/(k D) [command/N].
@@ -458,7 +442,7 @@ def machine_program(path, controller: str = "rm", *, settings=None, machine=None
         "evaluated_axial_um": [sm.evaluated_from_um, sm.evaluated_to_um],
         "nose_radius_um": nose_um, "grid_um": da_um, "program_duration_s": motion.duration_s,
         "sim_s": result.sim_s, "wall_s": result.wall_s, "rtf": result.rtf,
-        "warnings": sorted({str(x.message) for x in caught}) + program.warnings,
+        "warnings": setup.warnings,
         "controller": controller,
     }
     from microlathe_sim.experiment import Experiment
