@@ -44,9 +44,10 @@ def _positive_float(name: str):
 def _rrd(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", metavar="PATH", default=None,
                    help="write a rerun recording of the run (open it with 'microlathe view PATH')")
-    p.add_argument("--magnification", type=_positive_float("--magnification"), default=100.0,
+    p.add_argument("--magnification", type=_positive_float("--magnification"), default=None,
                    metavar="K", help="slide displacement magnification in the recording's 3D "
-                                     "view (default 100: 10 um show as 1 mm)")
+                                     "view (default: the largest excursion shows as about 3 "
+                                     "mm, x1 to x1000)")
 
 
 def _common(p: argparse.ArgumentParser) -> None:

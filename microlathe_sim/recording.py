@@ -6,7 +6,8 @@ entity prefix ``P`` (``/run`` for one run; ``/<trajectory>/<controller>`` in rep
 
 * ``P/scene/<body>/<geom>``: the lathe built from the model's own geoms (boxes, cylinders,
   spheres, with their colours); ``P/scene/<body>`` carries the body's pose over time. Slide
-  motion is magnified (default x100, stated in ``P/scene/magnification`` and the view name).
+  motion is magnified (by default so that the largest excursion shows as about 3 mm, x1 to
+  x1000 in 1-2-5 steps; stated in ``P/scene/magnification`` and the view name).
 * ``P/<axis>/{reference,measured,true,error,command}``: servo-rate series per axis [um].
 * ``P/spindle/speed_rpm``.
 * ``P/cycle/phase``, ``P/cycle/<axis>/{extension_um,clamp_engaged,main_disp_um,
@@ -21,6 +22,7 @@ A default blueprint is saved in the recording.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -168,8 +170,10 @@ def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
     ai = np.linspace(0, s.n_a - 1, min(n_axial, s.n_a)).astype(int)
     r = s.r[np.ix_(ti, ai)]
     nominal = cut.nominal_um[ai]
-    k = magnification * 10.0
-    r_vis = (nominal[None, :] + k * (r - nominal[None, :])) * 1e-6  # m
+    k = 1000.0
+    # a skin 20 um outside the stock (the pin's cylinder would hide the real radius), its
+    # deviation from the programmed surface magnified x1000
+    r_vis = (s.r0_um + 20.0 + k * (r - nominal[None, :])) * 1e-6  # m
     th = ti * s.dtheta
     # spindle body frame: axis +y, free end at y = 8 mm, the cut's angle psi = spindle angle
     m = cut.experiment.machine.model
@@ -190,14 +194,16 @@ def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
             tris.append([a1, a1 + 1, a0 + 1])
     dev = (r - nominal[None, :]).reshape(-1)
     span = max(float(np.max(np.abs(dev))), 1e-6)
-    u = np.clip(0.5 + 0.5 * dev / span, 0, 1)
-    colors = np.stack([255 * u, 80 + 0 * u, 255 * (1 - u)], axis=-1).astype(np.uint8)
+    u = np.clip(dev / span, -1, 1)  # blue (below) - white (programmed) - red (above)
+    colors = np.stack([np.where(u > 0, 255, 255 * (1 + u)), 255 * (1 - np.abs(u)),
+                       np.where(u < 0, 255, 255 * (1 - u))], axis=-1).astype(np.uint8)
     rec.log(f"{prefix}/scene/spindle/machined_surface",
             rr.Mesh3D(vertex_positions=verts, triangle_indices=np.array(tris),
                       vertex_colors=colors), static=True)
     rec.log(f"{prefix}/scene/spindle/machined_surface/note",
-            rr.TextDocument(f"Machined surface: deviation from the programmed surface "
-                            f"magnified x{k:g} (red: above, blue: below)."), static=True)
+            rr.TextDocument(f"Machined surface, drawn as a skin just outside the 2 mm pin: its "
+                            f"deviation from the programmed surface magnified x{k:g} (red: "
+                            "above, white: as programmed, blue: below)."), static=True)
     f = cut.forces
     tidx = [rr.TimeColumn("sim_time", duration=f["time_s"])]
     for key in ("main_force_n", "thrust_force_n", "feed_force_n", "chip_area_um2",
@@ -270,33 +276,59 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
             circle = rrb.Spatial2DView(origin=group, name=f"{title}: program path, x-z [um]",
                                        contents=[f"+ {r.prefix}/program/**" for r in members])
         else:
-            circle = rrb.Spatial2DView(origin=group, name=f"{title}: circle [um]",
+            circle = rrb.Spatial2DView(origin=group,
+                                       name=f"{title}: circle [um], radial error x"
+                                            f"{CIRCLE_MAGNIFICATION:g}",
                                        contents=[f"+ {r.prefix}/circle/**" for r in members])
         c = f"{first}/cycle"
+        has_trace = any(r.result.trace is not None for r in members)
         cycle = rrb.Vertical(
             rrb.TimeSeriesView(origin=c, name=f"{title}: clamp/push cycle, PZT and slides [um]",
-                               contents=[f"+ {c}/*/extension_um", f"+ {c}/*/main_disp_um",
-                                         f"+ {c}/*/clamp_stage_disp_um"]),
+                               contents=[f"+ {c}/{a}/{k}" for a in AXES
+                                         for k in ("extension_um", "main_disp_um",
+                                                   "clamp_stage_disp_um")]),
             rrb.TimeSeriesView(origin=c, name=f"{title}: clamp/push cycle, phase and clamp",
-                               contents=[f"+ {c}/phase", f"+ {c}/*/clamp_engaged"]),
+                               contents=[f"+ {c}/phase"] +
+                                        [f"+ {c}/{a}/clamp_engaged" for a in AXES]),
             rrb.TimeSeriesView(origin=c, name=f"{title}: clamp/push cycle, feed force [N]",
-                               contents=[f"+ {c}/*/feed_force_n"]))
-        scene = rrb.Spatial3DView(origin=f"{first}/scene",
-                                  name=f"{title}: lathe 3D (slides x{magnification:g})")
-        right = [circle, cycle]
+                               contents=[f"+ {c}/{a}/feed_force_n" for a in AXES]))
+        scene = rrb.Spatial3DView(
+            origin=f"{first}/scene", name=f"{title}: lathe 3D (slides x{magnification:g})",
+            eye_controls=rrb.EyeControls3D(position=[0.075, -0.045, 0.055],
+                                           look_target=[0.002, 0.008, 0.018],
+                                           eye_up=[0.0, 0.0, 1.0]))
+        right = [circle, cycle] if has_trace else [circle]
         if any(r.cut is not None for r in members):
             right.insert(1, rrb.TimeSeriesView(
                 origin=group, name=f"{title}: cutting forces [N]",
-                contents=[f"+ {r.prefix}/cutting/*_force_n" for r in members]))
+                contents=[f"+ {r.prefix}/cutting/{k}" for r in members
+                          for k in ("main_force_n", "thrust_force_n", "feed_force_n")]))
         tabs.append(rrb.Horizontal(scene, rrb.Vertical(*series), rrb.Vertical(*right),
                                    name=title))
     root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs)
     return rrb.Blueprint(root, collapse_panels=False)
 
 
+def auto_magnification(runs: Sequence[RecordedRun], *, target_mm: float = 3.0) -> float:
+    """A 1-2-5 magnification that shows the largest slide excursion as about ``target_mm``
+    (between x1 and x1000): large enough to see, small enough that the lathe holds together."""
+    reach_um = max((float(np.max(np.abs(tr.true_um))) for r in runs
+                    for tr in r.result.axes.values()), default=0.0)
+    if reach_um <= 0:
+        return 1000.0
+    k = min(max(target_mm * 1e3 / reach_um, 1.0), 1000.0)
+    decade = 10 ** math.floor(math.log10(k))
+    return float(max(m * decade for m in (1, 2, 5) if m * decade <= k))
+
+
 def write_recording(path: str | Path, runs: Sequence[RecordedRun], *,
-                    magnification: float = 100.0, recording_id: str | None = None) -> Path:
-    """Write ``runs`` into one .rrd file with a default blueprint; return its path."""
+                    magnification: float | None = None, recording_id: str | None = None) -> Path:
+    """Write ``runs`` into one .rrd file with a default blueprint; return its path.
+
+    ``magnification`` of the slides in the 3D view: default :func:`auto_magnification`.
+    """
+    if magnification is None:
+        magnification = auto_magnification(runs)
     path = Path(path)
     if path.parent and not path.parent.exists():
         path.parent.mkdir(parents=True, exist_ok=True)

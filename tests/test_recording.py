@@ -57,7 +57,8 @@ def circle_run(machine):
 
 def test_recording_holds_every_series_equal_to_the_result(tmp_path, machine, circle_run):
     res = circle_run.result
-    path = write_recording(tmp_path / "c.rrd", [RecordedRun("/run", machine, res, circle=True)])
+    path = write_recording(tmp_path / "c.rrd", [RecordedRun("/run", machine, res, circle=True)],
+                           magnification=100.0)
     chunks, _ = read(path)
     n = res.time_s.size
     for axis in ("x", "z"):
@@ -96,8 +97,22 @@ def test_recording_holds_every_series_equal_to_the_result(tmp_path, machine, cir
 
 def test_blueprint_has_3d_series_circle_and_cycle_views(tmp_path, machine, circle_run):
     path = write_recording(tmp_path / "b.rrd",
-                           [RecordedRun("/run", machine, circle_run.result, circle=True)])
+                           [RecordedRun("/run", machine, circle_run.result, circle=True)],
+                           magnification=100.0)
     _, views = read(path)
+    # every view's contents are paths rerun can match: a wildcard only as a trailing /**
+    reader = rc.RrdReader(str(path))
+    queries = []
+    for entry in reader.blueprints():
+        for ch in reader.store(store=entry).stream():
+            rb = ch.to_record_batch()
+            if "ViewContents:query" in rb.schema.names:
+                queries += [q for row in rb.column("ViewContents:query").to_pylist()
+                            for q in (row or [])]
+    assert queries
+    for q in queries:
+        body = q.split(" ", 1)[-1]
+        assert "*" not in body.removesuffix("/**"), q
     kinds = [v[0] for v in views]
     names = " | ".join(v[1] for v in views)
     assert kinds.count("3D") == 1 and kinds.count("2D") == 1
@@ -153,3 +168,18 @@ def test_view_without_a_display_says_how_to_open_it(tmp_path):
     assert f"rerun {path}" in out.stderr and "no display" in out.stderr
     missing = microlathe("view", str(tmp_path / "none.rrd"), check=False)
     assert missing.returncode == 2 and "does not exist" in missing.stderr
+
+
+def test_auto_magnification_keeps_the_lathe_together(machine, circle_run):
+    from microlathe_sim.recording import auto_magnification
+
+    def mag(reach_um):
+        res = circle_run.result
+        axes = {a: type(tr)(**{**tr.__dict__, "true_um": tr.true_um * 0 + reach_um})
+                for a, tr in res.axes.items()}
+        fake = type(res)(**{**res.__dict__, "axes": axes})
+        return auto_magnification([RecordedRun("/run", machine, fake)])
+
+    assert mag(40.0) == 50.0  # the circle: 40 um shows as 2 mm
+    assert mag(500.0) == 5.0  # a 0.5 mm cut: 2.5 mm
+    assert mag(0.01) == 1000.0 and mag(10000.0) == 1.0
