@@ -170,10 +170,15 @@ def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
     ai = np.linspace(0, s.n_a - 1, min(n_axial, s.n_a)).astype(int)
     r = s.r[np.ix_(ti, ai)]
     nominal = cut.nominal_um[ai]
-    k = 1000.0
-    # a skin 20 um outside the stock (the pin's cylinder would hide the real radius), its
-    # deviation from the programmed surface magnified x1000
-    r_vis = (s.r0_um + 20.0 + k * (r - nominal[None, :])) * 1e-6  # m
+    dev_um = r - nominal[None, :]
+    # a skin 20 um outside the stock (the pin's cylinder would hide the real radius); the
+    # deviation from the programmed surface magnified so that its 99th percentile shows as
+    # 10 um, and clipped there, so that the skin never dips into the pin
+    p99 = max(float(np.percentile(np.abs(dev_um), 99)), 1e-6)
+    k = 10.0 / p99
+    k = float(10 ** math.floor(math.log10(k)))
+    shown = np.clip(dev_um, -1.5 * p99, 1.5 * p99)
+    r_vis = (s.r0_um + 20.0 + k * shown) * 1e-6  # m
     th = ti * s.dtheta
     # spindle body frame: axis +y, free end at y = 8 mm, the cut's angle psi = spindle angle
     m = cut.experiment.machine.model
@@ -192,18 +197,17 @@ def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
             a0, a1 = i * na + j, i2 * na + j
             tris.append([a0, a1, a0 + 1])
             tris.append([a1, a1 + 1, a0 + 1])
-    dev = (r - nominal[None, :]).reshape(-1)
-    span = max(float(np.max(np.abs(dev))), 1e-6)
-    u = np.clip(dev / span, -1, 1)  # blue (below) - white (programmed) - red (above)
+    u = np.clip(shown.reshape(-1) / (1.5 * p99), -1, 1)  # blue below, white, red above
     colors = np.stack([np.where(u > 0, 255, 255 * (1 + u)), 255 * (1 - np.abs(u)),
                        np.where(u < 0, 255, 255 * (1 - u))], axis=-1).astype(np.uint8)
     rec.log(f"{prefix}/scene/spindle/machined_surface",
             rr.Mesh3D(vertex_positions=verts, triangle_indices=np.array(tris),
                       vertex_colors=colors), static=True)
     rec.log(f"{prefix}/scene/spindle/machined_surface/note",
-            rr.TextDocument(f"Machined surface, drawn as a skin just outside the 2 mm pin: its "
-                            f"deviation from the programmed surface magnified x{k:g} (red: "
-                            "above, white: as programmed, blue: below)."), static=True)
+            rr.TextDocument(f"Machined surface, drawn as a skin 20 um outside the 2 mm pin: its "
+                            f"deviation from the programmed surface magnified x{k:g} and "
+                            f"clipped at +/-{1.5 * p99:.3g} um (red: above, white: as "
+                            "programmed, blue: below)."), static=True)
     f = cut.forces
     tidx = [rr.TimeColumn("sim_time", duration=f["time_s"])]
     for key in ("main_force_n", "thrust_force_n", "feed_force_n", "chip_area_um2",
@@ -294,8 +298,8 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
                                contents=[f"+ {c}/{a}/feed_force_n" for a in AXES]))
         scene = rrb.Spatial3DView(
             origin=f"{first}/scene", name=f"{title}: lathe 3D (slides x{magnification:g})",
-            eye_controls=rrb.EyeControls3D(position=[0.075, -0.045, 0.055],
-                                           look_target=[0.002, 0.008, 0.018],
+            eye_controls=rrb.EyeControls3D(position=[0.030, -0.004, 0.036],
+                                           look_target=[0.002, 0.013, 0.020],
                                            eye_up=[0.0, 0.0, 1.0]))
         right = [circle, cycle] if has_trace else [circle]
         if any(r.cut is not None for r in members):
