@@ -34,6 +34,21 @@ class Experiment:
     machine: Machine | None = field(default=None, repr=False, compare=False)
 
 
+def machine_and_run_settings(parts, machine: Machine | None, model_path=None,
+                             config_overrides: Mapping[str, object] | None = None
+                             ) -> tuple[Machine, dict]:
+    """The machine (loaded with the machine settings unless given) and the RunConfig fields
+    from the run settings and overrides (``duration_s`` is the caller's)."""
+    if machine is None:
+        machine = Machine.load(model_path, MachineParams(**parts.machine))
+    elif parts.machine:
+        raise MicrolatheError("machine settings need a freshly loaded machine")
+    run_kw = dict(parts.run)
+    run_kw.update(config_overrides or {})
+    run_kw.setdefault("hysteresis", machine.params.pzt_hysteresis)
+    return machine, run_kw
+
+
 def make_controller(name: str, machine: Machine, config: RunConfig,
                     kwargs: Mapping[str, object] | None = None):
     """Build controller ``name`` ("pi", "rm" or "none") with its keyword arguments.
@@ -85,19 +100,11 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
         raise MicrolatheError(f"unknown axis '{axis}' (axes: {', '.join(AXES)})")
     traj = TRAJECTORIES[trajectory]
     parts = split(settings or {})
-    if machine is None:
-        params = MachineParams(**parts.machine)
-        machine = Machine.load(model_path, params)
-    elif parts.machine:
-        raise MicrolatheError("machine settings need a freshly loaded machine")
-    run_kw = dict(parts.run)
-    run_kw.update(config_overrides or {})
-    run_kw.setdefault("hysteresis", machine.params.pzt_hysteresis)
+    machine, run_kw = machine_and_run_settings(parts, machine, model_path, config_overrides)
     run_kw["duration_s"] = duration_s if duration_s is not None else traj.default_duration_s
     config = RunConfig(**run_kw)
     axes = AXES if traj.two_axis else (axis,)
     ctl_kwargs = parts.pi if controller == "pi" else parts.rm if controller == "rm" else {}
-    caught: list[str] = []
     controllers = {}
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
@@ -180,13 +187,7 @@ def program_setup(path, controller: str, *, scale: float = 1.0,
     if not program.segments:
         raise MicrolatheError(f"program {path} has no motion")
     parts = split(settings or {})
-    if machine is None:
-        machine = Machine.load(model_path, MachineParams(**parts.machine))
-    elif parts.machine:
-        raise MicrolatheError("machine settings need a freshly loaded machine")
-    run_kw = dict(parts.run)
-    run_kw.update(config_overrides or {})
-    run_kw.setdefault("hysteresis", machine.params.pzt_hysteresis)
+    machine, run_kw = machine_and_run_settings(parts, machine, model_path, config_overrides)
     motion = nc.plan(program, run_kw.get("servo_period_s", 0.005), tail_s=tail_s)
     run_kw["duration_s"] = motion.time_s[-1]
     config = RunConfig(**run_kw)

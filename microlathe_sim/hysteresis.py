@@ -69,11 +69,6 @@ class PrandtlIshlinskii:
         self.v = v_m
         return float(self.w @ self.z)
 
-    def output(self) -> float:
-        return float(self.w @ self.z)
-
-    def state(self) -> np.ndarray:
-        return self.z.copy()
 
 
 class NoHysteresis:
@@ -85,6 +80,3 @@ class NoHysteresis:
     def update(self, v_m: float) -> float:
         self.v = v_m
         return v_m
-
-    def output(self) -> float:
-        return self.v

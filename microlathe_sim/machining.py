@@ -320,7 +320,6 @@ def check_program(program, motion, cutting: Cutting) -> dict:
     left = np.full(grid.size, r_stock)  # the programmed surface, pass by pass
     n = motion.time_s.size
     depth = np.zeros(n)
-    seg_line = _sample_lines(program, motion)
     rt = cutting.r0_tool_um - motion.x_um
     at = cutting.a0_tool_um + motion.z_um
     before = left.copy()  # the material at the start of the current pass
@@ -337,7 +336,7 @@ def check_program(program, motion, cutting: Cutting) -> dict:
             before = left.copy()  # between passes
             continue
         depth[k] = d
-        line = seg_line[k]
+        line = motion.line[k]
         if d > MAX_DEPTH_UM + 1e-6:
             raise MicrolatheError(f"{program.path}:{line}: the cut is {d:.1f} um deep; the "
                                   f"cutting model is documented up to {MAX_DEPTH_UM:g} um a "
@@ -359,20 +358,6 @@ def check_program(program, motion, cutting: Cutting) -> dict:
     feed_force = -np.sign(va) * forces[:, 2]
     return {"depth_um": depth, "feed_per_rev_um": f_rev, "main_force_n": forces[:, 0],
             "feed_force_n": feed_force, "engaged": depth > 0}
-
-
-def _sample_lines(program, motion) -> np.ndarray:
-    """Program line of the segment under way at each sample (for error messages)."""
-    lines = np.zeros(motion.time_s.size, dtype=int)
-    pts = np.c_[motion.x_um, motion.z_um]
-    for k, p in enumerate(pts):
-        best, line = np.inf, program.segments[0].line if program.segments else 0
-        for s in program.segments:
-            dist = float(s.distance(p[None, :])[0])
-            if dist < best - 1e-9:
-                best, line = dist, s.line
-        lines[k] = line
-    return lines
 
 
 def machine_program(path, controller: str = "rm", *, settings=None, machine=None,

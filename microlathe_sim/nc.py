@@ -424,7 +424,8 @@ class Motion:
     Attributes:
         time_s: (n,). x_um, z_um: exact path points (n,). x_ref_um, z_ref_um: the pulse train
         (whole pulses of 0.1 um). pulses_x, pulses_z: pulses per period (n,). spindle_rpm: (n,)
-        signed. duration_s: end of motion.
+        signed. line: program line of the segment under way at each sample (n,).
+        duration_s: end of motion.
     """
 
     time_s: np.ndarray
@@ -435,6 +436,7 @@ class Motion:
     pulses_x: np.ndarray
     pulses_z: np.ndarray
     spindle_rpm: np.ndarray
+    line: np.ndarray
     duration_s: float
 
 
@@ -494,6 +496,7 @@ def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCE
     total = duration + tail_s
     ticks = np.arange(int(math.floor(total / period_s + 1e-9)) + 1) * period_s
     pts = np.zeros((ticks.size, 2))
+    lines = np.zeros(ticks.size, dtype=int)
     idx = 0
     for k, tk in enumerate(ticks):
         while idx < len(pieces) - 1 and tk >= pieces[idx][0] + pieces[idx][1]:
@@ -501,6 +504,7 @@ def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCE
         if not pieces:
             continue
         t0, dur, seg, s_of = pieces[idx]
+        lines[k] = seg.line
         local = min(max(tk - t0, 0.0), dur)
         pts[k] = seg.point(float(s_of(np.array(local)))) if seg.kind != "dwell" else seg.start
     ref = PULSE_UM * np.round(pts / PULSE_UM)
@@ -512,7 +516,7 @@ def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCE
         rpm[ticks >= t_on - 1e-12] = ev.rpm
     return Motion(time_s=ticks, x_um=pts[:, 0], z_um=pts[:, 1], x_ref_um=ref[:, 0],
                   z_ref_um=ref[:, 1], pulses_x=pulses[:, 0], pulses_z=pulses[:, 1],
-                  spindle_rpm=rpm, duration_s=duration)
+                  spindle_rpm=rpm, line=lines, duration_s=duration)
 
 
 def load(path: str | Path, *, scale: float = 1.0) -> Program:

@@ -196,7 +196,7 @@ class ServoLoop:
         frictionloss = m.dof_frictionloss
         saved_friction = {a: float(frictionloss[ids[a].clamp_dof]) for a in AXES}
         ctrl = d.ctrl
-        tracer = _Tracer(mach, cfg, t) if cfg.trace_window_s else None
+        tracer = _Tracer(mach, cfg) if cfg.trace_window_s else None
         cycle_steps = PHASES * nstep
         lat = int(round(cfg.command_latency_s / mach.timestep_s))
         if abs(lat * mach.timestep_s - cfg.command_latency_s) > 1e-9 or not 0 <= lat < cycle_steps:
@@ -309,7 +309,7 @@ class ServoLoop:
 class _Tracer:
     """Records the physics-rate window, stepping one step at a time inside it."""
 
-    def __init__(self, machine: Machine, cfg: RunConfig, t: np.ndarray) -> None:
+    def __init__(self, machine: Machine, cfg: RunConfig) -> None:
         self.machine = machine
         self.t0, self.t1 = cfg.trace_window_s
         if not self.t1 > self.t0:
