@@ -20,8 +20,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from microlathe_sim import Machine  # noqa: E402
-from microlathe_sim.experiment import run_trajectory  # noqa: E402
-from microlathe_sim.recording import RecordedRun, write_recording  # noqa: E402
+from microlathe_sim.experiments.closed_loop import run_trajectory  # noqa: E402
+from microlathe_sim.output.recording import RecordedRun, write_recording  # noqa: E402
 
 
 def main() -> None:

@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from controllers import OpenLoop  # noqa: E402
 from microlathe_sim import AXES, Machine, RunConfig, ServoLoop  # noqa: E402
-from microlathe_sim.drive import PHASES, StepFeedDrive  # noqa: E402
+from microlathe_sim.machine.drive import PHASES, StepFeedDrive  # noqa: E402
 from microlathe_sim.servo import full_stroke_command  # noqa: E402
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from microlathe_sim import Machine  # noqa: E402
-from microlathe_sim.study import _Local, evaluate, parse_spec, sample_matrix  # noqa: E402
+from microlathe_sim.study import LocalRunner, evaluate, parse_spec, sample_matrix  # noqa: E402
 
 SPEC = """
 method = "grid"
@@ -36,7 +36,7 @@ metrics = ["rms_error_um"]
 
 def throughput(workers: int, jobs: list) -> tuple[float, float]:
     t0 = time.perf_counter()
-    ex = _Local(workers)
+    ex = LocalRunner(workers)
     try:
         ex.run(evaluate, jobs[:workers], lambda r: None)  # start and warm every worker
         t1 = time.perf_counter()

@@ -11,15 +11,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from microlathe_sim.drive import STEP
 from microlathe_sim.errors import MicrolatheError
-from microlathe_sim.experiment import CONTROLLERS, run_trajectory
+from microlathe_sim.experiments import CONTROLLERS, run_trajectory
+from microlathe_sim.experiments.trajectories import TRAJECTORIES
 from microlathe_sim.machine import AXES, Machine, MachineParams
-from microlathe_sim.parameters import REGISTRY, parse_assignments
-from microlathe_sim.result import jsonable
-from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command
+from microlathe_sim.machine.drive import STEP
+from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command, jsonable
+from microlathe_sim.settings import REGISTRY, Settings
 from microlathe_sim.study import StudyInterrupted
-from microlathe_sim.trajectories import TRAJECTORIES
 
 
 class _Parser(argparse.ArgumentParser):
@@ -196,16 +195,17 @@ def trace_window(duration_s: float, start_s: float = 0.1) -> tuple[float, float]
 def _record(args, machine, result, *, circle: bool = False) -> None:
     if not getattr(args, "rrd", None):
         return
-    from microlathe_sim.recording import RecordedRun, write_recording
+    from microlathe_sim.output.recording import RecordedRun, write_recording
 
     write_recording(args.rrd, [RecordedRun("/run", machine, result, circle=circle)],
                     magnification=args.magnification)
     print(f"wrote {args.rrd}", file=sys.stderr)
 
 
-def _machine(args) -> Machine:
+def _settings(args, **run_fields) -> Settings:
+    """The settings of feed and hold: their --no-hysteresis and --timestep options."""
     params = MachineParams(pzt_hysteresis=not args.no_hysteresis, timestep_s=args.timestep)
-    return Machine.load(args.model, params)
+    return Settings.from_values({}, machine=params, **run_fields)
 
 
 def cmd_feed(args) -> dict:
@@ -213,9 +213,9 @@ def cmd_feed(args) -> dict:
 
     if args.stroke > 1.0:
         raise MicrolatheError(f"--stroke must be at most 1 (full stroke), got {args.stroke:g}")
-    machine = _machine(args)
-    config = RunConfig(duration_s=args.duration, hysteresis=not args.no_hysteresis,
-                       trace_window_s=trace_window(args.duration) if args.rrd else None)
+    settings = _settings(args, trace_window_s=trace_window(args.duration) if args.rrd else None)
+    machine = settings.load_machine(args.model)
+    config = settings.run_config(machine, args.duration)
     full_u = full_stroke_command(machine, config)
     u = (-1.0 if args.reverse else 1.0) * args.stroke * full_u
     result = ServoLoop(machine, config).run({args.axis: OpenLoop(command=u)})
@@ -246,13 +246,14 @@ def cmd_hold(args) -> dict:
 
     if args.feed_first < 0:
         raise MicrolatheError(f"--feed-first must be >= 0, got {args.feed_first}")
-    machine = _machine(args)
     period = RunConfig().servo_period_s
     # one extra period: the last command's cycle ends a latency after its sample
     lead = args.feed_first + 1 if args.feed_first else 0
     total = args.duration + lead * period
-    config = RunConfig(duration_s=total, hysteresis=not args.no_hysteresis,
-                       trace_window_s=trace_window(total, lead * period) if args.rrd else None)
+    settings = _settings(args, trace_window_s=trace_window(total, lead * period)
+                         if args.rrd else None)
+    machine = settings.load_machine(args.model)
+    config = settings.run_config(machine, total)
     full_u = full_stroke_command(machine, config)
     pushes = [full_u] * args.feed_first
     result = ServoLoop(machine, config).run({a: Playback(commands=pushes) for a in AXES})
@@ -275,18 +276,16 @@ def cmd_hold(args) -> dict:
 def cmd_run(args) -> dict:
     if (args.trajectory is None) == (args.program is None):
         raise MicrolatheError("give either --trajectory or --program")
-    settings = parse_assignments(args.set)
+    settings = Settings.parse(args.set, seed=args.seed)
     if args.program:
         return _run_program(args, settings)
-    overrides = {"seed": args.seed}
     if args.rrd:
         duration = args.duration or TRAJECTORIES[args.trajectory].default_duration_s
-        overrides["trace_window_s"] = trace_window(duration)
+        settings = settings.with_run(trace_window_s=trace_window(duration))
     ex = run_trajectory(args.trajectory, args.controller, axis=args.axis,
-                        duration_s=args.duration, settings=settings, model_path=args.model,
-                        config_overrides=overrides)
+                        duration_s=args.duration, settings=settings, model_path=args.model)
     if args.rrd:
-        from microlathe_sim.recording import RecordedRun, write_recording
+        from microlathe_sim.output.recording import RecordedRun, write_recording
 
         # the machine of the run: rebuilt from the same settings (physics is deterministic)
         write_recording(args.rrd, [RecordedRun("/run", ex.machine, ex.result,
@@ -297,22 +296,21 @@ def cmd_run(args) -> dict:
         print(f"microlathe run: warning: {message}", file=sys.stderr)
     out = {"trajectory": args.trajectory, "controller": args.controller}
     out.update(ex.metrics)
-    out["settings"] = settings
+    out["settings"] = settings.values
     out["controllers"] = ex.controller_repr
     out["warnings"] = ex.warnings
     return out
 
 
 def _run_program(args, settings) -> dict:
-    from microlathe_sim.experiment import run_program
+    from microlathe_sim.experiments import run_program
 
-    overrides = {"seed": args.seed}
     ex = run_program(args.program, args.controller, scale=args.scale, settings=settings,
-                     model_path=args.model, config_overrides=overrides)
+                     model_path=args.model)
     for message in ex.warnings:
         print(f"microlathe run: warning: {message}", file=sys.stderr)
     if args.rrd:
-        from microlathe_sim.recording import RecordedRun, write_recording
+        from microlathe_sim.output.recording import RecordedRun, write_recording
 
         write_recording(args.rrd, [RecordedRun("/run", ex.machine, ex.result,
                                                program=ex.program)],
@@ -320,7 +318,7 @@ def _run_program(args, settings) -> dict:
         print(f"wrote {args.rrd}", file=sys.stderr)
     out = {"program": args.program, "controller": args.controller, "scale": args.scale}
     out.update(ex.metrics)
-    out["settings"] = settings
+    out["settings"] = settings.values
     out["controllers"] = ex.controller_repr
     out["warnings"] = ex.warnings
     return out
@@ -330,7 +328,8 @@ def cmd_reproduce(args) -> dict:
     import time
     from pathlib import Path
 
-    from microlathe_sim.reproduce import reproduce, write_outputs
+    from microlathe_sim.experiments.reproduce import reproduce
+    from microlathe_sim.output import write_reproduce_outputs
 
     if args.workers is not None and args.workers < 1:
         raise MicrolatheError(f"--workers must be at least 1, got {args.workers}")
@@ -342,9 +341,9 @@ def cmd_reproduce(args) -> dict:
     summary, data = reproduce(machine=machine, workers=args.workers, quick=args.quick,
                               progress=not args.no_progress, trace=bool(args.rrd))
     summary["wall_s"] = time.perf_counter() - t0
-    paths = write_outputs(summary, data, out_dir)
+    paths = write_reproduce_outputs(summary, data, out_dir)
     if args.rrd:
-        from microlathe_sim.recording import RecordedRun, write_recording
+        from microlathe_sim.output.recording import RecordedRun, write_recording
 
         runs = [RecordedRun(f"/{traj}/{ctrl}", machine, ex.result, circle=traj == "circle")
                 for (traj, ctrl), ex in data["experiments"].items()]
@@ -385,20 +384,21 @@ def cmd_study(args) -> dict:
 def cmd_machine(args) -> dict:
     from pathlib import Path
 
-    from microlathe_sim import machining
+    from microlathe_sim.experiments.cutting import machine_program
+    from microlathe_sim.output import machining
 
-    settings = parse_assignments(args.set)
+    settings = Settings.parse(args.set)
     out = Path(args.out) if args.out else Path("runs/machine") / Path(args.program).stem
     ctrls = ("pi", "rm", "rm_r1") if args.compare else (args.controller,)
     cuts = {}
     for c in ctrls:
-        cuts[c] = machining.machine_program(args.program, c, settings=settings,
+        cuts[c] = machine_program(args.program, c, settings=settings,
                                             scale=args.scale)
         machining.write_cut(cuts[c], out / c if args.compare else out)
         for w in cuts[c].metrics["warnings"]:
             print(f"microlathe machine: warning: {w}", file=sys.stderr)
     if args.rrd:
-        from microlathe_sim.recording import RecordedRun, write_recording
+        from microlathe_sim.output.recording import RecordedRun, write_recording
 
         runs = [RecordedRun(f"/{c}" if args.compare else "/run", cut.experiment.machine,
                             cut.experiment.result, program=cut.experiment.program,

@@ -1,14 +1,29 @@
 """Helpers shared by the tests."""
 
-import shutil
+import os
 import subprocess
 import sys
+from pathlib import Path
+
+CHECKOUT = Path(__file__).resolve().parents[1]
 
 
-def microlathe(*args, check=True):
-    exe = shutil.which("microlathe")
-    cmd = [exe, *args] if exe else [sys.executable, "-m", "microlathe_sim.cli", *args]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+def cli_env() -> dict:
+    """The environment of a CLI subprocess: the checkout's package first on the path, so the
+    tests run this checkout's code whatever ``microlathe`` is installed or first on PATH."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(CHECKOUT), env.get("PYTHONPATH")) if p)
+    return env
+
+
+def cli_command(*args) -> list[str]:
+    """``microlathe ARGS`` as this checkout runs it (the test's own interpreter)."""
+    return [sys.executable, "-m", "microlathe_sim.cli", *map(str, args)]
+
+
+def microlathe(*args, check=True, timeout=300):
+    out = subprocess.run(cli_command(*args), capture_output=True, text=True, timeout=timeout,
+                         env=cli_env())
     if check:
         assert out.returncode == 0, out.stderr
     return out

@@ -7,9 +7,9 @@ import pytest
 from helpers import microlathe
 
 from microlathe_sim import MicrolatheError
-from microlathe_sim.experiment import run_trajectory
-from microlathe_sim.parameters import parse_assignments
-from microlathe_sim.trajectories import linear, radial_error_um
+from microlathe_sim.experiments.closed_loop import run_trajectory
+from microlathe_sim.experiments.trajectories import linear, radial_error_um
+from microlathe_sim.settings import parse_assignments
 
 
 @pytest.mark.parametrize("controller, settings", [

@@ -10,7 +10,8 @@ from helpers import microlathe
 from controllers import ReferenceModel, WithRejection, sampled_plant
 from controllers.discrete import DirectForm
 from microlathe_sim import MicrolatheError
-from microlathe_sim.machining import CuttingModel, Surface, machine_program, surface_metrics
+from microlathe_sim.experiments.cutting import machine_program
+from microlathe_sim.machining import CuttingModel, Surface, surface_metrics
 
 
 def test_force_model_limits():

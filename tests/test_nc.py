@@ -9,7 +9,7 @@ import pytest
 from helpers import microlathe
 
 from microlathe_sim import nc
-from microlathe_sim.experiment import run_program, run_trajectory
+from microlathe_sim.experiments.closed_loop import run_program, run_trajectory
 from microlathe_sim.nc import ProgramError, parse, plan
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

@@ -5,7 +5,7 @@ import pytest
 
 from controllers import OpenLoop, Playback
 from microlathe_sim import AXES, Machine, MachineParams, RunConfig, ServoLoop
-from microlathe_sim.drive import STEP
+from microlathe_sim.machine.drive import STEP
 from microlathe_sim.servo import full_stroke_command
 
 PAPER_FEED_MM_S = 0.4  # [paper] 200 Hz cycle, 0.4 mm/s

@@ -9,8 +9,8 @@ import pytest
 import rerun.chunk as rc
 from helpers import microlathe
 
-from microlathe_sim.experiment import run_trajectory
-from microlathe_sim.recording import SERIES, RecordedRun, write_recording
+from microlathe_sim.experiments.closed_loop import run_trajectory
+from microlathe_sim.output.recording import SERIES, RecordedRun, write_recording
 
 
 def read(path):
@@ -124,9 +124,9 @@ def test_blueprint_has_3d_series_circle_and_cycle_views(tmp_path, machine, circl
 def _worker_writes(args):
     path, seconds = args
     from microlathe_sim import Machine
-    from microlathe_sim.experiment import run_trajectory as run
-    from microlathe_sim.recording import RecordedRun as R
-    from microlathe_sim.recording import write_recording as write
+    from microlathe_sim.experiments.closed_loop import run_trajectory as run
+    from microlathe_sim.output.recording import RecordedRun as R
+    from microlathe_sim.output.recording import write_recording as write
 
     mach = Machine.load()
     ex = run("sine", "pi", machine=mach, duration_s=seconds)
@@ -171,7 +171,7 @@ def test_view_without_a_display_says_how_to_open_it(tmp_path):
 
 
 def test_auto_magnification_keeps_the_lathe_together(machine, circle_run):
-    from microlathe_sim.recording import auto_magnification
+    from microlathe_sim.output.recording import auto_magnification
 
     def mag(reach_um):
         res = circle_run.result

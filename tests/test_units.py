@@ -5,9 +5,9 @@ import pytest
 
 from controllers import OpenLoop
 from microlathe_sim import MicrolatheError, RunConfig, ServoLoop
-from microlathe_sim.drive import FINE, IDLE, STEP, StepFeedDrive
-from microlathe_sim.encoder import Encoder
-from microlathe_sim.hysteresis import PrandtlIshlinskii
+from microlathe_sim.machine.drive import FINE, IDLE, STEP, StepFeedDrive
+from microlathe_sim.machine.encoder import Encoder
+from microlathe_sim.machine.hysteresis import PrandtlIshlinskii
 
 
 def _loop(model, amplitude, n=200):

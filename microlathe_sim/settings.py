@@ -1,6 +1,12 @@
-"""The registry of named settings: ``--set NAME=VALUE`` and sensitivity-study parameters.
+"""Settings, parsed once: the registry of named settings and the typed :class:`Settings`.
 
-Each name says where its value goes:
+The command line (``--set NAME=VALUE``, ``--timestep``, ``--no-hysteresis``, ``--seed``) and a
+study worker (a sample's values) build one :class:`Settings` at the edge; the layers below
+(experiments, studies, machining) receive it and never parse or split names again. This module
+sits above the machine and the servo loop (it builds their ``MachineParams`` and ``RunConfig``)
+and below everything that runs experiments; it may import ``machine``, ``servo`` and ``errors``.
+
+Each registry name says where its value goes:
 
 * ``machine``: a :class:`~microlathe_sim.machine.MachineParams` field, applied to the ``MjSpec``
   before compiling (joint frictionloss, actuator gains, geom masses, numerics);
@@ -12,11 +18,14 @@ Each name says where its value goes:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.machine import Machine, MachineParams
+from microlathe_sim.servo import RunConfig
 
 
 @dataclass(frozen=True)
@@ -165,23 +174,82 @@ def parse_assignments(items: Iterable[str]) -> dict[str, object]:
     return out
 
 
+CONTROLLER_TARGETS = ("pi", "rm")
+
+
 @dataclass(frozen=True)
-class Split:
-    """Settings sorted by target."""
+class Settings:
+    """Every setting of a run, checked and sorted once by where it goes.
 
-    machine: dict
-    run: dict
-    pi: dict
-    rm: dict
+    Attributes:
+        values: the registry names given, with their checked values (what a run echoes).
+        machine: the machine's parameters (a fresh machine is compiled with them).
+        run: the run's settings (``duration_s`` is set by the experiment that runs).
+        controllers: keyword arguments of each controller family (``pi``, ``rm``).
+    """
+
+    values: Mapping[str, object] = field(default_factory=dict)
+    machine: MachineParams = field(default_factory=MachineParams)
+    run: RunConfig = field(default_factory=RunConfig)
+    controllers: Mapping[str, Mapping[str, object]] = field(
+        default_factory=lambda: {t: {} for t in CONTROLLER_TARGETS})
+
+    @classmethod
+    def parse(cls, items: Iterable[str], *, machine: MachineParams | None = None,
+              **run_fields) -> Settings:
+        """From ``NAME=VALUE`` strings (``--set``); ``machine`` and ``run_fields`` are the
+        command's own options (``--timestep``, ``--seed``, ...), under the ``--set`` values."""
+        return cls.from_values(parse_assignments(items), machine=machine, **run_fields)
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, object], *, where: str = "",
+                    machine: MachineParams | None = None, **run_fields) -> Settings:
+        """From registry names and values (numbers or text, e.g. a study's sample)."""
+        checked = {name: lookup(name, where).parse(v, where) for name, v in values.items()}
+        groups: dict[str, dict] = {"machine": {}, "run": dict(run_fields),
+                                   **{t: {} for t in CONTROLLER_TARGETS}}
+        for name, value in checked.items():
+            p = REGISTRY[name]
+            groups[p.target][p.field] = value
+        if "servo_period_s" in groups["run"]:
+            for t in CONTROLLER_TARGETS:
+                groups[t].setdefault("period_s", groups["run"]["servo_period_s"])
+        params = dataclasses.replace(machine or MachineParams(), **groups["machine"])
+        run = RunConfig(**{**groups["run"], "hysteresis": params.pzt_hysteresis})
+        return cls(values=dict(checked), machine=params, run=run,
+                   controllers=(
+                       {t: dict(groups[t]) for t in CONTROLLER_TARGETS}))
+
+    @property
+    def changes_machine(self) -> bool:
+        """True when the machine must be compiled with these settings (not the default)."""
+        return self.machine != MachineParams()
+
+    def with_run(self, **fields) -> Settings:
+        """A copy with further run settings (seed, trace window, ...)."""
+        return dataclasses.replace(self, run=dataclasses.replace(self.run, **fields))
+
+    def load_machine(self, model_path=None, machine: Machine | None = None) -> Machine:
+        """The machine these settings describe: ``machine`` reused when it has the same
+        parameters, else the model at ``model_path`` compiled with them."""
+        if machine is not None:
+            if self.changes_machine and machine.params != self.machine:
+                raise MicrolatheError("machine settings need a freshly loaded machine")
+            return machine
+        return Machine.load(model_path, self.machine)
+
+    def run_config(self, machine: Machine, duration_s: float) -> RunConfig:
+        """The run's settings for ``duration_s`` on ``machine`` (its hysteresis switch)."""
+        return dataclasses.replace(self.run, duration_s=duration_s,
+                                   hysteresis=machine.params.pzt_hysteresis)
+
+    def controller_kwargs(self, name: str) -> dict:
+        """Keyword arguments of controller ``name`` (``pi``, ``rm``; others have none)."""
+        return dict(self.controllers.get(name, {}))
 
 
-def split(settings: Mapping[str, object]) -> Split:
-    """Sort checked settings into MachineParams, RunConfig and controller keyword dicts."""
-    groups = {"machine": {}, "run": {}, "pi": {}, "rm": {}}
-    for name, value in settings.items():
-        p = lookup(name)
-        groups[p.target][p.field] = value
-    if "servo_period_s" in groups["run"]:
-        groups["pi"]["period_s"] = groups["run"]["servo_period_s"]
-        groups["rm"]["period_s"] = groups["run"]["servo_period_s"]
-    return Split(**groups)
+def as_settings(settings: Settings | Mapping[str, object] | None) -> Settings:
+    """``settings`` as :class:`Settings` (a mapping of registry names is parsed)."""
+    if isinstance(settings, Settings):
+        return settings
+    return Settings.from_values(settings or {})

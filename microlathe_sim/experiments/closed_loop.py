@@ -1,4 +1,9 @@
-"""Closed-loop experiments: a trajectory, a controller, the machine, and the metrics of a run."""
+"""Closed-loop experiments: a trajectory or a part program, a controller, the machine, the metrics.
+
+:func:`run_trajectory` and :func:`run_program` take one :class:`~microlathe_sim.settings.Settings`
+(machine parameters, run settings, controller keyword arguments), build the machine, the
+``RunConfig`` and the controllers from it, run the servo loop and compute the metrics.
+"""
 
 from __future__ import annotations
 
@@ -9,12 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controllers import PI, OpenLoop, ReferenceModel
+from microlathe_sim import nc
 from microlathe_sim.errors import MicrolatheError
-from microlathe_sim.machine import AXES, Machine, MachineParams
-from microlathe_sim.parameters import split
-from microlathe_sim.result import RunResult
+from microlathe_sim.experiments.trajectories import TRAJECTORIES, radial_error_um
+from microlathe_sim.machine import AXES, Machine
 from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command
-from microlathe_sim.trajectories import TRAJECTORIES, radial_error_um
+from microlathe_sim.servo.result import RunResult
+from microlathe_sim.settings import Settings, as_settings
 
 CONTROLLERS = ("pi", "rm", "none")
 STEADY_WINDOW_S = 0.5
@@ -32,21 +38,6 @@ class Experiment:
     warnings: list[str] = field(default_factory=list)
     controller_repr: dict[str, str] = field(default_factory=dict)
     machine: Machine | None = field(default=None, repr=False, compare=False)
-
-
-def machine_and_run_settings(parts, machine: Machine | None, model_path=None,
-                             config_overrides: Mapping[str, object] | None = None
-                             ) -> tuple[Machine, dict]:
-    """The machine (loaded with the machine settings unless given) and the RunConfig fields
-    from the run settings and overrides (``duration_s`` is the caller's)."""
-    if machine is None:
-        machine = Machine.load(model_path, MachineParams(**parts.machine))
-    elif parts.machine:
-        raise MicrolatheError("machine settings need a freshly loaded machine")
-    run_kw = dict(parts.run)
-    run_kw.update(config_overrides or {})
-    run_kw.setdefault("hysteresis", machine.params.pzt_hysteresis)
-    return machine, run_kw
 
 
 def make_controller(name: str, machine: Machine, config: RunConfig,
@@ -72,7 +63,8 @@ def make_controller(name: str, machine: Machine, config: RunConfig,
 
 
 def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
-                   duration_s: float | None = None, settings: Mapping[str, object] | None = None,
+                   duration_s: float | None = None,
+                   settings: Settings | Mapping[str, object] | None = None,
                    machine: Machine | None = None, model_path=None,
                    config_overrides: Mapping[str, object] | None = None,
                    axis_kwargs: Mapping[str, Mapping[str, object]] | None = None) -> Experiment:
@@ -83,10 +75,12 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
         controller: "pi", "rm" or "none".
         axis: the servoed axis of a single-axis trajectory.
         duration_s: simulated seconds; default the trajectory's own.
-        settings: checked registry values (``microlathe_sim.parameters``), e.g. from ``--set``.
-        machine: a machine to reuse (then machine settings must be empty); else it is loaded
-            from ``model_path`` (default: the shipped model) with the machine settings.
-        config_overrides: further RunConfig fields (seed, trace_window_s, ...).
+        settings: the run's :class:`~microlathe_sim.settings.Settings` (parsed once at the
+            edge), or a mapping of registry names to values.
+        machine: a machine to reuse (compiled with the settings' machine parameters); else it
+            is loaded from ``model_path`` (default: the shipped model) with them.
+        config_overrides: further RunConfig fields (seed, trace_window_s, ...), over the
+            settings' own.
         axis_kwargs: per-axis controller keyword arguments, over those from ``settings`` (e.g.
             gains designed from each axis's identified model).
     """
@@ -99,12 +93,12 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
     if axis not in AXES:
         raise MicrolatheError(f"unknown axis '{axis}' (axes: {', '.join(AXES)})")
     traj = TRAJECTORIES[trajectory]
-    parts = split(settings or {})
-    machine, run_kw = machine_and_run_settings(parts, machine, model_path, config_overrides)
-    run_kw["duration_s"] = duration_s if duration_s is not None else traj.default_duration_s
-    config = RunConfig(**run_kw)
+    settings = as_settings(settings).with_run(**(config_overrides or {}))
+    machine = settings.load_machine(model_path, machine)
+    config = settings.run_config(
+        machine, duration_s if duration_s is not None else traj.default_duration_s)
     axes = AXES if traj.two_axis else (axis,)
-    ctl_kwargs = parts.pi if controller == "pi" else parts.rm if controller == "rm" else {}
+    ctl_kwargs = settings.controller_kwargs(controller)
     controllers = {}
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
@@ -172,35 +166,34 @@ class ProgramSetup:
     motion: object
     config: RunConfig
     controllers: dict
-    parts: object
+    settings: Settings
     warnings: list[str]
 
 
 def program_setup(path, controller: str, *, scale: float = 1.0,
-                  settings: Mapping[str, object] | None = None, machine: Machine | None = None,
+                  settings: Settings | Mapping[str, object] | None = None,
+                  machine: Machine | None = None,
                   model_path=None, config_overrides: Mapping[str, object] | None = None,
                   tail_s: float = 0.2) -> ProgramSetup:
     """Load, check and plan a program; build the machine, run config and controllers."""
-    from microlathe_sim import nc
-
     program = nc.load(path, scale=scale)
     if not program.segments:
         raise MicrolatheError(f"program {path} has no motion")
-    parts = split(settings or {})
-    machine, run_kw = machine_and_run_settings(parts, machine, model_path, config_overrides)
-    motion = nc.plan(program, run_kw.get("servo_period_s", 0.005), tail_s=tail_s)
-    run_kw["duration_s"] = motion.time_s[-1]
-    config = RunConfig(**run_kw)
-    ctl_kwargs = parts.pi if controller == "pi" else parts.rm if controller == "rm" else {}
+    settings = as_settings(settings).with_run(**(config_overrides or {}))
+    machine = settings.load_machine(model_path, machine)
+    motion = nc.plan(program, settings.run.servo_period_s, tail_s=tail_s)
+    config = settings.run_config(machine, motion.time_s[-1])
+    ctl_kwargs = settings.controller_kwargs(controller)
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         controllers = {a: make_controller(controller, machine, config, ctl_kwargs) for a in AXES}
     caught = sorted({str(x.message) for x in w}) + program.warnings
-    return ProgramSetup(program, machine, motion, config, controllers, parts, caught)
+    return ProgramSetup(program, machine, motion, config, controllers, settings, caught)
 
 
 def run_program(path, controller: str, *, scale: float = 1.0,
-                settings: Mapping[str, object] | None = None, machine: Machine | None = None,
+                settings: Settings | Mapping[str, object] | None = None,
+                machine: Machine | None = None,
                 model_path=None, config_overrides: Mapping[str, object] | None = None,
                 tail_s: float = 0.2) -> Experiment:
     """Run an NC part program (both axes and the spindle) with ``controller``.
@@ -210,8 +203,6 @@ def run_program(path, controller: str, *, scale: float = 1.0,
     ``contour_error_max_um`` / ``contour_error_rms_um`` (distance of the true tool path from the
     programmed path) and ``program_duration_s``.
     """
-    from microlathe_sim import nc
-
     setup = program_setup(path, controller, scale=scale, settings=settings, machine=machine,
                           model_path=model_path, config_overrides=config_overrides,
                           tail_s=tail_s)

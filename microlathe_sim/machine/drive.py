@@ -39,8 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from microlathe_sim.hysteresis import NoHysteresis, PrandtlIshlinskii
-from microlathe_sim.machine import Design
+from microlathe_sim.machine.hysteresis import NoHysteresis, PrandtlIshlinskii
+from microlathe_sim.machine.model import Design
 
 IDLE, FINE, STEP = 0, 1, 2
 MODE_NAMES = {IDLE: "idle", FINE: "fine", STEP: "step"}

@@ -16,19 +16,16 @@ Independent simulations run in parallel worker processes that receive the model 
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 from controllers import closed_loop
 from controllers.identification import fit_eq10, prbs
 from controllers.pi import symmetric_optimum
 from controllers.reference_model import ReferenceModel
-from microlathe_sim.experiment import run_trajectory
+from microlathe_sim.experiments.closed_loop import run_trajectory
+from microlathe_sim.experiments.parallel import Progress, TaskPool, default_workers, worker_machine
 from microlathe_sim.machine import AXES, Machine
-from microlathe_sim.parallel import Progress, TaskPool, default_workers, worker_machine
-from microlathe_sim.result import jsonable
 from microlathe_sim.servo import RunConfig, ServoLoop
 
 PAPER_ALPHA1, PAPER_ALPHA2, PAPER_OMEGA_N = 6.67e-6, 0.0033, 320.0
@@ -223,15 +220,3 @@ def find_run(summary: dict, trajectory: str, controller: str) -> dict:
         if r["trajectory"] == trajectory and r["controller"] == controller:
             return r
     raise KeyError((trajectory, controller))
-
-
-def write_outputs(summary: dict, data: dict, out_dir: Path) -> list[Path]:
-    """Write summary.json, REPORT.md and the PNG figures into ``out_dir``."""
-    from microlathe_sim import figures, report
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = figures.reproduce_figures(summary, data, out_dir)
-    summary["figures"] = [p.name for p in paths]
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=jsonable))
-    (out_dir / "REPORT.md").write_text(report.render(summary))
-    return [out_dir / "summary.json", out_dir / "REPORT.md", *paths]

@@ -1,6 +1,6 @@
 """Rerun recordings of runs: the only module that imports rerun.
 
-Compute first, then log: a run fills arrays (:class:`~microlathe_sim.result.RunResult`) and
+Compute first, then log: a run fills arrays (:class:`~microlathe_sim.servo.result.RunResult`) and
 :func:`write_recording` writes them columnar with ``send_columns``. Layout, for a run under the
 entity prefix ``P`` (``/run`` for one run; ``/<trajectory>/<controller>`` in reproduce):
 
@@ -32,9 +32,13 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from microlathe_sim.experiments.trajectories import (
+    CIRCLE_CENTRE_UM,
+    CIRCLE_RADIUS_UM,
+    radial_error_um,
+)
 from microlathe_sim.machine import AXES, Machine
-from microlathe_sim.result import RunResult
-from microlathe_sim.trajectories import CIRCLE_CENTRE_UM, CIRCLE_RADIUS_UM, radial_error_um
+from microlathe_sim.servo.result import RunResult
 
 APPLICATION_ID = "microlathe"
 SERIES = ("reference", "measured", "true", "error", "command")

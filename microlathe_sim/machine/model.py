@@ -27,7 +27,7 @@ _MODEL_FILE = "microlathe.xml"
 
 def default_model_path() -> Path:
     """Path of the shipped MJCF: inside the installed package, else the checkout's ``model/``."""
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parents[1]  # the microlathe_sim package
     for candidate in (here / "model" / _MODEL_FILE, here.parent / "model" / _MODEL_FILE):
         if candidate.is_file():
             return candidate

@@ -11,15 +11,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from microlathe_sim.trajectories import CIRCLE_CENTRE_UM, CIRCLE_RADIUS_UM, radial_error_um  # noqa: E402
+from microlathe_sim.experiments.reproduce import CONTROLLER_LABELS  # noqa: E402
+from microlathe_sim.experiments.trajectories import (  # noqa: E402
+    CIRCLE_CENTRE_UM,
+    CIRCLE_RADIUS_UM,
+    radial_error_um,
+)
+from microlathe_sim.output.palette import CONTROLLER_COLORS as COLORS  # noqa: E402
 
-COLORS = {"pi": "#1f77b4", "rm": "#d62728", "rm_best": "#2ca02c", "rm_tustin": "#9467bd"}
 CIRCLE_MAGNIFICATION = 20.0
 
 
 def _labels(summary):
-    from microlathe_sim.reproduce import CONTROLLER_LABELS
-
     best = summary["design"]["rm"]["omega_n_best"]
     labels = dict(CONTROLLER_LABELS)
     labels["rm_best"] = f"RM eq. 12, wn = {best:g} (best)"

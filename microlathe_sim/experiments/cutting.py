@@ -1,0 +1,113 @@
+"""A cut: a part program turned on the simulated lathe with the cutting process in the loop.
+
+Joins the program set-up of :mod:`~microlathe_sim.experiments.closed_loop`, the cutting process
+and the surface metrics into a :class:`CutResult`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers import WithRejection
+from microlathe_sim import nc
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.experiments.closed_loop import Experiment, program_setup
+from microlathe_sim.experiments.closed_loop import metrics as run_metrics
+from microlathe_sim.machine import AXES
+from microlathe_sim.machining import (
+    Cutting,
+    CuttingModel,
+    Surface,
+    check_program,
+    nominal_surface,
+    surface_metrics,
+)
+from microlathe_sim.servo import ServoLoop
+
+CONTROLLERS = ("pi", "rm", "rm_r1", "none")
+
+
+@dataclass
+class CutResult:
+    experiment: object
+    surface: Surface
+    nominal_um: np.ndarray
+    metrics: dict
+    forces: dict
+    cutting: Cutting
+
+
+def machine_program(path, controller: str = "rm", *, settings=None, machine=None,
+                    scale: float = 1.0, da_um: float = 0.1, nose_um: float = 100.0,
+                    tail_s: float = 0.05, model: CuttingModel | None = None) -> CutResult:
+    """Cut the part program ``path`` with ``controller`` (pi, rm, rm_r1 or none)."""
+    if controller not in CONTROLLERS:
+        raise MicrolatheError(f"unknown controller '{controller}' (choose from "
+                              f"{', '.join(CONTROLLERS)})")
+    base = "rm" if controller == "rm_r1" else controller
+    setup = program_setup(path, base, scale=scale, settings=settings, machine=machine,
+                          tail_s=tail_s)
+    program, machine, motion, config, controllers = (
+        setup.program, setup.machine, setup.motion, setup.config, setup.controllers)
+    probe = Cutting(machine, Surface(0.0, 1.0, 1, 1), nose_um=nose_um, model=model)
+    a_min = probe.a0_tool_um + float(np.min(motion.z_um)) - nose_um - 5
+    a_max = probe.a0_tool_um + float(np.max(motion.z_um)) + nose_um + 5
+    a_lo, a_hi = max(0.0, a_min), min(probe.stickout_um, a_max)
+    if a_hi <= a_lo:
+        raise MicrolatheError(f"program {path} never reaches the workpiece")
+    surface = Surface(a_lo, da_um, int(math.ceil((a_hi - a_lo) / da_um)) + 1,
+                      r0_um=probe.r_stock_um)
+    cutting = Cutting(machine, surface, nose_um=nose_um, model=model)
+    predicted = check_program(program, motion, cutting)
+    if controller == "rm_r1":
+        # R1 = G1/G for the z slide: each step is shortened by F/k (the feed PZT's compliance),
+        # G1 = (1/k)/(D s) [um/N] while stepping; its static part alpha2/(k D) [command/N].
+        # The x slide is held by friction far above the cutting forces: G1 = 0, no R1.
+        rm = controllers["z"]
+        k_um = machine.design.pzt_stiffness_n_per_m * 1e-6
+        gain = rm.alpha2 / (k_um * config.servo_period_s)
+        controllers["z"] = WithRejection(rm, gain, schedule=predicted["feed_force_n"])
+    volts = motion.spindle_rpm / 15000.0 * machine.design.spindle_voltage_v
+    result = ServoLoop(machine, config).run(
+        controllers, references={"x": motion.x_ref_um, "z": motion.z_ref_um},
+        spindle_voltage_v=volts, process=cutting)
+    nominal = nominal_surface(program, surface, cutting.r0_tool_um, cutting.a0_tool_um,
+                              nose_um)
+    hist = cutting.history()
+    cut_a = hist["tool_axial_um"][hist["chip_area_um2"] > 0]
+    if cut_a.size == 0:
+        raise MicrolatheError(f"program {path}: the tool never cut the workpiece")
+    sm = surface_metrics(surface, nominal, (float(cut_a.min()), float(cut_a.max())),
+                         margin_um=nose_um * 0.5)
+    resultant = np.sqrt(hist["main_force_n"] ** 2 + hist["thrust_force_n"] ** 2 +
+                        hist["feed_force_n"] ** 2)
+    ce = nc.contour_error_um(program, result.axes["x"].true_um, result.axes["z"].true_um)
+    rpm = result.spindle_speed_rpm
+    eng = np.interp(result.time_s, hist["time_s"], (hist["chip_area_um2"] > 0).astype(float))
+    metrics = {
+        "ra_um": sm.ra_um, "rz_um": sm.rz_um, "roundness_um": sm.roundness_um,
+        "roundness_max_um": sm.roundness_max_um, "diameter_error_um": sm.diameter_error_um,
+        "max_cutting_force_n": float(np.max(resultant)),
+        "max_main_force_n": float(np.max(hist["main_force_n"])),
+        "max_thrust_force_n": float(np.max(hist["thrust_force_n"])),
+        "max_feed_force_n": float(np.max(np.abs(hist["feed_force_n"]))),
+        "spindle_droop_rpm": float(np.max((np.abs(motion.spindle_rpm) - np.abs(rpm))[eng > 0.5])
+                                   if np.any(eng > 0.5) else 0.0),
+        "contour_error_max_um": float(np.max(ce)),
+        "contour_error_rms_um": float(np.sqrt(np.mean(ce ** 2))),
+        "evaluated_axial_um": [sm.evaluated_from_um, sm.evaluated_to_um],
+        "nose_radius_um": nose_um, "grid_um": da_um, "program_duration_s": motion.duration_s,
+        "sim_s": result.sim_s, "wall_s": result.wall_s, "rtf": result.rtf,
+        "warnings": setup.warnings,
+        "controller": controller,
+    }
+    ex = Experiment(trajectory=str(path), controller=controller, axes=AXES, result=result,
+                    metrics=run_metrics(result, "program", AXES),
+                    controller_repr={a: repr(c) for a, c in controllers.items()},
+                    machine=machine)
+    ex.program = program
+    ex.motion = motion
+    return CutResult(ex, surface, nominal, metrics, hist, cutting)

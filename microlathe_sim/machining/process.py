@@ -1,0 +1,157 @@
+"""The cutting process inside the servo loop, and the checks of a program before it cuts.
+
+:class:`Cutting` is the servo loop's process strategy: it acts on the MuJoCo model between
+chunks of physics steps (never inside one). It may import the machining modules below it,
+``microlathe_sim.errors`` and mujoco; the machine it acts on is passed in.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.machining.forces import (
+    CHUCK_CLEARANCE_UM,
+    MAX_DEPTH_UM,
+    CuttingModel,
+    nose_profile,
+)
+from microlathe_sim.machining.surface import Surface
+
+
+class Cutting:
+    """The cutting process inside the servo loop: called around each chunk of physics steps.
+
+    It reads the slides and the spindle, sweeps the tool over the surface, computes the forces
+    and applies them (``qfrc_applied``) for the next chunk; it records a force history.
+    """
+
+    chunks_per_phase = 2
+
+    def __init__(self, machine, surface: Surface, *, nose_um: float = 100.0,
+                 model: CuttingModel | None = None) -> None:
+        self.machine = machine
+        self.surface = surface
+        self.nose_um = nose_um
+        self.model = model or CuttingModel()
+        m = machine.model
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        tool = m.geom("diamond_tool").id
+        wp = m.geom("workpiece").id
+        # radial distance of the tool's face from the spindle axis, at the start pose [um]
+        self.r0_tool_um = (d.geom_xpos[tool][0] - m.geom_size[tool][0] -
+                           d.geom_xpos[wp][0]) * 1e6
+        self.r_stock_um = m.geom_size[wp][0] * 1e6
+        free_end_y = d.geom_xpos[wp][1] + m.geom_size[wp][1]
+        self.a0_tool_um = (free_end_y - d.geom_xpos[tool][1]) * 1e6
+        self.stickout_um = 2 * m.geom_size[wp][1] * 1e6
+        self.x = machine.axis["x"]
+        self.z = machine.axis["z"]
+        self.spindle_qpos = machine.spindle_qpos
+        self.spindle_dof = machine.spindle_dof
+        self.records: list[tuple] = []
+        self._last = None
+        self._forces = (0.0, 0.0, 0.0)
+
+    def tool_position(self, d) -> tuple[float, float, float]:
+        """(angle [rad], axial a_t [um], radial r_t [um]) of the tool in the workpiece frame."""
+        return (float(d.qpos[self.spindle_qpos]),
+                self.a0_tool_um + d.qpos[self.z.main_qpos] * 1e6,
+                self.r0_tool_um - d.qpos[self.x.main_qpos] * 1e6)
+
+    def before(self, m, d) -> None:
+        if self._last is None:
+            self._last = (d.time, *self.tool_position(d))
+        fc, ft, ff = self._forces
+        d.qfrc_applied[self.x.main_dof] = -ft  # pushes the workpiece away from the tool
+        d.qfrc_applied[self.z.main_dof] = ff
+        d.qfrc_applied[self.spindle_dof] = -fc * self._last[3] * 1e-6
+
+    def after(self, m, d) -> None:
+        t0, th0, a0, r0 = self._last
+        th1, a1, r1 = self.tool_position(d)
+        dth = th1 - th0
+        n = max(1, int(math.ceil(abs(dth) / self.surface.dtheta)))
+        f = (np.arange(n) + 0.5) / n
+        removed, width = self.surface.cut(th0 + f * dth, a0 + f * (a1 - a0), r0 + f * (r1 - r0),
+                                          self.nose_um)
+        arc = abs(dth) * max(0.5 * (r0 + r1), 1.0)
+        if removed > 0 and arc > 0:
+            area = removed / arc  # um^2 of chip cross-section
+            h = area / max(width, self.surface.da_um)
+            fc, ft, ff = self.model.forces_n(area, h)
+            da = a1 - a0
+            ff = -math.copysign(ff, da) if abs(da) > 1e-9 else 0.0
+        else:
+            area = h = 0.0
+            fc = ft = ff = 0.0
+        self._forces = (fc, ft, ff)
+        omega = d.qvel[self.spindle_dof]
+        self.records.append((d.time, fc, ft, ff, area, h, a1, r1, omega))
+        self._last = (d.time, th1, a1, r1)
+
+    def end(self, m, d) -> None:
+        d.qfrc_applied[self.x.main_dof] = 0.0
+        d.qfrc_applied[self.z.main_dof] = 0.0
+        d.qfrc_applied[self.spindle_dof] = 0.0
+
+    def history(self) -> dict[str, np.ndarray]:
+        arr = np.array(self.records, dtype=float).reshape(-1, 9)
+        keys = ("time_s", "main_force_n", "thrust_force_n", "feed_force_n", "chip_area_um2",
+                "chip_thickness_um", "tool_axial_um", "tool_radius_um", "spindle_speed_rad_s")
+        return {k: arr[:, i] for i, k in enumerate(keys)}
+
+
+def check_program(program, motion, cutting: Cutting) -> dict:
+    """Refuse what cannot be cut: too deep a pass, the chuck in the way, the spindle stopped.
+
+    Returns the predicted steady cutting (depth, feed per revolution, forces) per sample.
+    """
+    nose = cutting.nose_um
+    r_stock, L = cutting.r_stock_um, cutting.stickout_um
+    grid = np.arange(-nose - 10.0, L + nose, 1.0)
+    left = np.full(grid.size, r_stock)  # the programmed surface, pass by pass
+    n = motion.time_s.size
+    depth = np.zeros(n)
+    rt = cutting.r0_tool_um - motion.x_um
+    at = cutting.a0_tool_um + motion.z_um
+    before = left.copy()  # the material at the start of the current pass
+    for k in range(n):
+        lo = np.searchsorted(grid, at[k] - nose)
+        hi = np.searchsorted(grid, at[k] + nose)
+        cutting_now = False
+        if hi > lo and rt[k] < r_stock:
+            prof = nose_profile(grid[lo:hi], at[k], rt[k], nose)
+            on_part = (grid[lo:hi] >= 0) & (grid[lo:hi] <= L)
+            cutting_now = bool(np.any(on_part & (left[lo:hi] - prof > 1e-9)))
+            d = float(np.max(np.where(on_part, before[lo:hi] - prof, 0.0)))
+        if not cutting_now:
+            before = left.copy()  # between passes
+            continue
+        depth[k] = d
+        line = motion.line[k]
+        if d > MAX_DEPTH_UM + 1e-6:
+            raise MicrolatheError(f"{program.path}:{line}: the cut is {d:.1f} um deep; the "
+                                  f"cutting model is documented up to {MAX_DEPTH_UM:g} um a "
+                                  "pass: split it into passes")
+        if abs(motion.spindle_rpm[k]) < 1.0:
+            raise MicrolatheError(f"{program.path}:{line}: the tool engages the workpiece "
+                                  "while the spindle is stopped (M3/M4 with S first)")
+        if at[k] + nose > L - CHUCK_CLEARANCE_UM:
+            raise MicrolatheError(f"{program.path}:{line}: the tool would reach the chuck "
+                                  f"(axial {at[k] / 1000:.3f} mm of a {L / 1000:g} mm "
+                                  "stick-out)")
+        left[lo:hi] = np.where(on_part, np.minimum(left[lo:hi], prof), left[lo:hi])
+    # steady chip: depth x feed per revolution
+    va = np.gradient(at, motion.time_s) if n > 1 else np.zeros(n)
+    rev_s = np.abs(motion.spindle_rpm) / 60.0
+    f_rev = np.where(rev_s > 0, np.abs(va) / np.maximum(rev_s, 1e-9), 0.0)
+    forces = np.array([cutting.model.forces_n(depth[k] * f_rev[k], f_rev[k])
+                       for k in range(n)])
+    feed_force = -np.sign(va) * forces[:, 2]
+    return {"depth_um": depth, "feed_per_rev_um": f_rev, "main_force_n": forces[:, 0],
+            "feed_force_n": feed_force, "engaged": depth > 0}

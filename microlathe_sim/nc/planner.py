@@ -1,0 +1,126 @@
+"""Planning: a parsed program timed along its path and sampled at the servo period.
+
+Feeds clamped to the machine, a trapezoidal speed profile with an acceleration limit, exact
+stop at corners and speed through tangent junctions; the reference as a 0.1 um pulse train.
+May import only ``microlathe_sim.nc.parser`` (and numpy).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from microlathe_sim.nc.parser import ACCEL_LIMIT_UM_S2, PULSE_UM, TANGENT_TOL_RAD, Program
+
+
+@dataclass
+class Motion:
+    """The servo reference of a program, sampled at the servo period.
+
+    Attributes:
+        time_s: (n,). x_um, z_um: exact path points (n,). x_ref_um, z_ref_um: the pulse train
+        (whole pulses of 0.1 um). pulses_x, pulses_z: pulses per period (n,). spindle_rpm: (n,)
+        signed. line: program line of the segment under way at each sample (n,).
+        duration_s: end of motion.
+    """
+
+    time_s: np.ndarray
+    x_um: np.ndarray
+    z_um: np.ndarray
+    x_ref_um: np.ndarray
+    z_ref_um: np.ndarray
+    pulses_x: np.ndarray
+    pulses_z: np.ndarray
+    spindle_rpm: np.ndarray
+    line: np.ndarray
+    duration_s: float
+
+
+def _profile(length, v0, vc, v1, a):
+    """Trapezoidal profile over ``length``: returns (times, function t -> s)."""
+    if length <= 0:
+        return 0.0, lambda t: np.zeros_like(t)
+    vc = max(vc, 1e-12)
+    d1 = (vc * vc - v0 * v0) / (2 * a)
+    d3 = (vc * vc - v1 * v1) / (2 * a)
+    if d1 + d3 > length:  # triangle: peak below the feed
+        vc = math.sqrt(max((2 * a * length + v0 * v0 + v1 * v1) / 2, 0.0))
+        d1 = (vc * vc - v0 * v0) / (2 * a)
+        d3 = (vc * vc - v1 * v1) / (2 * a)
+    d2 = max(length - d1 - d3, 0.0)
+    t1 = (vc - v0) / a
+    t2 = d2 / vc
+    t3 = (vc - v1) / a
+    total = t1 + t2 + t3
+
+    def s_of(t):
+        t = np.clip(t, 0, total)
+        return np.where(t < t1, v0 * t + 0.5 * a * t * t,
+               np.where(t < t1 + t2, d1 + vc * (t - t1),
+                        d1 + d2 + vc * (t - t1 - t2) - 0.5 * a * (t - t1 - t2) ** 2))
+    return total, s_of
+
+
+def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCEL_LIMIT_UM_S2,
+         tail_s: float = 0.0) -> Motion:
+    """Time the program's path and sample it at the servo period."""
+    segs = program.segments
+    n = len(segs)
+    vj = np.zeros(n + 1)  # junction speeds
+    for i in range(n - 1):
+        a, b = segs[i], segs[i + 1]
+        ta, tb = a.tangent(True), b.tangent(False)
+        if ta is not None and tb is not None and \
+                math.acos(float(np.clip(ta @ tb, -1, 1))) < TANGENT_TOL_RAD:
+            vj[i + 1] = min(a.feed_um_s, b.feed_um_s)
+    lengths = [s.length for s in segs]
+    for i in range(n):  # forward: reachable from the previous junction
+        vj[i + 1] = min(vj[i + 1], math.sqrt(vj[i] ** 2 + 2 * accel_um_s2 * lengths[i]))
+    for i in range(n - 1, -1, -1):  # backward: able to stop / slow for the next
+        vj[i] = min(vj[i], math.sqrt(vj[i + 1] ** 2 + 2 * accel_um_s2 * lengths[i]))
+    pieces = []  # (t_start, duration, segment, s_of)
+    t = 0.0
+    for i, s in enumerate(segs):
+        if s.kind == "dwell":
+            pieces.append((t, s.dwell_s, s, lambda tt: np.zeros_like(tt)))
+            t += s.dwell_s
+            continue
+        dur, s_of = _profile(s.length, vj[i], s.feed_um_s, vj[i + 1], accel_um_s2)
+        pieces.append((t, dur, s, s_of))
+        t += dur
+    duration = t
+    total = duration + tail_s
+    ticks = np.arange(int(math.floor(total / period_s + 1e-9)) + 1) * period_s
+    pts = np.zeros((ticks.size, 2))
+    lines = np.zeros(ticks.size, dtype=int)
+    idx = 0
+    for k, tk in enumerate(ticks):
+        while idx < len(pieces) - 1 and tk >= pieces[idx][0] + pieces[idx][1]:
+            idx += 1
+        if not pieces:
+            continue
+        t0, dur, seg, s_of = pieces[idx]
+        lines[k] = seg.line
+        local = min(max(tk - t0, 0.0), dur)
+        pts[k] = seg.point(float(s_of(np.array(local)))) if seg.kind != "dwell" else seg.start
+    ref = PULSE_UM * np.round(pts / PULSE_UM)
+    pulses = np.diff(np.round(pts / PULSE_UM), axis=0, prepend=0.0).astype(np.int64)
+    rpm = np.zeros(ticks.size)
+    seg_start = [p[0] for p in pieces] + [duration]
+    for ev in program.spindle:
+        t_on = seg_start[ev.at_segment] if ev.at_segment < len(seg_start) else duration
+        rpm[ticks >= t_on - 1e-12] = ev.rpm
+    return Motion(time_s=ticks, x_um=pts[:, 0], z_um=pts[:, 1], x_ref_um=ref[:, 0],
+                  z_ref_um=ref[:, 1], pulses_x=pulses[:, 0], pulses_z=pulses[:, 1],
+                  spindle_rpm=rpm, line=lines, duration_s=duration)
+
+
+def contour_error_um(program: Program, x_um: np.ndarray, z_um: np.ndarray) -> np.ndarray:
+    """Distance of each point from the programmed path (all motion segments)."""
+    pts = np.c_[x_um, z_um]
+    segs = [s for s in program.segments if s.kind != "dwell"]
+    if not segs:
+        return np.linalg.norm(pts, axis=1)
+    return np.min(np.vstack([s.distance(pts) for s in segs]), axis=0)

@@ -1,0 +1,27 @@
+"""Outputs: what a person reads or opens, made from the results of experiments.
+
+Holds ``palette`` (controller colours shared by figures and recordings), ``figures`` (the
+reproduce figures, after the paper's Figs. 6-9), ``report`` (REPORT.md), ``machining`` (a cut's
+figures, machining.json and MACHINING.md) and ``recording`` (rerun recordings and their
+blueprints), and :func:`write_reproduce_outputs`. It sits above the experiments: it may import
+``microlathe_sim.experiments``, ``servo``, ``machine`` and ``errors``, never the study engine
+or the command line.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def write_reproduce_outputs(summary: dict, data: dict, out_dir: Path) -> list[Path]:
+    """Write summary.json, REPORT.md and the PNG figures of a reproduce run into ``out_dir``."""
+    from microlathe_sim.output import figures, report
+    from microlathe_sim.servo import jsonable
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = figures.reproduce_figures(summary, data, out_dir)
+    summary["figures"] = [p.name for p in paths]
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=jsonable))
+    (out_dir / "REPORT.md").write_text(report.render(summary))
+    return [out_dir / "summary.json", out_dir / "REPORT.md", *paths]

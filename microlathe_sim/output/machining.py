@@ -1,0 +1,125 @@
+"""Outputs of a cut: profile and roundness figures, machining.json, MACHINING.md.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from microlathe_sim.experiments.cutting import CutResult
+
+
+def profile_figure(cut: CutResult, path) -> None:
+    """The profile along the axis: surface and programmed surface, and the deviation."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = cut.surface
+    a = s.a_um
+    lo, hi = cut.metrics["evaluated_axial_um"]
+    fig, (top, bot) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    top.plot(a, s.r[0], color="#1f77b4", lw=1.0, label="machined, at 0 deg")
+    top.plot(a, cut.nominal_um, "k--", lw=0.8, label="programmed")
+    top.set_ylabel("radius [um]")
+    top.legend(fontsize=8)
+    top.grid(alpha=0.3)
+    sel = (a >= lo) & (a <= hi)
+    dev = s.r[0] - cut.nominal_um
+    bot.plot(a[sel], 1e3 * (dev[sel] - dev[sel].mean()), color="#d62728", lw=0.8)
+    bot.set_xlabel("axial position from the free end [um]")
+    bot.set_ylabel("roughness profile [nm]")
+    m = cut.metrics
+    bot.set_title(f"Ra {1e3 * m['ra_um']:.1f} nm, Rz {1e3 * m['rz_um']:.1f} nm "
+                  f"(evaluated {lo:.0f}-{hi:.0f} um)", fontsize=10)
+    bot.grid(alpha=0.3)
+    fig.suptitle(f"machined profile along the axis ({m['controller']})", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def roundness_figure(cut: CutResult, path) -> None:
+    """Polar plot of the radius deviation over a revolution at the middle of the cut."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = cut.surface
+    lo, hi = cut.metrics["evaluated_axial_um"]
+    mid = int(np.argmin(np.abs(s.a_um - 0.5 * (lo + hi))))
+    r = s.r[:, mid]
+    dev = (r - r.mean()) * 1e3
+    span = max(float(np.ptp(dev)), 1e-3)
+    th = np.linspace(0, 2 * np.pi, s.n_theta, endpoint=False)
+    fig = plt.figure(figsize=(5.5, 5.5))
+    ax = fig.add_subplot(projection="polar")
+    base = 2 * span
+    ax.plot(np.r_[th, th[0]], np.r_[base + dev, base + dev[0]], color="#1f77b4")
+    ax.plot(th, np.full_like(th, base), "k:", lw=0.8)
+    ax.set_yticklabels([])
+    ax.set_title(f"roundness at {s.a_um[mid]:.0f} um: {float(np.ptp(dev)):.2f} nm "
+                 f"(deviation magnified, reference circle dotted)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_cut(cut: CutResult, out_dir) -> list:
+    import json
+    from pathlib import Path
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    profile_figure(cut, out / "profile.png")
+    roundness_figure(cut, out / "roundness.png")
+    (out / "machining.json").write_text(json.dumps(cut.metrics, indent=2))
+    return [out / "machining.json", out / "profile.png", out / "roundness.png"]
+
+
+PAPER_ROUGHNESS_UM = 1.5
+PAPER_ROUNDNESS_UM = 2.5
+
+
+def compare_report(metrics: dict, program: str) -> str:
+    """MACHINING.md: PI, RM and RM+R1 on one cut beside the paper's 1.5 um and 2.5 um."""
+    rows = [("Ra [um]", "ra_um", ""), ("Rz (single length) [um]", "rz_um", "1.5 (roughness)"),
+            ("roundness, median section [um]", "roundness_um", "2.5"),
+            ("roundness, worst section [um]", "roundness_max_um", ""),
+            ("diameter error [um]", "diameter_error_um", ""),
+            ("max cutting force [N]", "max_cutting_force_n", ""),
+            ("spindle droop while cutting [rpm]", "spindle_droop_rpm", ""),
+            ("contour error, max [um]", "contour_error_max_um", "")]
+    ctrls = list(metrics)
+    lines = [f"# Machining: {program}\n",
+             "Made by `microlathe machine --compare`. Surface from the tool nose "
+             f"(radius {metrics[ctrls[0]]['nose_radius_um']:g} um) swept along the true "
+             "simulated tool path; forces from the specific-energy model "
+             "(`microlathe_sim/machining/forces.py`).\n",
+             "| metric | paper | " + " | ".join(ctrls) + " |",
+             "|---|---|" + "---|" * len(ctrls)]
+    for label, key, paper in rows:
+        lines.append(f"| {label} | {paper} | " +
+                     " | ".join(f"{metrics[c][key]:.4f}" for c in ctrls) + " |")
+    ra = max(metrics[c]["rz_um"] for c in ctrls)
+    rd = max(metrics[c]["roundness_max_um"] for c in ctrls)
+    lines.append("")
+    lines.append(
+        f"- The simulated surface is far finer than the paper's: Rz at most {ra:.3f} um against "
+        f"{PAPER_ROUGHNESS_UM} um, roundness at most {rd:.3f} um against {PAPER_ROUNDNESS_UM} "
+        "um. The simulation has only kinematic roughness (the feed marks of the nose, the "
+        "step-feed motion, the servo's error) and the cutting-force deflections; the real "
+        "machine's surface also carries spindle error motion and runout, tool-edge "
+        "roughness and wear, vibration and the material's response, none of which are "
+        "modelled. The paper's figures are measurements of all of that.")
+    f = max(metrics[c]["max_cutting_force_n"] for c in ctrls)
+    lines.append(
+        f"- Cutting forces stay below {f:.3f} N, far under the 1.2 N that holds each slide: "
+        "they do not move the slides, they only shorten the steps by F/k (nanometres). R1 "
+        "(eq. 4) therefore has almost nothing to reject here; the RM+R1 column shows how "
+        "little it changes.")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,20 @@
+"""The servo loop and its result: controllers against the simulated machine, period by period.
+
+Holds ``loop`` (:class:`RunConfig`, :class:`ServoLoop` with ``reset()``/``step()``/``run()``,
+the ``Controller`` and ``Process`` protocols, the physics-rate tracer) and ``result`` (the
+arrays of a run). It may import ``microlathe_sim.machine`` and ``errors``, never experiments,
+outputs or the command line.
+"""
+
+from microlathe_sim.servo.loop import (
+    Controller,
+    Process,
+    Reference,
+    RunConfig,
+    ServoLoop,
+    full_stroke_command,
+)
+from microlathe_sim.servo.result import AxisTrace, CycleTrace, RunResult, jsonable
+
+__all__ = ["AxisTrace", "Controller", "CycleTrace", "Process", "Reference", "RunConfig",
+           "RunResult", "ServoLoop", "full_stroke_command", "jsonable"]

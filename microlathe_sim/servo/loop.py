@@ -1,0 +1,461 @@
+"""The servo loop: every servo period read the encoders, call the controllers, drive the PZTs.
+
+:meth:`ServoLoop.step` is one servo period: sample the encoders, call the controllers, plan the
+drive cycle of every axis, and step its four phases, each one native
+``mujoco.mj_step(model, data, nstep)`` call with the PZT rates and clamp frictions set at the
+phase boundary. :meth:`ServoLoop.run` is ``reset()`` and a loop over ``step()``. No Python runs
+inside physics steps, except in the optional physics-rate trace window, which steps one step at
+a time to record it. The cutting process and the tracer are strategy objects called between
+chunks of steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.machine import AXES, Machine
+from microlathe_sim.machine.drive import IDLE_PLAN, PHASES, StepFeedDrive
+from microlathe_sim.machine.encoder import Encoder
+from microlathe_sim.servo.result import AxisTrace, CycleTrace, RunResult
+
+
+class Controller(Protocol):
+    """What the servo loop calls: ``update`` returns the command ``u`` (eq. 10 input)."""
+
+    def reset(self) -> None: ...
+
+    def update(self, reference_um: float, measured_um: float) -> float: ...
+
+
+class Process(Protocol):
+    """A process acting on the machine between chunks of physics steps (the cutting process).
+
+    ``chunks_per_phase`` chunks per drive phase; ``before``/``after`` run around each chunk,
+    ``end`` once when the run stops.
+    """
+
+    chunks_per_phase: int
+
+    def before(self, m: mujoco.MjModel, d: mujoco.MjData) -> None: ...
+
+    def after(self, m: mujoco.MjModel, d: mujoco.MjData) -> None: ...
+
+    def end(self, m: mujoco.MjModel, d: mujoco.MjData) -> None: ...
+
+
+Reference = Callable[[np.ndarray], np.ndarray] | np.ndarray | float
+_BAD_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Settings of one run (physics values live in the model; see ``MachineParams``).
+
+    Attributes:
+        duration_s: simulated time [s].
+        servo_period_s: servo cycle [s]; a whole number of drive cycles (paper: 5 ms = 1 cycle).
+        command_gain_um: commanded move per unit of the servo command u [um]; ``None`` = the
+            model's calibrated ``drive_command_gain_um``.
+        fine_threshold_um: moves below this use the feed PZT alone, clamp engaged [um];
+            ``None`` = the model's ``drive_fine_threshold_um``.
+        hysteresis: feed PZT hysteresis on (the ratio is a model value).
+        encoder_noise_um: standard deviation of encoder noise [um].
+        seed: seed of the ``numpy.random.Generator`` for the noise.
+        spindle_voltage_v: motor voltage [V]; ``None`` = the model's nominal, 0 = spindle off.
+        trace_window_s: (start, stop) of the physics-rate trace [s], or ``None``.
+        command_latency_s: delay from the encoder sample to the start of the drive cycle that
+            executes the command computed from it (computation and transfer of the command
+            pulse train) [s]; a whole number of timesteps below one cycle; ``None`` = the
+            model's calibrated ``drive_command_latency_s``.
+    """
+
+    duration_s: float = 1.0
+    servo_period_s: float = 0.005
+    command_gain_um: float | None = None
+    fine_threshold_um: float | None = None
+    hysteresis: bool = True
+    encoder_noise_um: float = 0.0
+    seed: int = 0
+    spindle_voltage_v: float | None = None
+    trace_window_s: tuple[float, float] | None = None
+    command_latency_s: float | None = None
+
+    def __post_init__(self) -> None:
+        checks = {
+            "duration_s": self.duration_s > 0,
+            "servo_period_s": self.servo_period_s > 0,
+            "command_gain_um": self.command_gain_um is None or self.command_gain_um > 0,
+            "fine_threshold_um": self.fine_threshold_um is None or self.fine_threshold_um >= 0,
+            "encoder_noise_um": self.encoder_noise_um >= 0,
+            "command_latency_s": self.command_latency_s is None or self.command_latency_s >= 0,
+        }
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            if not (ok and (value is None or math.isfinite(value))):
+                raise MicrolatheError(f"run setting {name} is out of range: {value!r}")
+        if self.spindle_voltage_v is not None and not self.spindle_voltage_v >= 0:
+            raise MicrolatheError(
+                f"run setting spindle_voltage_v must be >= 0, got {self.spindle_voltage_v!r}")
+
+
+    def resolve(self, machine: Machine) -> RunConfig:
+        """A copy with every ``None`` drive setting taken from the machine's model."""
+        d = machine.design
+        return dataclasses.replace(
+            self,
+            command_gain_um=d.drive_command_gain_um if self.command_gain_um is None
+            else self.command_gain_um,
+            fine_threshold_um=d.drive_fine_threshold_um if self.fine_threshold_um is None
+            else self.fine_threshold_um,
+            command_latency_s=d.drive_command_latency_s if self.command_latency_s is None
+            else self.command_latency_s)
+
+
+def full_stroke_command(machine: Machine, config: RunConfig | None = None) -> float:
+    """The command |u| at which the drive saturates (a full step)."""
+    cfg = (config or RunConfig()).resolve(machine)
+    return machine.design.pzt_stroke_m * 1e6 / cfg.command_gain_um
+
+
+class ServoLoop:
+    """Runs controllers against the simulated machine.
+
+    Args:
+        machine: the compiled machine (its model is used as is; not modified except the clamp
+            joints' frictionloss, which the cycle switches and restores after the run).
+        config: run settings.
+    """
+
+    def __init__(self, machine: Machine, config: RunConfig | None = None) -> None:
+        self.machine = machine
+        self.config = (config or RunConfig()).resolve(machine)
+        cycle = machine.cycle_period_s
+        ratio = self.config.servo_period_s / cycle
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise MicrolatheError(
+                f"servo_period_s={self.config.servo_period_s:g} must be a whole number of "
+                f"drive cycles ({cycle:g} s)")
+        self.cycles_per_tick = int(round(ratio))
+        self.n_ticks = int(round(self.config.duration_s / self.config.servo_period_s))
+        if self.n_ticks < 1:
+            raise MicrolatheError(
+                f"duration_s={self.config.duration_s:g} is shorter than one servo period")
+        self._cycle_steps = PHASES * machine.steps_per_phase
+        lat = int(round(self.config.command_latency_s / machine.timestep_s))
+        if (abs(lat * machine.timestep_s - self.config.command_latency_s) > 1e-9
+                or not 0 <= lat < self._cycle_steps):
+            raise MicrolatheError(
+                f"command_latency_s={self.config.command_latency_s:g} must be a whole number of "
+                f"timesteps in [0, {cycle:g}) s")
+        self._latency_steps = lat
+        self._clamp_friction = (machine.design.clamp_engaged_friction_n,
+                                machine.design.clamp_released_friction_n)
+        self.k = 0
+        self._open = False
+
+    # -- the step API ---------------------------------------------------------------------------
+    def reset(self, controllers: Mapping[str, Controller],
+              references: Mapping[str, Reference] | None = None, *,
+              data: mujoco.MjData | None = None, spindle_voltage_v: np.ndarray | None = None,
+              process: Process | None = None) -> None:
+        """Start a run: the machine at rest (or ``data``), controllers reset, drives idle.
+
+        Arguments as for :meth:`run`. Then call :meth:`step` once per servo period (or
+        :meth:`step_command` with your own commands), and :meth:`result` at the end.
+        """
+        m, cfg, mach = self.machine.model, self.config, self.machine
+        for axis in controllers:
+            if axis not in AXES:
+                raise MicrolatheError(f"unknown axis '{axis}' (axes: {', '.join(AXES)})")
+        references = references or {}
+        n = self.n_ticks + 1
+        self.time_s = t = np.arange(n) * cfg.servo_period_s
+        self._ref = {a: self._reference(references.get(a, 0.0), t, a) for a in AXES}
+        d = data if data is not None else mujoco.MjData(m)
+        if data is None:
+            mujoco.mj_forward(m, d)
+        self.data = d
+        d.ctrl[mach.spindle_actuator] = (mach.design.spindle_voltage_v
+                                         if cfg.spindle_voltage_v is None
+                                         else cfg.spindle_voltage_v)
+        if spindle_voltage_v is not None:
+            spindle_voltage_v = np.asarray(spindle_voltage_v, dtype=float)
+            if spindle_voltage_v.shape != t.shape:
+                raise MicrolatheError(f"spindle_voltage_v has shape {spindle_voltage_v.shape}, "
+                                      f"expected {t.shape}")
+        self._volts = spindle_voltage_v
+        rng = np.random.default_rng(cfg.seed)
+        res_um = mach.design.encoder_resolution_m * 1e6
+        self._encoders = {a: Encoder(resolution_um=res_um, noise_um=cfg.encoder_noise_um,
+                                     rng=rng) for a in AXES}
+        phase_s = mach.cycle_period_s / PHASES
+        self._drives = {a: StepFeedDrive(mach.design, phase_s=phase_s,
+                                         command_gain_um=cfg.command_gain_um,
+                                         fine_threshold_um=cfg.fine_threshold_um,
+                                         hysteresis=cfg.hysteresis) for a in AXES}
+        self._ids = {a: mach.axis[a] for a in AXES}
+        for a in AXES:
+            d.act[self._ids[a].feed_act] = 0.0
+        self.controllers = dict(controllers)
+        for c in self.controllers.values():
+            c.reset()
+        self._rec = {a: {k: np.zeros(n) for k in ("measured", "true", "command", "move")}
+                     for a in AXES}
+        self._modes = {a: np.zeros(n, dtype=np.int8) for a in AXES}
+        self._speed = np.zeros(n)
+        self._qpos = np.zeros((n, m.nq))
+        self._saved_friction = {a: float(m.dof_frictionloss[self._ids[a].clamp_dof])
+                                for a in AXES}
+        self._process = process
+        self._tracer = _Tracer(mach, cfg) if cfg.trace_window_s else None
+        self._previous = {a: IDLE_PLAN for a in AXES}
+        self._bad0 = d.warning[_BAD_QACC].number
+        self.k = 0
+        self._wall = 0.0
+        self._open = True
+
+    @property
+    def done(self) -> bool:
+        """True once every servo sample of ``duration_s`` has been taken."""
+        return self.k >= self.n_ticks + 1
+
+    def sample(self) -> dict[str, float]:
+        """Read the encoders at the current servo sample (records the true position too)."""
+        if not self._open:
+            raise MicrolatheError("the run is finished (or not started): call reset() first")
+        d, k = self.data, self.k
+        self._speed[k] = d.sensordata[self.machine.spindle_speed_sensor]
+        self._qpos[k] = d.qpos
+        out = {}
+        for a in AXES:
+            true_um = d.qpos[self._ids[a].main_qpos] * 1e6
+            meas = self._encoders[a].read(true_um)
+            self._rec[a]["true"][k] = true_um
+            self._rec[a]["measured"][k] = meas
+            out[a] = meas
+        return out
+
+    def step(self) -> dict[str, float]:
+        """One servo period: sample the encoders, call the controllers, step the physics.
+
+        Returns the commands ``u`` of each axis (0 where no controller is given).
+        """
+        t0 = time.perf_counter()
+        try:
+            k = self.k
+            measured = self.sample()
+            commands = {}
+            for a in AXES:
+                ctl = self.controllers.get(a)
+                u = (float(ctl.update(float(self._ref[a][k]), measured[a]))
+                     if ctl is not None else 0.0)
+                if not math.isfinite(u):
+                    raise MicrolatheError(f"controller of axis {a} returned a non-finite "
+                                          f"command at t={self.time_s[k]:g} s")
+                commands[a] = u
+            self._advance(commands)
+        except BaseException:
+            self._close()
+            raise
+        finally:
+            self._wall += time.perf_counter() - t0
+        return commands
+
+    def step_command(self, commands: Mapping[str, float]) -> dict[str, float]:
+        """One servo period with the caller's commands (e.g. an agent's actions): sample the
+        encoders, then execute ``commands`` (axis -> u; missing axes idle). Returns the
+        encoder readings taken at the start of the period."""
+        t0 = time.perf_counter()
+        try:
+            measured = self.sample()
+            self._advance({a: float(commands.get(a, 0.0)) for a in AXES})
+        except BaseException:
+            self._close()
+            raise
+        finally:
+            self._wall += time.perf_counter() - t0
+        return measured
+
+    def _advance(self, commands: Mapping[str, float]) -> None:
+        """Record the commands of sample k, plan them and run their drive cycles."""
+        k, n = self.k, self.n_ticks + 1
+        rec, drives = self._rec, self._drives
+        if self._volts is not None:
+            self.data.ctrl[self.machine.spindle_actuator] = self._volts[k]
+        for a in AXES:
+            rec[a]["command"][k] = commands[a]
+        self.k += 1
+        if k == n - 1:  # the last sample closes the run; it drives nothing
+            self._close()
+            return
+        plans = {}
+        for a in AXES:
+            plans[a] = drives[a].plan(commands[a])
+            self._modes[a][k] = plans[a].mode
+            rec[a]["move"][k] = plans[a].move_m * 1e6
+        lat, cycle_steps = self._latency_steps, self._cycle_steps
+        t_k = self.time_s[k]
+        if lat:  # the tail of the previous command's cycle runs first
+            self._segment(self._previous, cycle_steps - lat, cycle_steps, t_k)
+        for c in range(self.cycles_per_tick):
+            if c > 0:  # repeat the same move each further cycle of a long servo period
+                plans = {a: drives[a].plan(commands[a]) for a in AXES}
+            last = c == self.cycles_per_tick - 1
+            self._segment(plans, 0, cycle_steps - lat if last else cycle_steps, t_k)
+        self._previous = plans
+        d = self.data
+        if d.warning[_BAD_QACC].number > self._bad0 or not np.all(np.isfinite(d.qpos)):
+            # MuJoCo resets the state on a non-finite acceleration: never go on silently
+            raise MicrolatheError(
+                f"the simulation diverged at t={t_k:g} s (MuJoCo: unstable acceleration; "
+                f"timestep {self.machine.model.opt.timestep:g} s too large for the model)")
+
+    def _segment(self, plans, s0: int, s1: int, t_tick: float) -> None:
+        """Step the cycle of ``plans`` from step s0 to s1 (cycle-relative), phase by phase."""
+        m, d, ids = self.machine.model, self.data, self._ids
+        nstep = self.machine.steps_per_phase
+        ctrl, frictionloss = d.ctrl, m.dof_frictionloss
+        f_on, f_off = self._clamp_friction
+        tracer, process = self._tracer, self._process
+        tracing = tracer is not None and tracer.active(t_tick)
+        for j in range(PHASES):
+            a0, a1 = max(s0, j * nstep), min(s1, (j + 1) * nstep)
+            if a1 <= a0:
+                continue
+            for a in AXES:
+                p = plans[a]
+                ctrl[ids[a].feed_actuator] = p.rates_m_s[j]
+                frictionloss[ids[a].clamp_dof] = f_on if p.clamp[j] else f_off
+            if process is None:
+                if tracing:
+                    tracer.record(m, d, a1 - a0, j, plans)
+                else:
+                    mujoco.mj_step(m, d, nstep=a1 - a0)
+                continue
+            k = max(1, int(process.chunks_per_phase))
+            edges = np.linspace(a0, a1, k + 1).round().astype(int)
+            for c0, c1 in zip(edges[:-1], edges[1:], strict=True):
+                if c1 <= c0:
+                    continue
+                process.before(m, d)
+                if tracing:
+                    tracer.record(m, d, c1 - c0, j, plans)
+                else:
+                    mujoco.mj_step(m, d, nstep=c1 - c0)
+                process.after(m, d)
+
+    def _close(self) -> None:
+        """Restore the model's clamp friction and idle the PZTs (the run is over)."""
+        if not self._open:
+            return
+        self._open = False
+        m, d = self.machine.model, self.data
+        for a in AXES:
+            m.dof_frictionloss[self._ids[a].clamp_dof] = self._saved_friction[a]
+            d.ctrl[self._ids[a].feed_actuator] = 0.0
+        if self._process is not None:
+            self._process.end(m, d)
+
+    def result(self) -> RunResult:
+        """The run's arrays (the samples taken so far, if it stopped early)."""
+        self._close()
+        n = self.k
+        cfg, t = self.config, self.time_s[:n]
+        rec = self._rec
+        axes = {a: AxisTrace(reference_um=self._ref[a][:n], measured_um=rec[a]["measured"][:n],
+                             true_um=rec[a]["true"][:n], command=rec[a]["command"][:n],
+                             mode=self._modes[a][:n], move_um=rec[a]["move"][:n]) for a in AXES}
+        return RunResult(time_s=t, axes=axes, spindle_speed_rad_s=self._speed[:n],
+                         qpos=self._qpos[:n], sim_s=max(n - 1, 0) * cfg.servo_period_s,
+                         wall_s=self._wall, timestep_s=self.machine.timestep_s,
+                         servo_period_s=cfg.servo_period_s,
+                         trace=self._tracer.result() if self._tracer else None,
+                         meta={"controllers": sorted(self.controllers)})
+
+    # ------------------------------------------------------------------------------------------
+    def run(self, controllers: Mapping[str, Controller],
+            references: Mapping[str, Reference] | None = None,
+            *, data: mujoco.MjData | None = None,
+            spindle_voltage_v: np.ndarray | None = None,
+            process: Process | None = None) -> RunResult:
+        """Run for ``config.duration_s``: :meth:`reset`, then :meth:`step` until done.
+
+        Args:
+            controllers: axis name -> controller; axes not named stay idle (clamped, no drive).
+            references: axis name -> reference in um: a function of the sample times (array of
+                shape (n,) in s), an array of shape (n,), or a constant. Default 0.
+            data: an ``MjData`` to start from (default: the model's reference pose, at rest).
+            spindle_voltage_v: motor voltage per sample, shape (n,) (an NC program's S and
+                M3/M4/M5); default the config's constant voltage.
+            process: the cutting process (:class:`Process`), acting on the machine between
+                chunks of physics steps; Python then runs between chunks, never inside a
+                physics step.
+        """
+        self.reset(controllers, references, data=data, spindle_voltage_v=spindle_voltage_v,
+                   process=process)
+        while not self.done:
+            self.step()
+        return self.result()
+
+    @staticmethod
+    def _reference(spec: Reference, t: np.ndarray, axis: str) -> np.ndarray:
+        if callable(spec):
+            r = np.asarray(spec(t), dtype=float)
+        else:
+            r = np.asarray(spec, dtype=float)
+        r = np.broadcast_to(r, t.shape).astype(float) if r.ndim == 0 else r
+        if r.shape != t.shape:
+            raise MicrolatheError(
+                f"reference of axis {axis} has shape {r.shape}, expected {t.shape}")
+        if not np.all(np.isfinite(r)):
+            raise MicrolatheError(f"reference of axis {axis} is not finite")
+        return r
+
+class _Tracer:
+    """Records the physics-rate window, stepping one step at a time inside it."""
+
+    def __init__(self, machine: Machine, cfg: RunConfig) -> None:
+        self.machine = machine
+        self.t0, self.t1 = cfg.trace_window_s
+        if not self.t1 > self.t0:
+            raise MicrolatheError(f"trace window {cfg.trace_window_s} is empty")
+        self.rows: list[tuple] = []
+
+    def active(self, t: float) -> bool:
+        return self.t0 <= t + 1e-12 < self.t1
+
+    def record(self, m, d, nstep: int, phase: int, plans) -> None:
+        ids = self.machine.axis
+        for _ in range(nstep):
+            mujoco.mj_step(m, d)
+            row = [d.time, phase]
+            for a in AXES:
+                i = ids[a]
+                row += [d.act[i.feed_act] * 1e6, plans[a].clamp[phase],
+                        d.qpos[i.main_qpos] * 1e6, d.qpos[i.clamp_qpos] * 1e6,
+                        d.actuator_force[i.feed_actuator]]
+            self.rows.append(tuple(row))
+
+    def result(self) -> CycleTrace:
+        arr = np.array(self.rows, dtype=float).reshape(-1, 2 + 5 * len(AXES))
+        out = {"ext": {}, "clamp": {}, "main": {}, "stage": {}, "force": {}}
+        for i, a in enumerate(AXES):
+            base = 2 + 5 * i
+            out["ext"][a] = arr[:, base]
+            out["clamp"][a] = arr[:, base + 1].astype(bool)
+            out["main"][a] = arr[:, base + 2]
+            out["stage"][a] = arr[:, base + 3]
+            out["force"][a] = arr[:, base + 4]
+        return CycleTrace(time_s=arr[:, 0], phase=arr[:, 1].astype(np.int8),
+                          extension_um=out["ext"], clamp_engaged=out["clamp"],
+                          main_um=out["main"], clamp_stage_um=out["stage"],
+                          feed_force_n=out["force"])

@@ -1,0 +1,88 @@
+"""Running a study: the spec's samples on a runner, durable results, resume, the analysis.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.study.analysis import analyse
+from microlathe_sim.study.plots import plot_grid, plot_indices
+from microlathe_sim.study.runners import DaskRunner, LocalRunner
+from microlathe_sim.study.sampling import sample_matrix
+from microlathe_sim.study.spec import StudySpec
+from microlathe_sim.study.store import ResultsWriter, read_results, write_indices
+from microlathe_sim.study.worker import evaluate
+
+
+def run_study(spec: StudySpec, out_dir: Path, *, workers: int | None = None,
+              scheduler: str | None = None, resume: bool = False, progress: bool = True,
+              machine_xml: str | None = None) -> dict:
+    """Run (or resume) a study; write results.csv, indices.csv, the plot and summary.json."""
+    from microlathe_sim.experiments.parallel import Progress, default_workers
+    from microlathe_sim.machine import Machine
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results_path = out_dir / "results.csv"
+    spec_copy = out_dir / "spec.toml"
+    if resume:
+        if spec_copy.exists() and spec_copy.read_text() != spec.text:
+            raise MicrolatheError(f"{spec.path} differs from the spec this study started with "
+                                  f"({spec_copy}); resume with that spec or use another --out")
+    elif results_path.exists() and results_path.stat().st_size > 0:
+        raise MicrolatheError(f"{results_path} already holds results: run again with --resume "
+                              "to finish that study, or choose another --out")
+    spec_copy.write_text(spec.text)
+    rows = sample_matrix(spec)
+    done = read_results(results_path, spec) if resume else {}
+    todo = [i for i in range(len(rows)) if i not in done]
+    xml = machine_xml or Machine.load().xml
+    wspec = spec.for_worker()
+    jobs = [(xml, wspec, i, rows[i]) for i in todo]
+    writer = ResultsWriter(results_path, spec)
+    bar = Progress(len(jobs), prefix="study ", enabled=progress)
+    t0 = time.perf_counter()
+    executor = DaskRunner(scheduler) if scheduler else LocalRunner(workers or default_workers())
+    counts = {"ok": 0, "failed": 0}
+
+    def on_result(row: dict) -> None:
+        writer.write(row)
+        counts[row["status"]] = counts.get(row["status"], 0) + 1
+        bar.step(f"sample {row['sample']} {row['status']}")
+
+    interrupted = False
+    try:
+        if jobs:
+            executor.run(evaluate, jobs, on_result)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        executor.close(cancel=interrupted)
+        writer.close()
+    if interrupted:
+        saved = len(read_results(results_path, spec))
+        raise StudyInterrupted(f"interrupted: {saved} of {len(rows)} samples saved in "
+                               f"{results_path}; run again with --resume to finish")
+    final = read_results(results_path, spec)
+    indices = analyse(spec, rows, final)
+    write_indices(out_dir / "indices.csv", indices, spec)
+    plot = plot_indices(out_dir / "indices.png", indices, spec)
+    extra = []
+    if spec.method == "grid" and len(spec.names) == 2:
+        extra.append(plot_grid(out_dir / "grid.png", spec, rows, final).name)
+    status = [r["status"] for r in final.values()]
+    summary = {"spec": spec.path, "method": spec.method, "samples_total": len(rows),
+               "samples_ok": status.count("ok"), "samples_failed": status.count("failed"),
+               "ran_now": len(jobs), "resumed_from": len(done),
+               "executor": f"dask {scheduler}" if scheduler else f"local x{executor.workers}",
+               "wall_s": time.perf_counter() - t0, "indices": indices,
+               "files": ["results.csv", "indices.csv", plot.name, *extra, "summary.json",
+                         "spec.toml"]}
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+class StudyInterrupted(MicrolatheError):
+    """Ctrl-C: what finished is saved; --resume finishes the rest."""

@@ -1,0 +1,92 @@
+"""Plots of a study: the indices and, for a two-parameter grid, the response surface.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from microlathe_sim.study.analysis import metric_matrix
+from microlathe_sim.study.spec import StudySpec
+
+
+def plot_indices(path: Path, indices: list[dict], spec: StudySpec) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    metrics = list(spec.metrics)
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5.5 * len(metrics), 4.2), squeeze=False)
+    for j, m in enumerate(metrics):
+        ax = axes[0, j]
+        rows = [r for r in indices if r["metric"] == m]
+        names = [r["parameter"] for r in rows]
+        if spec.method == "morris":
+            xs = [r["mu_star"] for r in rows]
+            ys = [r["sigma"] for r in rows]
+            ax.scatter(xs, ys, color="#1f77b4")
+            for n, xv, yv in zip(names, xs, ys, strict=True):
+                ax.annotate(n, (xv, yv), fontsize=8, xytext=(4, 4), textcoords="offset points")
+            ax.set_xlabel("mu* (mean |elementary effect|)")
+            ax.set_ylabel("sigma (interaction / nonlinearity)")
+            finite = [v for v in xs + ys if np.isfinite(v)]
+            top = max(finite) if finite else 1.0
+            ax.plot([0, top], [0, top], ":", color="0.6", lw=0.8)
+        elif spec.method == "sobol":
+            k = np.arange(len(rows))
+            ax.bar(k - 0.2, [r["S1"] for r in rows], 0.4, yerr=[r["S1_conf"] for r in rows],
+                   label="S1", capsize=3)
+            ax.bar(k + 0.2, [r["ST"] for r in rows], 0.4, yerr=[r["ST_conf"] for r in rows],
+                   label="ST", capsize=3)
+            ax.set_xticks(k, names, rotation=20, fontsize=8)
+            ax.set_ylabel("Sobol index")
+            ax.legend(fontsize=8)
+        else:
+            ax.bar(names, [r["main_effect_range"] for r in rows], color="#2ca02c")
+            ax.set_ylabel("range of the main effect")
+            ax.tick_params(axis="x", rotation=20, labelsize=8)
+        ax.set_title(m, fontsize=10)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{spec.method} study: {spec.trajectory}, {spec.controller} "
+                 f"({Path(spec.path).name})", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_grid(path: Path, spec: StudySpec, rows: list[dict], results: dict[int, dict]) -> Path:
+    """Two-parameter grid: each metric against the first numeric parameter, a line per level
+    of the other."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a, b = spec.names
+    if isinstance(spec.parameters[a][0], str | bool):
+        a, b = b, a
+    y = metric_matrix(spec, rows, results)
+    fig, axes = plt.subplots(1, len(spec.metrics), figsize=(5.2 * len(spec.metrics), 4.0),
+                             squeeze=False)
+    levels = sorted({r[b] for r in rows}, key=str)
+    for j, m in enumerate(spec.metrics):
+        ax = axes[0, j]
+        for lev in levels:
+            idx = [i for i, r in enumerate(rows) if r[b] == lev]
+            idx.sort(key=lambda i: rows[i][a])
+            ax.plot([rows[i][a] for i in idx], y[idx, j], "o-", ms=4, label=f"{b} = {lev}")
+        if m == "rm_max_pole_magnitude":
+            ax.axhline(1.0, color="0.4", ls=":", lw=0.8)
+        ax.set_xlabel(a)
+        ax.set_title(m, fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"grid study: {spec.trajectory}, {spec.controller} ({Path(spec.path).name})",
+                 fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,193 @@
+"""The study spec: a TOML file parsed and checked into a :class:`StudySpec`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.experiments.trajectories import TRAJECTORIES
+from microlathe_sim.settings import REGISTRY
+
+METHODS = ("morris", "sobol", "oat", "grid")
+AXIS_METRICS = (
+    "max_abs_error_um", "rms_error_um", "final_error_um", "measured_max_abs_error_um",
+    "measured_rms_error_um", "measured_final_error_um", "steady_state_error_um",
+    "steady_state_max_abs_error_um", "oscillation_pp_um", "overshoot_um", "overshoot_pct",
+    "tracking_max_abs_error_um",
+)
+RUN_METRICS = ("radial_error_max_um", "radial_error_rms_um", "measured_radial_error_max_um",
+               "measured_radial_error_rms_um")
+EXTRA_METRICS = ("rm_max_pole_magnitude",)
+CRASH_ENV = "MICROLATHE_STUDY_CRASH_SAMPLE"
+"""Fault injection for tests: a worker evaluating this sample index exits abruptly."""
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    method: str
+    samples: int
+    seed: int
+    trajectory: str
+    controller: str
+    duration_s: float
+    metrics: tuple[str, ...]
+    parameters: dict  # name -> (low, high) or tuple of choices (grid)
+    settings: dict = field(default_factory=dict)
+    axis: str = "x"
+    num_levels: int = 4
+    text: str = ""
+    path: str = ""
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.parameters)
+
+    def problem(self) -> dict:
+        return {"num_vars": len(self.parameters), "names": self.names,
+                "bounds": [list(self.parameters[n]) for n in self.names]}
+
+    def digest(self) -> str:
+        return hashlib.sha256(self.text.encode()).hexdigest()[:16]
+
+    def for_worker(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("text")
+        return d
+
+
+def _line_of(text: str, key: str) -> int | None:
+    pat = re.compile(r'^\s*(?:"' + re.escape(key) + r'"|' + re.escape(key) + r")\s*=")
+    for i, line in enumerate(text.splitlines(), 1):
+        if pat.match(line):
+            return i
+    return None
+
+
+def load_spec(path: str | Path) -> StudySpec:
+    """Read and check a spec; every error names the file, the line and the key."""
+    p = Path(path)
+    if not p.is_file():
+        raise MicrolatheError(f"study spec {p} does not exist")
+    text = p.read_text()
+    return parse_spec(text, str(p))
+
+
+def parse_spec(text: str, where: str = "spec") -> StudySpec:
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise MicrolatheError(f"{where}: malformed TOML: {err}") from None
+
+    def fail(key: str, message: str):
+        line = _line_of(text, key)
+        at = f"{where}:{line}" if line else where
+        raise MicrolatheError(f"{at}: {key}: {message}")
+
+    known = {"method", "samples", "seed", "trajectory", "controller", "duration_s", "metrics",
+             "parameters", "settings", "axis", "num_levels"}
+    for key in raw:
+        if key not in known:
+            fail(key, f"unknown key (known: {', '.join(sorted(known))})")
+    for key in ("method", "samples", "trajectory", "controller", "duration_s", "metrics",
+                "parameters"):
+        if key not in raw:
+            raise MicrolatheError(f"{where}: missing key '{key}'")
+    method = raw["method"]
+    if method not in METHODS:
+        fail("method", f"must be one of {', '.join(METHODS)}, got {method!r}")
+    samples = raw["samples"]
+    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
+        fail("samples", f"must be a positive integer, got {samples!r}")
+    if method == "sobol" and samples & (samples - 1):
+        fail("samples", f"Sobol base samples must be a power of 2, got {samples}")
+    if method in ("oat", "grid") and samples < 2:
+        fail("samples", f"{method} needs at least 2 levels, got {samples}")
+    seed = raw.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        fail("seed", f"must be a non-negative integer, got {seed!r}")
+    if raw["trajectory"] not in TRAJECTORIES:
+        fail("trajectory", f"must be one of {', '.join(TRAJECTORIES)}, "
+                           f"got {raw['trajectory']!r}")
+    if raw["controller"] not in ("pi", "rm", "none"):
+        fail("controller", f"must be pi, rm or none, got {raw['controller']!r}")
+    dur = raw["duration_s"]
+    if isinstance(dur, bool) or not isinstance(dur, int | float) or not dur > 0 \
+            or not math.isfinite(dur):
+        fail("duration_s", f"must be a positive number, got {dur!r}")
+    axis = raw.get("axis", "x")
+    if axis not in ("x", "z"):
+        fail("axis", f"must be x or z, got {axis!r}")
+    levels = raw.get("num_levels", 4)
+    if not isinstance(levels, int) or levels < 2 or levels % 2:
+        fail("num_levels", f"must be an even integer >= 2, got {levels!r}")
+    metrics = raw["metrics"]
+    if not isinstance(metrics, list) or not metrics or \
+            not all(isinstance(m, str) for m in metrics):
+        fail("metrics", "must be a non-empty list of metric names")
+    allowed = AXIS_METRICS + EXTRA_METRICS + (RUN_METRICS if raw["trajectory"] == "circle"
+                                              else ())
+    for m in metrics:
+        if m not in allowed:
+            fail("metrics", f"unknown metric '{m}' for the {raw['trajectory']} trajectory "
+                            f"(known: {', '.join(allowed)})")
+    if "rm_max_pole_magnitude" in metrics and raw["controller"] != "rm":
+        fail("metrics", "rm_max_pole_magnitude needs controller = \"rm\"")
+    params = raw["parameters"]
+    if not isinstance(params, dict) or not params:
+        fail("parameters", "must be a table with at least one parameter")
+    parsed = {}
+    for name, bounds in params.items():
+        if name not in REGISTRY:
+            fail(name, f"unknown parameter (known: {', '.join(sorted(REGISTRY))})")
+        reg = REGISTRY[name]
+        choices = (isinstance(bounds, list) and bounds and
+                   all(isinstance(b, str | bool) for b in bounds))
+        if choices:
+            if method != "grid":
+                fail(name, "a list of choices is only allowed with method = \"grid\"")
+            for b in bounds:
+                try:
+                    reg.parse(b)
+                except MicrolatheError as err:
+                    fail(name, str(err))
+            parsed[name] = tuple(bounds)
+            continue
+        if reg.kind not in ("float", "optional_float", "int"):
+            fail(name, f"is a {reg.kind} setting: give a list of choices (grid) or put it "
+                       "in [settings]")
+        if not (isinstance(bounds, list) and len(bounds) == 2 and
+                all(isinstance(b, int | float) and not isinstance(b, bool) for b in bounds)):
+            fail(name, f"bounds must be [low, high], got {bounds!r}")
+        lo, hi = float(bounds[0]), float(bounds[1])
+        if not lo < hi:
+            fail(name, f"low bound {lo:g} must be below high bound {hi:g}")
+        for b in (lo, hi):
+            try:
+                reg.check_bound(b, name)
+            except MicrolatheError as err:
+                fail(name, f"bound {b:g} is outside physical sense: {err}")
+        parsed[name] = (lo, hi)
+    settings = raw.get("settings", {})
+    if not isinstance(settings, dict):
+        fail("settings", "must be a table")
+    fixed = {}
+    for name, value in settings.items():
+        if name not in REGISTRY:
+            fail(name, f"unknown parameter (known: {', '.join(sorted(REGISTRY))})")
+        if name in parsed:
+            fail(name, "is both sampled and fixed")
+        try:
+            fixed[name] = REGISTRY[name].parse(value)
+        except MicrolatheError as err:
+            fail(name, str(err))
+    return StudySpec(method=method, samples=samples, seed=seed, trajectory=raw["trajectory"],
+                     controller=raw["controller"], duration_s=float(dur),
+                     metrics=tuple(metrics), parameters=parsed, settings=fixed, axis=axis,
+                     num_levels=levels, text=text, path=where)
