@@ -8,9 +8,15 @@ Two baselines of bare ``mujoco.mj_step(model, data, nstep=...)`` on the same com
   call per cycle phase with the four PZT numbers set in between: the physics cost of sliding
   friction included, none of the simulator's own work (encoders, controllers, drive planning).
 
+The step API (``ServoLoop.run`` = ``reset()`` and a loop over ``step()``) is compared with the
+monolithic loop it replaced: ``--baseline-rev REV`` (default the last commit before the layout
+change) loads that revision's ``microlathe_sim/servo.py`` with ``git show``, rewrites its imports
+to today's modules and runs it interleaved with the rest, on the same compiled model (skipped
+outside a git checkout). ``external loop`` is a user's own loop over ``step_command()``.
+
 The runs are interleaved ``--repeat`` times and medians compared, so machine noise hits all alike.
 
-    python benchmarks/bench_servo.py [--duration 2] [--repeat 5] [--json]
+    python benchmarks/bench_servo.py [--duration 2] [--repeat 5] [--baseline-rev REV] [--json]
 """
 
 from __future__ import annotations
@@ -18,8 +24,10 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import mujoco
@@ -83,19 +91,65 @@ def servo(machine: Machine, duration_s: float) -> float:
     return result.rtf
 
 
+def legacy_loop(rev: str):
+    """The ServoLoop class of revision ``rev`` (before the step API), or None."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        src = subprocess.run(["git", "show", f"{rev}:microlathe_sim/servo.py"], cwd=root,
+                             capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    for old, new in (("microlathe_sim.drive", "microlathe_sim.machine.drive"),
+                     ("microlathe_sim.encoder", "microlathe_sim.machine.encoder"),
+                     ("microlathe_sim.result", "microlathe_sim.servo.result")):
+        src = src.replace(f"from {old} import", f"from {new} import")
+    mod = types.ModuleType("legacy_servo")
+    sys.modules["legacy_servo"] = mod  # dataclasses look their module up
+    exec(compile(src, f"{rev}:microlathe_sim/servo.py", "exec"), mod.__dict__)  # noqa: S102
+    return mod
+
+
+def servo_legacy(mod, machine: Machine, duration_s: float) -> float:
+    cfg = mod.RunConfig(duration_s=duration_s)
+    u = full_stroke_command(machine, RunConfig(duration_s=duration_s))
+    result = mod.ServoLoop(machine, cfg).run({"x": OpenLoop(command=u),
+                                              "z": OpenLoop(command=-u)})
+    return result.rtf
+
+
+def servo_external(machine: Machine, duration_s: float) -> float:
+    """A user's own loop over ``step_command`` (e.g. an RL environment)."""
+    cfg = RunConfig(duration_s=duration_s)
+    u = full_stroke_command(machine, cfg)
+    loop = ServoLoop(machine, cfg)
+    loop.reset({})
+    commands = {"x": u, "z": -u}
+    t0 = time.perf_counter()
+    while not loop.done:
+        loop.step_command(commands)
+    wall = time.perf_counter() - t0
+    return loop.result().sim_s / wall
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
     p.add_argument("--repeat", type=int, default=5, help="interleaved repetitions")
+    p.add_argument("--baseline-rev", default="29abca2", metavar="REV",
+                   help="git revision of the monolithic loop to compare (default 29abca2)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
     machine = Machine.load()
+    legacy = legacy_loop(args.baseline_rev)
     servo(machine, 0.05)  # warm up
-    rb, rr, rs = [], [], []
+    rb, rr, rs, rl, re_ = [], [], [], [], []
     for _ in range(args.repeat):
         rb.append(bare(machine, args.duration))
         rr.append(replay(machine, args.duration))
         rs.append(servo(machine, args.duration))
+        re_.append(servo_external(machine, args.duration))
+        if legacy is not None:
+            rl.append(servo_legacy(legacy, machine, args.duration))
     med = statistics.median
     out = {
         "timestep_s": machine.timestep_s,
@@ -106,7 +160,11 @@ def main() -> None:
         "servo_rtf": med(rs),
         "servo_over_bare_replay": med(rs) / med(rr),
         "servo_over_bare_rest": med(rs) / med(rb),
-        "runs": {"bare_rest": rb, "bare_replay": rr, "servo": rs},
+        "external_loop_rtf": med(re_),
+        "legacy_loop_rtf": med(rl) if rl else None,
+        "step_api_cost_pct": 100.0 * (med(rl) / med(rs) - 1.0) if rl else None,
+        "runs": {"bare_rest": rb, "bare_replay": rr, "servo": rs, "external": re_,
+                 "legacy": rl},
     }
     if args.json:
         print(json.dumps(out, indent=2))
@@ -120,6 +178,13 @@ def main() -> None:
               "spindle on)")
         print(f"servo / bare replay      {out['servo_over_bare_replay']:.3f}  (target >= 0.9)")
         print(f"servo / bare at rest     {out['servo_over_bare_rest']:.3f}")
+        print(f"external step_command    RTF {out['external_loop_rtf']:.3f}  (a user's own loop)")
+        if rl:
+            print(f"monolithic loop ({args.baseline_rev})  RTF {out['legacy_loop_rtf']:.3f}")
+            print(f"step API cost            {out['step_api_cost_pct']:+.2f} %  "
+                  "(wall time over the monolithic loop; target <= 2 %)")
+        else:
+            print(f"monolithic loop          not measured (no git revision {args.baseline_rev})")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,7 @@
+"""``python -m microlathe_sim``: the ``microlathe`` command."""
+
+import sys
+
+from microlathe_sim.cli import main
+
+sys.exit(main())
