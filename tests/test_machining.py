@@ -154,3 +154,54 @@ def test_the_chuck_is_refused(machine, tmp_path):
     cutting.stickout_um = 200.0  # a pin sticking out 0.2 mm: the pass runs into the chuck
     with pytest.raises(MicrolatheError, match=r"chuck\.ngc:5: the tool would reach the chuck"):
         check_program(prog, motion, cutting)
+
+
+KT = KE = 3.82e-3  # spindle motor torque and back-EMF constants (model/README.md) [N m/A, V s]
+R_OHM = 7.5  # winding resistance [ohm]
+
+
+def test_cutting_torque_slows_the_spindle_by_the_motors_torque_speed_line(machine, tmp_path):
+    """The cutting forces reach MuJoCo: over a steady cut, the spindle runs slower than in the
+    same cut with the forces zeroed by mean torque / (Kt Ke / R), the d.c. motor's
+    torque-speed line (the rotor has no other damping). The torque is main force x tool radius,
+    from the cut's own force history."""
+    prog = tmp_path / "pass.ngc"
+    prog.write_text(PASS.format(x="0.010"))
+    cut = machine_program(prog, "pi", machine=machine)
+    free = machine_program(prog, "pi", machine=machine,
+                           model=CuttingModel(kc_ref_n_mm2=0.0, kc_max_n_mm2=0.0))
+    h, h0 = cut.forces, free.forces
+    assert np.max(h0["main_force_n"]) == 0.0
+    engaged = np.flatnonzero(h["chip_area_um2"] > 0)
+    t0, t1 = h["time_s"][engaged[0]], h["time_s"][engaged[-1]]
+    # the second half of the cut: 20 motor time constants (26 ms) after engagement
+    t = h["time_s"]
+    assert np.array_equal(t, h0["time_s"])
+    late = (t[:-1] > 0.5 * (t0 + t1)) & (t[1:] < t1)
+    # the force computed over chunk k acts during chunk k+1, from t_k to t_k+1 (chunks are
+    # 0.2 to 0.63 ms long: the mean must be weighted by time)
+    torque = (h["main_force_n"] * h["tool_radius_um"] * 1e-6)[:-1][late]
+    dt = np.diff(t)[late]
+    predicted_rad_s = np.sum(torque * dt) / np.sum(dt) / (KT * KE / R_OHM)
+    droop = (h0["spindle_speed_rad_s"] - h["spindle_speed_rad_s"])[1:][late]
+    droop_rad_s = np.sum(droop * dt) / np.sum(dt)
+    assert predicted_rad_s > 1.0  # a real load: about 9 rad/s (85 rpm)
+    # 2 %: the speed is sampled at chunk ends while the torque steps between them; measured
+    # 0.5 % apart
+    assert droop_rad_s == pytest.approx(predicted_rad_s, rel=0.02)
+
+
+def test_roughness_removes_each_profiles_own_mean():
+    """Ra and Rz are per profile (each generatrix its own mean line), then averaged: an
+    out-of-round part with the same sine roughness along every generatrix has the sine's
+    Ra = 2A/pi and Rz = 2A, whatever the offsets between the profiles."""
+    amp, wavelength = 0.05, 10.0  # um
+    s = Surface(0.0, 0.01, 20001, n_theta=36, r0_um=1000.0)
+    a = s.a_um
+    offset = 0.5 * np.cos(np.linspace(0, 2 * np.pi, s.n_theta, endpoint=False))  # 1 um lobe
+    s.r = 1000.0 + offset[:, None] + amp * np.sin(2 * np.pi * a / wavelength)[None, :]
+    m = surface_metrics(s, np.full(s.n_a, 1000.0), (0.0, 200.0), margin_um=0.0)
+    # the evaluation keeps whole wavelengths up to one grid step: 1e-3 relative
+    assert m.ra_um == pytest.approx(2 * amp / np.pi, rel=2e-3)
+    assert m.rz_um == pytest.approx(2 * amp, rel=2e-3)
+    assert m.roundness_um == pytest.approx(1.0, rel=1e-3)  # the lobe, not the roughness
