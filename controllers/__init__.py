@@ -14,7 +14,7 @@ from controllers.reference_model import (
     desired_response,
     rm_continuous,
 )
-from controllers.rejection import WithRejection, r1_continuous
+from controllers.rejection import WithRejection
 
 __all__ = [
     "PI",
@@ -28,7 +28,6 @@ __all__ = [
     "closed_loop",
     "desired_response",
     "discretize",
-    "r1_continuous",
     "rm_continuous",
     "sampled_plant",
     "symmetric_optimum",

@@ -121,12 +121,6 @@ class ReferenceModel:
                     f"magnitude {cl.max_pole_magnitude:.3f}",
                     ClosedLoopUnstableWarning, stacklevel=2)
 
-    @property
-    def coefficients(self) -> dict[str, float]:
-        """Eq. 12's d1, d2, d3 (order 2): u(k) = -d1 u(k-1) + d2 e(k) + d3 e(k-1)."""
-        wn, d, a1, a2 = self.omega_n, self.period_s, self.alpha1, self.alpha2
-        return {"d1": 1.4 * wn * d - 1, "d2": a1 * wn ** 2, "d3": a2 * wn ** 2 * d - a1 * wn ** 2}
-
     def reset(self) -> None:
         self._r.reset()
         if self._m is not None:

@@ -9,25 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.discrete import DirectForm, discretize
-
-
-def r1_continuous(*, alpha1: float, alpha2: float, g1_num, g1_den) -> tuple[np.ndarray,
-                                                                          np.ndarray]:
-    """R1 = G1 / G = G1 (alpha1 s^2 + alpha2 s), as (num, den) in s (cancelling common s)."""
-    num = np.polymul(np.atleast_1d(g1_num), [alpha1, alpha2, 0.0])
-    den = np.atleast_1d(np.asarray(g1_den, dtype=float))
-    while den.size > 1 and den[-1] == 0 and num[-1] == 0:
-        num, den = num[:-1], den[:-1]
-    return np.trim_zeros(num, "f"), den
+from controllers.discrete import DirectForm
 
 
 class WithRejection:
     """A controller plus the R1 feedforward of a known disturbance.
 
     ``update(reference_um, measured_um)`` returns ``base.update(...) - R1 * p(k)``, with p(k)
-    the disturbance of the current sample, set by :meth:`set_disturbance` or taken from the
-    schedule given at construction (one value per servo sample).
+    the disturbance of the current sample, taken from the schedule given at construction
+    (one value per servo sample).
 
     Args:
         base: the feedback controller (PI or RM).
@@ -44,18 +34,11 @@ class WithRejection:
         self.period_s = getattr(base, "period_s", 0.005)
         self.reset()
 
-    @classmethod
-    def from_continuous(cls, base, r1_s, period_s: float, method: str = "tustin", **kw):
-        return cls(base, discretize(*r1_s, period_s, method), **kw)
-
     def reset(self) -> None:
         self.base.reset()
         self.r1.reset()
         self.k = 0
         self.p = 0.0
-
-    def set_disturbance(self, p: float) -> None:
-        self.p = float(p)
 
     def update(self, reference_um: float, measured_um: float) -> float:
         if self.schedule is not None:

@@ -152,10 +152,6 @@
   </actuator>
 
   <sensor>
-    <jointpos name="x_encoder" joint="x_main"/>
-    <jointpos name="z_encoder" joint="z_main"/>
     <jointvel name="spindle_speed" joint="spindle"/>
-    <actuatorfrc name="x_feed_force" actuator="x_feed_pzt"/>
-    <actuatorfrc name="z_feed_force" actuator="z_feed_pzt"/>
   </sensor>
 </mujoco>

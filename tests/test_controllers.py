@@ -49,7 +49,6 @@ def test_paper_discretisation_is_eq_12():
     num, den = rm.tf()
     np.testing.assert_allclose(num, [d2, d3], rtol=1e-12)
     np.testing.assert_allclose(den, [1.0, d1], rtol=1e-12)
-    assert rm.coefficients == pytest.approx({"d1": d1, "d2": d2, "d3": d3})
     # the difference equation u(k) = -d1 u(k-1) + d2 e(k) + d3 e(k-1), run on random errors
     rng = np.random.default_rng(0)
     e = rng.normal(size=40)
@@ -156,7 +155,7 @@ def test_stable_rm_at_the_papers_wn_settles_without_error(method):
 
 
 def test_analysis_finds_eq_12_unstable_at_wn_320_and_tustin_stable():
-    """DESIGN-NOTES section 2: eq. 12 at wn = 320 has a closed-loop pole of magnitude ~1.19;
+    """Eq. 12 at wn = 320 has a closed-loop pole of magnitude ~1.19 (README, controllers);
     Tustin, backward, ZOH and matched give 0.65-0.69; eq. 12 is stable up to about wn = 290."""
     paper = closed_loop(_rm(discretization="paper"))
     assert not paper.stable and paper.max_pole_magnitude == pytest.approx(1.19, abs=0.01)

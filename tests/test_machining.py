@@ -205,3 +205,32 @@ def test_roughness_removes_each_profiles_own_mean():
     assert m.ra_um == pytest.approx(2 * amp / np.pi, rel=2e-3)
     assert m.rz_um == pytest.approx(2 * amp, rel=2e-3)
     assert m.roundness_um == pytest.approx(1.0, rel=1e-3)  # the lobe, not the roughness
+
+
+def test_machine_compare_writes_its_table_from_the_runs_numbers(tmp_path):
+    prog = tmp_path / "pass.ngc"
+    prog.write_text(PASS.format(x="0.010"))
+    out = microlathe("machine", "--program", str(prog), "--compare", "--out",
+                     str(tmp_path / "o"), "--json")
+    runs = json.loads(out.stdout)["controllers"]
+    assert set(runs) == {"pi", "rm", "rm_r1"}
+    report = (tmp_path / "o" / "MACHINING.md").read_text()
+    keys = {"Ra [um]": "ra_um", "roundness, median section [um]": "roundness_um",
+            "max cutting force [N]": "max_cutting_force_n",
+            "diameter error [um]": "diameter_error_um"}
+    seen = set()
+    for line in report.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if cells and cells[0] in keys:
+            key = keys[cells[0]]
+            assert cells[2:] == [f"{runs[c][key]:.4f}" for c in ("pi", "rm", "rm_r1")], key
+            seen.add(key)
+    assert seen == set(keys.values())
+    # the sentences follow the numbers: the force ratio and R1's largest change are computed
+    f = max(r["max_cutting_force_n"] for r in runs.values())
+    assert f"Cutting forces peak at {f:.3f} N" in report
+    assert f"{1.2 / f:.0f} times below" in report
+    # each cut wrote its own files
+    for c in runs:
+        assert json.loads((tmp_path / "o" / c / "machining.json").read_text())["ra_um"] == \
+            pytest.approx(runs[c]["ra_um"], rel=1e-12)

@@ -42,7 +42,6 @@ def test_named_elements_exist(machine):
                            (mujoco.mjtObj.mjOBJ_BODY, f"{axis}_clamp"),
                            (mujoco.mjtObj.mjOBJ_JOINT, f"{axis}_main"),
                            (mujoco.mjtObj.mjOBJ_ACTUATOR, f"{axis}_feed_pzt"),
-                           (mujoco.mjtObj.mjOBJ_SENSOR, f"{axis}_encoder"),
                            (mujoco.mjtObj.mjOBJ_GEOM, f"{axis}_clamp_pzt")]:
             assert mujoco.mj_name2id(m, kind, name) >= 0, name
     for kind, name in [(mujoco.mjtObj.mjOBJ_JOINT, "spindle"),

@@ -139,6 +139,7 @@ def axis_metrics(result: RunResult, axis: str, trajectory: str) -> dict[str, flo
     # tracking error once the reference is under way (after the first 0.1 s)
     settled = t >= min(0.1, t[-1])
     out["tracking_max_abs_error_um"] = float(np.max(np.abs(e[settled])))
+    out["tracking_max_abs_error_time_s"] = float(t[settled][np.argmax(np.abs(e[settled]))])
     return out
 
 

@@ -41,9 +41,6 @@ class Progress:
         self.t0 = time.perf_counter()
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
 
-    def add(self, n: int) -> None:
-        self.total += n
-
     def step(self, label: str) -> None:
         self.done += 1
         if not self.enabled:

@@ -43,7 +43,6 @@ from microlathe_sim.machine.hysteresis import NoHysteresis, PrandtlIshlinskii
 from microlathe_sim.machine.model import Design
 
 IDLE, FINE, STEP = 0, 1, 2
-MODE_NAMES = {IDLE: "idle", FINE: "fine", STEP: "step"}
 PHASES = 4
 
 
@@ -56,17 +55,15 @@ class PhasePlan:
         clamp: clamp engaged in each phase, shape (4,).
         mode: IDLE, FINE or STEP.
         move_m: the commanded move d of the cycle [m].
-        extension_m: nominal feed-PZT extension at the end of the cycle [m].
     """
 
     rates_m_s: tuple[float, float, float, float]
     clamp: tuple[bool, bool, bool, bool]
     mode: int
     move_m: float
-    extension_m: float
 
 
-IDLE_PLAN = PhasePlan((0.0, 0.0, 0.0, 0.0), (True, True, True, True), IDLE, 0.0, 0.0)
+IDLE_PLAN = PhasePlan((0.0, 0.0, 0.0, 0.0), (True, True, True, True), IDLE, 0.0)
 """Clamps engaged, no PZT motion: the plan before the first command."""
 
 
@@ -115,16 +112,16 @@ class StepFeedDrive:
         d = self.move_for(command)
         t = self.phase_s
         if abs(d) < 1e-12:
-            return PhasePlan((0.0, 0.0, 0.0, 0.0), (True,) * 4, IDLE, 0.0, self.e)
+            return PhasePlan((0.0, 0.0, 0.0, 0.0), (True,) * 4, IDLE, 0.0)
         if abs(d) < self.fine_threshold_m and abs(self.v + d) <= self.half_range_m:
             self.v += d
             e_new = self._extension(self.v)
             rate = (e_new - self.e) / t
             self.e = e_new
-            return PhasePlan((0.0, 0.0, rate, 0.0), (True,) * 4, FINE, d, e_new)
+            return PhasePlan((0.0, 0.0, rate, 0.0), (True,) * 4, FINE, d)
         v_start, v_end = -d / 2, d / 2
         e_start = self._extension(v_start)
         e_end = self._extension(v_end)
         rates = ((e_start - self.e) / t, 0.0, (e_end - e_start) / t, 0.0)
         self.v, self.e = v_end, e_end
-        return PhasePlan(rates, (False, True, True, True), STEP, d, e_end)
+        return PhasePlan(rates, (False, True, True, True), STEP, d)

@@ -98,7 +98,6 @@ class AxisIds:
     clamp_dof: int
     feed_actuator: int
     feed_act: int
-    encoder_sensor: int
 
 
 @dataclass(frozen=True)
@@ -281,14 +280,12 @@ class Machine:
         jm = self._id(mujoco.mjtObj.mjOBJ_JOINT, f"{axis}_main")
         jc = self._id(mujoco.mjtObj.mjOBJ_JOINT, f"{axis}_clamp")
         act = self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{axis}_feed_pzt")
-        sen = self._id(mujoco.mjtObj.mjOBJ_SENSOR, f"{axis}_encoder")
         if m.actuator_actadr[act] < 0:
             raise ModelError(f"actuator {axis}_feed_pzt must have activation dynamics (integrator)")
         return AxisIds(
             main_qpos=int(m.jnt_qposadr[jm]), main_dof=int(m.jnt_dofadr[jm]),
             clamp_qpos=int(m.jnt_qposadr[jc]), clamp_dof=int(m.jnt_dofadr[jc]),
             feed_actuator=act, feed_act=int(m.actuator_actadr[act]),
-            encoder_sensor=int(m.sensor_adr[sen]),
         )
 
     # -- derived figures ----------------------------------------------------------------------

@@ -82,6 +82,7 @@ def write_cut(cut: CutResult, out_dir) -> list:
 
 
 PAPER_ROUGHNESS_UM = 1.5
+SLIDE_FRICTION_N = 1.2  # 2 mu P of each main slide (model/README.md)
 PAPER_ROUNDNESS_UM = 2.5
 
 
@@ -109,17 +110,32 @@ def compare_report(metrics: dict, program: str) -> str:
     rd = max(metrics[c]["roundness_max_um"] for c in ctrls)
     lines.append("")
     lines.append(
-        f"- The simulated surface is far finer than the paper's: Rz at most {ra:.3f} um against "
-        f"{PAPER_ROUGHNESS_UM} um, roundness at most {rd:.3f} um against {PAPER_ROUNDNESS_UM} "
-        "um. The simulation has only kinematic roughness (the feed marks of the nose, the "
+        f"- Rz at most {ra:.3f} um against the paper's {PAPER_ROUGHNESS_UM} um ("
+        + (f"{PAPER_ROUGHNESS_UM / ra:.0f} times finer" if ra < PAPER_ROUGHNESS_UM
+           else "as rough or rougher")
+        + f"), roundness at most {rd:.3f} um against {PAPER_ROUNDNESS_UM} um ("
+        + (f"{PAPER_ROUNDNESS_UM / rd:.0f} times finer" if rd < PAPER_ROUNDNESS_UM
+           else "as large or larger")
+        + "). The simulation has only kinematic roughness (the feed marks of the nose, the "
         "step-feed motion, the servo's error) and the cutting-force deflections; the real "
         "machine's surface also carries spindle error motion and runout, tool-edge "
         "roughness and wear, vibration and the material's response, none of which are "
         "modelled. The paper's figures are measurements of all of that.")
     f = max(metrics[c]["max_cutting_force_n"] for c in ctrls)
+    hold_n = metrics[ctrls[0]].get("slide_friction_n", SLIDE_FRICTION_N)
     lines.append(
-        f"- Cutting forces stay below {f:.3f} N, far under the 1.2 N that holds each slide: "
-        "they do not move the slides, they only shorten the steps by F/k (nanometres). R1 "
-        "(eq. 4) therefore has almost nothing to reject here; the RM+R1 column shows how "
-        "little it changes.")
+        f"- Cutting forces peak at {f:.3f} N, "
+        + (f"{hold_n / f:.0f} times below" if f < hold_n else "above")
+        + f" the {hold_n:g} N of guide friction that holds each slide.")
+    if "rm" in metrics and "rm_r1" in metrics:
+        keys = ("ra_um", "rz_um", "roundness_um", "diameter_error_um", "contour_error_max_um")
+        change = {k: metrics["rm_r1"][k] - metrics["rm"][k] for k in keys}
+        big = max(change, key=lambda k: abs(change[k]))
+        rel = abs(change[big]) / max(abs(metrics["rm"][big]), 1e-12)
+        lines.append(
+            f"- R1 (eq. 4) against RM alone: the largest change is {big} by "
+            f"{change[big]:+.4f} um ({100 * rel:.1f} % of RM's "
+            f"{metrics['rm'][big]:.4f} um); "
+            + ("R1 makes a measurable difference on this cut." if rel > 0.05 else
+               "on this cut R1 changes the surface by less than 5 % of any figure."))
     return "\n".join(lines) + "\n"

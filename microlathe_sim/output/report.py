@@ -61,6 +61,36 @@ def _verdict(ok: bool) -> str:
     return "holds" if ok else "does not hold"
 
 
+REVERSAL_S = 1.25  # the linear test reverses here (experiments/trajectories.py)
+
+
+def _where_the_peak_is(summary) -> str:
+    """Where each controller's largest linear-test error falls: at the reversal or not."""
+    parts = []
+    for c, label in (("pi", "PI"), ("rm", "RM eq. 12")):
+        t = _x(summary, "linear", c, "tracking_max_abs_error_time_s")
+        where = "at the reversal" if abs(t - REVERSAL_S) <= 0.1 else "away from the reversal"
+        parts.append(f"{label}'s largest error falls at t = {t:.3f} s, {where} "
+                     f"({REVERSAL_S:g} s)")
+    return "; ".join(parts) + "."
+
+
+def _wins_and_losses(summary) -> str:
+    """Every table metric where PI beats RM (eq. 12, wn 320) and where RM beats PI."""
+    pi_wins, rm_wins = [], []
+    for test, metric, _p, _r, values in results_rows(summary):
+        pi, rm = abs(values[0]), abs(values[1])  # every row: smaller is better
+        if f3(pi) == f3(rm):
+            continue
+        if pi < rm:
+            pi_wins.append(f"{test} {metric} ({f3(pi)} vs {f3(rm)})")
+        else:
+            rm_wins.append(f"{test} {metric} ({f3(rm)} vs {f3(pi)})")
+    return ("**Wins and losses, PI against RM eq. 12 at wn = 320, same run.** RM is lower on: "
+            + ("; ".join(rm_wins) or "nothing") + ". PI is lower on: "
+            + ("; ".join(pi_wins) or "nothing") + ".")
+
+
 def discussion(summary) -> list[str]:
     """Short statements, each computed from the numbers, on every claim of the paper."""
     out = []
@@ -74,9 +104,8 @@ def discussion(summary) -> list[str]:
         f"**Linear, PI 0.9 um -> RM < 0.5 um.** Simulated: PI {f3(lin_pi)} um, RM (eq. 12, "
         f"wn = 320) {f3(lin_rm)} um, RM at the best wn = {best:g} {f3(lin_rmb)} um, RM Tustin "
         f"{f3(lin_rmt)} um. RM better than PI: {_verdict(min(lin_rm, lin_rmb) < lin_pi)}; "
-        f"RM below 0.5 um: {_verdict(min(lin_rm, lin_rmb, lin_rmt) < 0.5)}. The largest part of "
-        "the following error is the reversal at 1.25 s, where the slide must stop and reverse "
-        "through the drive's dead band and the PZT's hysteresis.")
+        f"RM below 0.5 um: {_verdict(min(lin_rm, lin_rmb, lin_rmt) < 0.5)}. "
+        + _where_the_peak_is(summary))
     sin_rm = _x(summary, "sine", "rm", "tracking_max_abs_error_um")
     sin_rmb = _x(summary, "sine", "rm_best", "tracking_max_abs_error_um")
     sin_pi = _x(summary, "sine", "pi", "tracking_max_abs_error_um")
@@ -101,8 +130,12 @@ def discussion(summary) -> list[str]:
         "the unit circle; on the machine the command saturates at the full step, so the "
         "instability becomes a bounded oscillation around the target whose mean is close to "
         f"zero. Discretised by Tustin (|z| = {f3(poles['rm_tustin']['x'])}) the same R(s) "
-        "settles without it. The paper's PI error of 0.3 um points to a larger dead zone than "
-        f"the one count ({summary['design']['pi']['x']['dead_zone_um']:g} um) used here.")
+        + (f"oscillates {pp_rm / max(pp_rmt, 1e-9):.1f} times less. " if pp_rmt < 0.5 * pp_rm
+           else "oscillates about as much (so the instability is not the whole story). ")
+        + ("PI settles finer than the paper's 0.3 um here; a larger dead zone than the one "
+           f"count ({summary['design']['pi']['x']['dead_zone_um']:g} um) used here, or "
+           "friction effects not modelled, are candidates, not tested in this run."
+           if ss_pi < 0.15 else ""))
     if best == 320:
         out.append(
             "**The scan's best wn is the paper's 320**, although the linear analysis puts eq. "
@@ -113,6 +146,7 @@ def discussion(summary) -> list[str]:
         out.append(
             f"**The scan's best wn is {best:g}** (paper: 320); its largest closed-loop pole is "
             f"|z| = {f3(poles['rm_best']['x'])}.")
+    out.append(_wins_and_losses(summary))
     c_pi = _run(summary, "circle", "pi")["radial_error_max_um"]
     c_rm = _run(summary, "circle", "rm")["radial_error_max_um"]
     c_rmb = _run(summary, "circle", "rm_best")["radial_error_max_um"]
