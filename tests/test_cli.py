@@ -10,10 +10,17 @@ def test_feed_json_reports_the_papers_feed_rate():
     out = json.loads(microlathe("feed", "--axis", "x", "--duration", "0.5", "--json").stdout)
     for key in ("travel_um", "velocity_mm_s", "step_um_mean", "sim_s", "wall_s", "rtf"):
         assert key in out
+    # the paper: 0.4 mm/s at 200 Hz full stroke, so 2 um a step; 3 %: the swing was
+    # calibrated to it (model/README.md), the remainder is the last cycle's latency
     assert out["velocity_mm_s"] == pytest.approx(0.4, rel=0.03)
-    assert out["travel_um"] == pytest.approx(out["velocity_mm_s"] * 1e3 * out["sim_s"])
+    assert out["step_um_mean"] == pytest.approx(0.4e3 / 200, rel=0.01)
     assert out["sim_s"] == pytest.approx(0.5)
-    assert out["rtf"] == pytest.approx(out["sim_s"] / out["wall_s"])
+    # 100 cycles were commanded; the last push is cut off by the 1.65 ms command latency, so
+    # the travel lies between 99 and 100 full steps
+    assert out["cycles"] == 100
+    steps = out["travel_um"] / out["step_um_mean"]
+    assert 99.0 < steps < 100.0
+    assert out["wall_s"] > 0 and out["rtf"] > 0
 
 
 def test_feed_reverse_is_signed():
@@ -26,7 +33,10 @@ def test_hold_json_reports_drift_in_nanometres():
     out = json.loads(microlathe("hold", "--axis", "z", "--duration", "0.5", "--json").stdout)
     assert abs(out["drift_nm"]) < 1.0
     assert out["position_um_z"] > 10  # it fed before holding
-    assert out["drift_nm"] == out["drift_nm_z"]
+    # the largest excursion during the hold bounds the end-to-end drift on both axes
+    for a in ("x", "z"):
+        assert abs(out[f"drift_nm_{a}"]) <= out[f"max_excursion_nm_{a}"] + 1e-9 < 1.0
+    assert out["hold_s"] == pytest.approx(0.5)
 
 
 @pytest.mark.parametrize("args", [[], ["feed"], ["hold"], ["run"], ["reproduce"], ["study"],

@@ -21,7 +21,10 @@ def test_each_controller_holds_a_100um_step_without_drifting(machine, controller
     ex = run_trajectory("step", controller, machine=machine, settings=settings, duration_s=1.5)
     t, x = ex.result.time_s, ex.result.axes["x"].true_um
     late, later = (t >= 1.0) & (t < 1.25), t >= 1.25
-    assert np.max(np.abs(x[t >= 1.0] - 100.0)) < 2.5  # stays at the step
+    # stays at the step: within 0.5 um after 1 s. The scale: eq. 12's bounded oscillation is
+    # 0.57 um peak to peak (measured 0.32 um from the target at worst); PI and Tustin settle
+    # within one encoder count (0.06, 0.04 um)
+    assert np.max(np.abs(x[t >= 1.0] - 100.0)) < 0.5
     assert abs(np.mean(x[late]) - np.mean(x[later])) < 0.2  # no drift between the quarters
 
 
@@ -38,7 +41,9 @@ def test_circle_servoes_both_axes_and_reports_radial_error(machine):
     assert set(ex.metrics["axes"]) == {"x", "z"}
     r = radial_error_um(ex.result.axes["x"].true_um, ex.result.axes["z"].true_um)
     assert ex.metrics["radial_error_max_um"] == pytest.approx(np.max(np.abs(r)))
-    assert ex.metrics["radial_error_max_um"] < 2.0
+    # PI's radial error on the 20 um circle is a following error of the 63 um/s contour:
+    # measured 0.62 um over 1 s; 1 um is the bound (the paper's PI 'worse' than RM's < 0.5 um)
+    assert ex.metrics["radial_error_max_um"] < 1.0
     assert np.ptp(ex.result.axes["z"].true_um) > 15  # the z slide really moved
 
 

@@ -234,3 +234,60 @@ def test_machine_compare_writes_its_table_from_the_runs_numbers(tmp_path):
     for c in runs:
         assert json.loads((tmp_path / "o" / c / "machining.json").read_text())["ra_um"] == \
             pytest.approx(runs[c]["ra_um"], rel=1e-12)
+
+
+class _Push:
+    """A known, constant force on the z slide (a stand-in for a measured cutting force)."""
+
+    chunks_per_phase = 1
+
+    def __init__(self, machine, force_n):
+        self.dof, self.force_n = machine.axis["z"].main_dof, force_n
+
+    def before(self, m, d):
+        d.qfrc_applied[self.dof] = self.force_n
+
+    def after(self, m, d):
+        pass
+
+    def end(self, m, d):
+        d.qfrc_applied[self.dof] = 0.0
+
+
+def test_r1_rejects_a_known_force_on_the_machine(machine):
+    """A force F on the stepping z slide changes every step by F/k (the feed PZT's compliance
+    at the clamp's release): an input disturbance of F / (k g s) commands, g = 1.70 um per unit
+    u and s = 1.03 the step's slope in the swing (model/README.md). RM has no integrator
+    (R(1) = wn alpha2 / 1.4), so on a ramp the mean error moves by that disturbance / R(1). R1
+    (eq. 4, the gain alpha2 / (k D) that ``machine --controller rm_r1`` uses), fed with the
+    known force, must remove most of the shift."""
+    from microlathe_sim import RunConfig, ServoLoop
+    from microlathe_sim.experiments import TRAJECTORIES, make_controller
+
+    cfg = RunConfig(duration_s=2.5).resolve(machine)
+    ref = TRAJECTORIES["linear"].references("z")
+    k_um = machine.design.pzt_stiffness_n_per_m * 1e-6  # N/um
+
+    def ramp_means(force_n, r1):
+        rm = make_controller("rm", machine, cfg, {"discretization": "tustin"})
+        ctl = rm if not r1 else WithRejection(
+            rm, rm.alpha2 / (k_um * cfg.servo_period_s), schedule=np.full(501, force_n))
+        res = ServoLoop(machine, cfg).run({"z": ctl}, references=ref,
+                                          process=_Push(machine, force_n))
+        t, e = res.time_s, res.axes["z"].error_um
+        # the forward and the reverse ramp, settled, away from the start and the reversal
+        return np.array([np.mean(e[(t > 0.3) & (t < 1.2)]), np.mean(e[(t > 1.5) & (t < 2.4)])])
+
+    base = ramp_means(0.0, False)
+    force = 0.6  # N: half the 1.2 N of guide friction, so the clamped slide still holds
+    without = np.concatenate([ramp_means(f, False) - base for f in (force, -force)])
+    with_r1 = np.concatenate([ramp_means(f, True) - base for f in (force, -force)])
+    rm = ReferenceModel(discretization="tustin", warn=False)
+    num, den = rm.tf()
+    predicted = force / k_um / (1.70 * 1.03) / (np.sum(num) / np.sum(den))  # 0.046 um
+    # 30 %: fine-mode cycles (clamp engaged) do not feel the force, the rest does
+    assert np.mean(np.abs(without)) == pytest.approx(predicted, rel=0.30)
+    assert np.all(np.sign(without) == [-1, -1, 1, 1])  # a push in +z: the slide runs ahead
+    # R1 removes most of it (measured: 66 % on average, 42 % at worst on the reverse ramp)
+    assert np.mean(np.abs(with_r1)) < 0.5 * np.mean(np.abs(without))
+    assert np.all(np.abs(with_r1) < 0.8 * np.abs(without))

@@ -31,8 +31,10 @@ def _aabb_mm(model):
 def test_outer_size_and_mass_match_the_paper(machine):
     # paper: 32.0 mm long (spindle axis, world Y), 25.0 mm wide (X), 30.5 mm high (Z), 100 g
     size = _aabb_mm(machine.model)
-    np.testing.assert_allclose(size, [25.0, 32.0, 30.5], rtol=0.05)
-    assert machine.total_mass_kg() == pytest.approx(0.100, rel=0.05)
+    # the model is built to these sizes exactly (model/README.md): 1 um and 0.1 g tolerances
+    # are the float rounding of the geoms' half-sizes and the mass sum
+    np.testing.assert_allclose(size, [25.0, 32.0, 30.5], atol=1e-3)
+    assert machine.total_mass_kg() == pytest.approx(0.09997, abs=1e-4)
 
 
 def test_named_elements_exist(machine):

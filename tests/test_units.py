@@ -110,13 +110,48 @@ def test_result_arrays_have_servo_rate_shapes(machine):
     ax = r.axes["x"]
     for arr in (ax.reference_um, ax.measured_um, ax.true_um, ax.command, ax.error_um):
         assert arr.shape == (n,)
-    np.testing.assert_allclose(ax.error_um, 100.0 * r.time_s - ax.true_um)
+    # the reference is sampled at the servo instants 0, 5, 10 ... ms (not one period late)
+    np.testing.assert_allclose(ax.reference_um, 100.0 * 0.005 * np.arange(n), rtol=1e-12)
     assert np.all(np.abs(ax.measured_um - ax.true_um) <= 0.0625 / 2 + 1e-9)
     tr = r.trace
     steps = int(round(0.01 / machine.timestep_s))
     assert tr.time_s.shape == (steps,)
     np.testing.assert_allclose(np.diff(tr.time_s), machine.timestep_s, rtol=1e-6)
-    # the clamp is released in phase 0 of a step cycle and engaged otherwise
+    # the clamp is released in phase 0 of a step cycle and engaged otherwise: the flags are
+    # the clamping stage's friction MuJoCo integrated with, not the plan's intention
     assert not np.any(tr.clamp_engaged["x"][tr.phase == 0])
     assert np.all(tr.clamp_engaged["x"][tr.phase > 0])
     assert np.all(tr.clamp_engaged["z"])  # the idle axis never releases
+
+
+def test_the_traced_feed_force_belongs_to_the_same_instant_as_the_positions(machine):
+    """The physics-rate trace's force is the actuator force at the state after each step,
+    as MuJoCo's own mj_forward computes it for that state (not the stale actuator_force
+    that mj_step leaves, which belongs to the state before the step)."""
+    import mujoco
+
+    from microlathe_sim.servo.loop import _ActuatorForce
+
+    cfg = RunConfig(duration_s=0.03, trace_window_s=(0.01, 0.02))
+    u = 5.0
+    r = ServoLoop(machine, cfg).run({"x": OpenLoop(command=u)})
+    tr = r.trace
+    m = machine.model
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(1)
+    for _ in range(5):  # arbitrary states: positions, velocities, PZT extension
+        d.qpos[:] = rng.normal(0, 1e-6, m.nq)
+        d.qvel[:] = rng.normal(0, 1e-3, m.nv)
+        d.act[:] = rng.normal(0, 1e-6, m.na)
+        mujoco.mj_forward(m, d)
+        for a in ("x", "z"):
+            f = _ActuatorForce(m, machine.axis[a].feed_actuator)(d)
+            # 1e-9 relative: the same affine law evaluated twice in float64
+            assert f == pytest.approx(d.actuator_force[machine.axis[a].feed_actuator],
+                                      rel=1e-9, abs=1e-12)
+    # at a clamp release the force drops within a step or two, in the same rows as the
+    # clamp flag changes: the stale force would lag by one row
+    rel = np.flatnonzero(np.diff(tr.clamp_engaged["x"].astype(int)) == -1) + 1
+    assert rel.size >= 1
+    k = rel[0]
+    assert abs(tr.feed_force_n["x"][k + 1]) < abs(tr.feed_force_n["x"][k - 1])

@@ -421,7 +421,13 @@ class ServoLoop:
         return r
 
 class _Tracer:
-    """Records the physics-rate window, stepping one step at a time inside it."""
+    """Records the physics-rate window, stepping one step at a time inside it.
+
+    Every row belongs to one instant, the state after the step: the clamp flag is the clamping
+    stage's friction that MuJoCo integrated with (not the plan's intention), and the feed force
+    is computed from the actuator's own parameters at the new state (MuJoCo's
+    ``actuator_force`` after ``mj_step`` belongs to the state before the step).
+    """
 
     def __init__(self, machine: Machine, cfg: RunConfig) -> None:
         self.machine = machine
@@ -429,20 +435,25 @@ class _Tracer:
         if not self.t1 > self.t0:
             raise MicrolatheError(f"trace window {cfg.trace_window_s} is empty")
         self.rows: list[tuple] = []
+        d = machine.design
+        self.engaged_above_n = 0.5 * (d.clamp_engaged_friction_n + d.clamp_released_friction_n)
+        self.force = {a: _ActuatorForce(machine.model, machine.axis[a].feed_actuator)
+                      for a in AXES}
 
     def active(self, t: float) -> bool:
         return self.t0 <= t + 1e-12 < self.t1
 
     def record(self, m, d, nstep: int, phase: int, plans) -> None:
         ids = self.machine.axis
+        fl = m.dof_frictionloss
         for _ in range(nstep):
             mujoco.mj_step(m, d)
             row = [d.time, phase]
             for a in AXES:
                 i = ids[a]
-                row += [d.act[i.feed_act] * 1e6, plans[a].clamp[phase],
+                row += [d.act[i.feed_act] * 1e6, fl[i.clamp_dof] > self.engaged_above_n,
                         d.qpos[i.main_qpos] * 1e6, d.qpos[i.clamp_qpos] * 1e6,
-                        d.actuator_force[i.feed_actuator]]
+                        self.force[a](d)]
             self.rows.append(tuple(row))
 
     def result(self) -> CycleTrace:
@@ -459,3 +470,32 @@ class _Tracer:
                           extension_um=out["ext"], clamp_engaged=out["clamp"],
                           main_um=out["main"], clamp_stage_um=out["stage"],
                           feed_force_n=out["force"])
+
+
+class _ActuatorForce:
+    """The force of an affine ``general`` actuator on a fixed tendon, at the current state:
+    gain * act + b0 + b1 * length + b2 * velocity, length and velocity from qpos and qvel."""
+
+    def __init__(self, m: mujoco.MjModel, actuator: int) -> None:
+        if m.actuator_trntype[actuator] != mujoco.mjtTrn.mjTRN_TENDON:
+            raise MicrolatheError("the feed actuator must act on a tendon")
+        ten = int(m.actuator_trnid[actuator, 0])
+        adr, num = int(m.tendon_adr[ten]), int(m.tendon_num[ten])
+        if not np.all(m.wrap_type[adr:adr + num] == mujoco.mjtWrap.mjWRAP_JOINT):
+            raise MicrolatheError("the feed tendon must be a fixed (joint) tendon")
+        joints = m.wrap_objid[adr:adr + num]
+        self.coef = m.wrap_prm[adr:adr + num].copy() * float(m.actuator_gear[actuator, 0])
+        self.qadr = m.jnt_qposadr[joints].copy()
+        self.vadr = m.jnt_dofadr[joints].copy()
+        self.act = int(m.actuator_actadr[actuator])
+        self.gain = float(m.actuator_gainprm[actuator, 0])
+        self.bias = m.actuator_biasprm[actuator, :3].copy()
+        lo, hi = m.actuator_forcerange[actuator]
+        self.limits = (lo, hi) if m.actuator_forcelimited[actuator] else None
+
+    def __call__(self, d: mujoco.MjData) -> float:
+        length = float(self.coef @ d.qpos[self.qadr])
+        velocity = float(self.coef @ d.qvel[self.vadr])
+        f = self.gain * d.act[self.act] + self.bias[0] + self.bias[1] * length + \
+            self.bias[2] * velocity
+        return float(np.clip(f, *self.limits)) if self.limits else float(f)
