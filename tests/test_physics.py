@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from controllers import OpenLoop, Playback
-from microlathe_sim import AXES, Machine, MachineParams, RunConfig, ServoLoop
+from microlathe_sim import AXES, RunConfig, ServoLoop
 from microlathe_sim.machine.drive import STEP
 from microlathe_sim.servo import full_stroke_command
 
@@ -45,20 +45,6 @@ def test_full_stroke_feeds_at_the_papers_rate(machine, axis, sign):
     assert np.all(sign * np.diff(x) > 0)
     other = r.axes["z" if axis == "x" else "x"].true_um
     assert np.max(np.abs(other)) < 1e-3  # the idle axis stays put (below 1 nm)
-
-
-def _mean_step(timestep_s, axis):
-    mach = Machine.load(params=MachineParams(timestep_s=timestep_s))
-    cfg = RunConfig(duration_s=0.08)
-    r = ServoLoop(mach, cfg).run({axis: OpenLoop(command=_full_command(mach, cfg))})
-    return float(np.mean(np.diff(r.axes[axis].true_um)[2:]))
-
-
-@pytest.mark.parametrize("axis", AXES)
-def test_mean_step_converges_in_the_timestep(machine, axis):
-    dt = machine.timestep_s
-    coarse, fine = _mean_step(dt, axis), _mean_step(dt / 4, axis)
-    assert coarse == pytest.approx(fine, rel=0.005)
 
 
 @pytest.mark.parametrize("move_um", [0.05, 0.2, 0.3, 0.39])

@@ -254,7 +254,15 @@ class Machine:
                 plate = _need(spec.geom(f"{axis}_main_slide"), f"geom {axis}_main_slide", where)
                 plate.mass = params.slide_mass_kg
         if params.timestep_s is not None:
+            model_dt = spec.option.timestep
             spec.option.timestep = params.timestep_s
+            # the friction time constant follows the timestep (2 dt, MuJoCo's floor): kept
+            # fixed, a smaller timestep would turn the engaged clamp into a viscous brake
+            for axis in AXES:
+                for name in (f"{axis}_main", f"{axis}_clamp"):
+                    joint = spec.joint(name)
+                    if abs(joint.solref_friction[0] - 2 * model_dt) <= 1e-9 * model_dt:
+                        joint.solref_friction = [2 * params.timestep_s, joint.solref_friction[1]]
         try:
             model = spec.compile()
         except ValueError as err:
