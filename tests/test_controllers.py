@@ -240,3 +240,44 @@ def test_pi_removes_the_steady_state_error_of_a_step_on_the_linear_plant():
 def test_bad_pi_arguments(kwargs):
     with pytest.raises(ValueError, match=next(iter(kwargs))):
         PI(**kwargs)
+
+
+# -- surviving mutants of the mutation run: the properties they broke ------------------------------
+def test_symmetric_optimum_has_its_defining_properties():
+    """Kessler's symmetric optimum for K/(s(1 + T s)): the open loop crosses 0 dB at
+    1/(2T), the geometric mean of the PI zero 1/(4T) and the lag's pole 1/T, with a phase
+    margin of atan(2) - atan(1/2) = 36.87 deg. Checked on the loop itself, not the formula."""
+    from controllers.pi import symmetric_optimum
+
+    g = symmetric_optimum(alpha1=A1, alpha2=A2, period_s=D)
+    T = A1 / A2 + D
+    assert g["lag_s"] == pytest.approx(T, rel=1e-12)
+    assert g["kp"] == pytest.approx(0.235, rel=2e-3) and g["ki"] == pytest.approx(35.6, rel=2e-3)
+    w = 1 / (2 * T)
+    s = 1j * w
+    loop = g["kp"] * (1 + g["ki"] / s) / (A2 * s * (1 + T * s))
+    assert abs(loop) == pytest.approx(1.0, rel=1e-9)
+    pm = 180 + np.degrees(np.angle(loop))
+    assert pm == pytest.approx(np.degrees(np.arctan(2) - np.arctan(0.5)), abs=1e-6)
+
+
+@pytest.mark.parametrize("order", [1, 2, 3])
+def test_every_order_of_rm_makes_the_loop_equal_to_its_hd(order):
+    """R G / (1 + R G) = Hd for eqs. 7, 8 and 9 (ITAE 1.4; 1.75 and 2.15 for order 3)."""
+    num, den = rm_continuous(alpha1=A1, alpha2=A2, omega_n=WN, order=order)
+    s = 1j * np.array([3.0, 50.0, 400.0, 2000.0])
+    r = np.polyval(num, s) / np.polyval(den, s)
+    g = 1 / (A1 * s ** 2 + A2 * s)
+    itae = {1: [1.0, WN], 2: [1.0, 1.4 * WN, WN ** 2],
+            3: [1.0, 1.75 * WN, 2.15 * WN ** 2, WN ** 3]}[order]
+    hd = itae[-1] / np.polyval(itae, s)
+    np.testing.assert_allclose(r * g / (1 + r * g), hd, rtol=1e-10)
+
+
+def test_invalid_controller_arguments_are_refused():
+    with pytest.raises(ValueError):
+        PI(period_s=0.0)
+    with pytest.raises(ValueError):
+        _rm(omega_n=0.0)
+    with pytest.raises(ValueError):
+        _rm(alpha2=-1.0)

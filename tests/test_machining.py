@@ -195,15 +195,17 @@ def test_roughness_removes_each_profiles_own_mean():
     """Ra and Rz are per profile (each generatrix its own mean line), then averaged: an
     out-of-round part with the same sine roughness along every generatrix has the sine's
     Ra = 2A/pi and Rz = 2A, whatever the offsets between the profiles."""
-    amp, wavelength = 0.05, 10.0  # um
+    wavelength = 10.0  # um
     s = Surface(0.0, 0.01, 20001, n_theta=36, r0_um=1000.0)
     a = s.a_um
-    offset = 0.5 * np.cos(np.linspace(0, 2 * np.pi, s.n_theta, endpoint=False))  # 1 um lobe
-    s.r = 1000.0 + offset[:, None] + amp * np.sin(2 * np.pi * a / wavelength)[None, :]
+    th = np.linspace(0, 2 * np.pi, s.n_theta, endpoint=False)
+    offset = 0.5 * np.cos(th)  # a 1 um lobe between the profiles
+    amp = 0.05 + 0.02 * np.sin(th)  # and a roughness that differs from profile to profile
+    s.r = 1000.0 + offset[:, None] + amp[:, None] * np.sin(2 * np.pi * a / wavelength)[None, :]
     m = surface_metrics(s, np.full(s.n_a, 1000.0), (0.0, 200.0), margin_um=0.0)
-    # the evaluation keeps whole wavelengths up to one grid step: 1e-3 relative
-    assert m.ra_um == pytest.approx(2 * amp / np.pi, rel=2e-3)
-    assert m.rz_um == pytest.approx(2 * amp, rel=2e-3)
+    # the evaluation keeps whole wavelengths up to one grid step: 2e-3 relative
+    assert m.ra_um == pytest.approx(np.mean(2 * amp / np.pi), rel=2e-3)
+    assert m.rz_um == pytest.approx(np.mean(2 * amp), rel=2e-3)
     assert m.roundness_um == pytest.approx(1.0, rel=1e-3)  # the lobe, not the roughness
 
 
@@ -291,3 +293,14 @@ def test_r1_rejects_a_known_force_on_the_machine(machine):
     # R1 removes most of it (measured: 66 % on average, 42 % at worst on the reverse ramp)
     assert np.mean(np.abs(with_r1)) < 0.5 * np.mean(np.abs(without))
     assert np.all(np.abs(with_r1) < 0.8 * np.abs(without))
+
+
+def test_surface_metrics_report_the_evaluated_length_and_a_known_oversize():
+    """A uniformly oversize surface: the diameter error is twice the radial excess, roundness
+    0; the evaluation leaves out the margin at both ends of the cut."""
+    s = Surface(0.0, 0.1, 2001, n_theta=36, r0_um=1000.0)
+    s.r[:] = 1000.25
+    m = surface_metrics(s, np.full(s.n_a, 1000.0), (20.0, 180.0), margin_um=10.0)
+    assert m.diameter_error_um == pytest.approx(0.5, rel=1e-12)
+    assert m.roundness_um == pytest.approx(0.0, abs=1e-12) and m.ra_um == pytest.approx(0.0)
+    assert (m.evaluated_from_um, m.evaluated_to_um) == pytest.approx((30.0, 170.0))

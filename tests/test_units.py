@@ -155,3 +155,23 @@ def test_the_traced_feed_force_belongs_to_the_same_instant_as_the_positions(mach
     assert rel.size >= 1
     k = rel[0]
     assert abs(tr.feed_force_n["x"][k + 1]) < abs(tr.feed_force_n["x"][k - 1])
+
+
+def test_drive_saturates_both_ways_and_keeps_fine_moves_inside_the_pzt_range(machine):
+    """Surviving mutants of the mutation run: the negative saturation and the PZT's range in
+    fine mode were never exercised."""
+    drive = StepFeedDrive(machine.design, phase_s=1.25e-3, command_gain_um=1.0,
+                          fine_threshold_um=0.4, hysteresis=False)
+    stroke = machine.design.pzt_stroke_m
+    assert drive.plan(-100.0).move_m == pytest.approx(-stroke)
+    assert drive.move_for(-100.0) == pytest.approx(-stroke)
+    drive.reset()
+    half_range = machine.design.pzt_range_m / 2  # 3.25 um
+    ext, modes = 0.0, []
+    for _ in range(40):  # 0.3 um fine moves one way: 10 fit in the 3.25 um half range
+        p = drive.plan(0.3)
+        modes.append(p.mode)
+        ext += sum(r * 1.25e-3 for r in p.rates_m_s)
+        assert abs(ext) <= half_range + 1e-12
+    first_step = modes.index(STEP)
+    assert modes[:first_step] == [FINE] * first_step and first_step == 10
