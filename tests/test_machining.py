@@ -189,6 +189,12 @@ def test_cutting_torque_slows_the_spindle_by_the_motors_torque_speed_line(machin
     # 2 %: the speed is sampled at chunk ends while the torque steps between them; measured
     # 0.5 % apart
     assert droop_rad_s == pytest.approx(predicted_rad_s, rel=0.02)
+    # the steady main force: chip area = feed per revolution x depth = 1 um x 5 um (F15 mm/min
+    # at 15,000 rpm, X 10 um from a start 5 um off the surface); the chip is at most 1 um
+    # thick, so Kc lies between Kc(1 um) = 800 x 10^0.35 = 1791 N/mm^2 and the 8000 cap
+    fc = np.sum(h["main_force_n"][:-1][late] * dt) / np.sum(dt)
+    area_mm2 = 1.0 * 5.0 * 1e-6
+    assert 800 * 10 ** 0.35 * area_mm2 < fc < 8000 * area_mm2
 
 
 def test_roughness_removes_each_profiles_own_mean():

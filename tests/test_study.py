@@ -105,9 +105,27 @@ def test_tiny_study_end_to_end(tmp_path):
     summary = json.loads((out_dir / "summary.json").read_text())
     assert summary["samples_ok"] == 12 and summary["samples_failed"] == 0
     assert "mu_star" in proc.stdout and "12 ok, 0 failed" in proc.stdout
-    # rm.omega_n matters for the RM's tracking; its mu* is positive
+    # mu* recomputed by hand from results.csv: each Morris trajectory changes one parameter
+    # per row; the elementary effect is the change of the metric over the change of that
+    # parameter in units of its range; mu* is the mean of |EE| over the trajectories
     mu = {(r["parameter"], r["metric"]): float(r["mu_star"]) for r in indices}
-    assert mu[("rm.omega_n", "rms_error_um")] > 0
+    bounds = {"guide.friction": (0.15, 0.35), "rm.omega_n": (200.0, 320.0)}
+    by_sample = sorted(rows, key=lambda r: int(r["sample"]))
+    for metric in ("rms_error_um", "oscillation_pp_um"):
+        effects = {n: [] for n in bounds}
+        for t in range(0, len(by_sample), 3):  # D + 1 = 3 rows per trajectory
+            traj = by_sample[t:t + 3]
+            for a, b in zip(traj[:-1], traj[1:], strict=True):
+                changed = [n for n in bounds if float(a[n]) != float(b[n])]
+                assert len(changed) == 1
+                n = changed[0]
+                lo, hi = bounds[n]
+                dx = (float(b[n]) - float(a[n])) / (hi - lo)
+                effects[n].append((float(b[metric]) - float(a[metric])) / dx)
+        for n in bounds:
+            assert mu[(n, metric)] == pytest.approx(np.mean(np.abs(effects[n])), rel=1e-9)
+    # and wn matters for the RM's tracking: its effect is not zero
+    assert mu[("rm.omega_n", "rms_error_um")] > 1e-3
 
 
 SLOW = MINIMAL.replace("samples = 4 ", "samples = 8 ").replace("duration_s = 0.3",
