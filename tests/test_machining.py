@@ -109,9 +109,16 @@ def test_machine_command_writes_metrics_and_figures(tmp_path):
     m = json.loads(out.stdout)
     for key in ("ra_um", "rz_um", "roundness_um", "diameter_error_um", "max_cutting_force_n"):
         assert np.isfinite(m[key]), key
-    assert 0 < m["max_cutting_force_n"] < 0.5  # a 5 um deep, 1 um/rev cut in brass: mN-class
-    assert 0 <= m["ra_um"] < m["rz_um"] < 1.0
-    assert m["spindle_droop_rpm"] > 0  # the cutting torque slows the spindle
+    # a 5 um deep, 1 um/rev cut: the main force lies between Kc(1 um) x 5 um^2 = 0.009 N and
+    # the 8000 N/mm^2 cap x 5 um^2 = 0.04 N (measured 0.026 N); the resultant adds thrust 0.7
+    # and feed 0.3 of it: at most 1.26 x 0.04 N
+    assert 0.009 < m["max_main_force_n"] < 0.04
+    assert m["max_main_force_n"] < m["max_cutting_force_n"] < 1.26 * 0.04
+    # roughness: above the nose's feed-mark floor f^2 / (8 r) = 1.25 nm, below the largest
+    # contour error of the tool path that made it (measured Ra 0.024, Rz 0.088, contour 1.07)
+    assert 1.0 / (8 * 100.0) < m["ra_um"] < m["rz_um"] < m["contour_error_max_um"]
+    # the cutting torque slows the spindle: about 9 rad/s (85 rpm), see the torque test
+    assert 50.0 < m["spindle_droop_rpm"] < 150.0
     for name in ("machining.json", "profile.png", "roundness.png"):
         assert (tmp_path / "o" / name).stat().st_size > 500
     import rerun.chunk as rc
