@@ -16,7 +16,7 @@ from microlathe_sim.experiments import CONTROLLERS, run_trajectory
 from microlathe_sim.experiments.trajectories import TRAJECTORIES
 from microlathe_sim.machine import AXES, Machine, MachineParams
 from microlathe_sim.machine.drive import STEP
-from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command, jsonable
+from microlathe_sim.servo import RunConfig, ServoLoop, dumps, full_stroke_command
 from microlathe_sim.settings import REGISTRY, Settings
 from microlathe_sim.study import StudyInterrupted
 
@@ -492,7 +492,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"microlathe {args.command}: interrupted", file=sys.stderr)
         return 130
     if getattr(args, "json", False):
-        print(json.dumps(out, indent=2, default=jsonable))
+        print(dumps(out, indent=2))
     elif args.command not in ("reproduce", "view", "study", "machine"):
         _print_human(out)
     return 0

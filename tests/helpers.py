@@ -27,3 +27,13 @@ def microlathe(*args, check=True, timeout=300):
     if check:
         assert out.returncode == 0, out.stderr
     return out
+
+
+def strict_loads(text: str):
+    """``json.loads`` as a strict parser reads JSON: NaN and Infinity are refused."""
+    import json
+
+    def refuse(name):
+        raise ValueError(f"not JSON: {name}")
+
+    return json.loads(text, parse_constant=refuse)

@@ -3,11 +3,11 @@
 import json
 
 import pytest
-from helpers import microlathe
+from helpers import microlathe, strict_loads
 
 
 def test_feed_json_reports_the_papers_feed_rate():
-    out = json.loads(microlathe("feed", "--axis", "x", "--duration", "0.5", "--json").stdout)
+    out = strict_loads(microlathe("feed", "--axis", "x", "--duration", "0.5", "--json").stdout)
     for key in ("travel_um", "velocity_mm_s", "step_um_mean", "sim_s", "wall_s", "rtf"):
         assert key in out
     # the paper: 0.4 mm/s at 200 Hz full stroke, so 2 um a step; 3 %: the swing was

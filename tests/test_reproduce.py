@@ -1,12 +1,11 @@
 """Identification and the shortened reproduce command, end to end."""
 
-import json
 import re
 
 import numpy as np
 import pytest
 import rerun.chunk as rc
-from helpers import microlathe
+from helpers import microlathe, strict_loads
 
 from controllers import DirectForm, sampled_plant
 from controllers.identification import fit_eq10, prbs
@@ -42,8 +41,8 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
     out_dir = tmp_path / "rep"
     proc = microlathe("reproduce", "--quick", "--out", str(out_dir), "--workers", "2", "--json",
                       "--rrd", str(out_dir / "reproduce.rrd"))
-    printed = json.loads(proc.stdout)
-    summary = json.loads((out_dir / "summary.json").read_text())
+    printed = strict_loads(proc.stdout)
+    summary = strict_loads((out_dir / "summary.json").read_text())
     for name in ["REPORT.md", "summary.json", "identification.png", "scan.png", "linear.png",
                  "sine.png", "step.png", "circle.png"]:
         path = out_dir / name

@@ -1,7 +1,6 @@
 """Sensitivity studies: specs, a tiny study end to end, resume, failures, Dask equal to local."""
 
 import csv
-import json
 import os
 import signal
 import subprocess
@@ -11,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import microlathe
+from helpers import microlathe, strict_loads
 
 from microlathe_sim import MicrolatheError
 from microlathe_sim.study import columns, parse_spec, run_study, sample_matrix
@@ -102,7 +101,7 @@ def test_tiny_study_end_to_end(tmp_path):
         (p, m) for p in ("guide.friction", "rm.omega_n")
         for m in ("rms_error_um", "oscillation_pp_um")}
     assert (out_dir / "indices.png").read_bytes()[:4] == b"\x89PNG"
-    summary = json.loads((out_dir / "summary.json").read_text())
+    summary = strict_loads((out_dir / "summary.json").read_text())
     assert summary["samples_ok"] == 12 and summary["samples_failed"] == 0
     assert "mu_star" in proc.stdout and "12 ok, 0 failed" in proc.stdout
     # mu* recomputed by hand from results.csv: each Morris trajectory changes one parameter
@@ -186,6 +185,10 @@ def test_failed_samples_are_recorded_and_the_study_goes_on(tmp_path, monkeypatch
     assert rows[2]["status"] == "ok"
     assert summary["samples_failed"] == 3 and summary["samples_ok"] == 1
     assert list(rows[2]) == columns(spec)
+    # with one sample of four, the grid's effects are unknown: null in strict JSON, no NaN
+    saved = strict_loads((tmp_path / "o" / "summary.json").read_text())
+    effects = [i["main_effect_range"] for i in saved["indices"]]
+    assert effects and all(e is None for e in effects)
 
 
 def test_dask_cluster_gives_the_same_numbers_as_the_local_pool(tmp_path):

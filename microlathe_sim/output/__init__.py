@@ -10,18 +10,17 @@ or the command line.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 
 def write_reproduce_outputs(summary: dict, data: dict, out_dir: Path) -> list[Path]:
     """Write summary.json, REPORT.md and the PNG figures of a reproduce run into ``out_dir``."""
     from microlathe_sim.output import figures, report
-    from microlathe_sim.servo import jsonable
+    from microlathe_sim.servo import dumps
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = figures.reproduce_figures(summary, data, out_dir)
     summary["figures"] = [p.name for p in paths]
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=jsonable))
+    (out_dir / "summary.json").write_text(dumps(summary, indent=2))
     (out_dir / "REPORT.md").write_text(report.render(summary))
     return [out_dir / "summary.json", out_dir / "REPORT.md", *paths]

@@ -70,14 +70,15 @@ def roundness_figure(cut: CutResult, path) -> None:
 
 
 def write_cut(cut: CutResult, out_dir) -> list:
-    import json
     from pathlib import Path
+
+    from microlathe_sim.servo import dumps
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     profile_figure(cut, out / "profile.png")
     roundness_figure(cut, out / "roundness.png")
-    (out / "machining.json").write_text(json.dumps(cut.metrics, indent=2))
+    (out / "machining.json").write_text(dumps(cut.metrics, indent=2))
     return [out / "machining.json", out / "profile.png", out / "roundness.png"]
 
 

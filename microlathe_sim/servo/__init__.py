@@ -14,7 +14,7 @@ from microlathe_sim.servo.loop import (
     ServoLoop,
     full_stroke_command,
 )
-from microlathe_sim.servo.result import AxisTrace, CycleTrace, RunResult, jsonable
+from microlathe_sim.servo.result import AxisTrace, CycleTrace, RunResult, dumps, jsonable, strict
 
 __all__ = ["AxisTrace", "Controller", "CycleTrace", "Process", "Reference", "RunConfig",
-           "RunResult", "ServoLoop", "full_stroke_command", "jsonable"]
+           "RunResult", "ServoLoop", "dumps", "full_stroke_command", "jsonable", "strict"]

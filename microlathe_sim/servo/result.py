@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -78,3 +80,26 @@ def jsonable(obj):
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     raise TypeError(f"not JSON serialisable: {type(obj)}")
+
+
+def strict(obj):
+    """``obj`` made strictly JSON-able: numpy values as Python ones, NaN and infinities as
+    ``None`` (``null``), which strict parsers accept; bare ``NaN`` is not JSON."""
+    if isinstance(obj, dict):
+        return {str(k): strict(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [strict(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return strict(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if hasattr(obj, "items") and not isinstance(obj, str | bytes):  # other mappings
+        return strict(dict(obj.items()))
+    return obj
+
+
+def dumps(obj, **kwargs) -> str:
+    """JSON text of ``obj`` with no NaN or Infinity in it (see :func:`strict`)."""
+    return json.dumps(strict(obj), allow_nan=False, default=jsonable, **kwargs)

@@ -73,12 +73,16 @@ def analyse(spec: StudySpec, rows: list[dict], results: dict[int, dict]) -> list
                 else:
                     sel = list(range(len(rows)))
                 groups: dict = {}
+                levels = {rows[i][n] for i in sel}
                 for i in sel:
                     if np.isfinite(y[i, j]):
                         groups.setdefault(rows[i][n], []).append(y[i, j])
                 means = {k: float(np.mean(v)) for k, v in groups.items()}
-                rng = max(means.values()) - min(means.values()) if means else float("nan")
+                # a level with no successful sample makes the effect unknown, not zero
+                known = len(means) == len(levels) and len(means) >= 2
+                rng = max(means.values()) - min(means.values()) if known else float("nan")
                 row = {"parameter": n, "metric": m, "main_effect_range": rng,
+                       "levels_ok": len(means), "levels_total": len(levels),
                        "levels": json.dumps({str(k): v for k, v in means.items()})}
                 numeric = [k for k in means if isinstance(k, int | float)
                            and not isinstance(k, bool)]

@@ -3,11 +3,11 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.servo import dumps
 from microlathe_sim.study.analysis import analyse
 from microlathe_sim.study.plots import plot_grid, plot_indices
 from microlathe_sim.study.runners import DaskRunner, LocalRunner
@@ -80,7 +80,7 @@ def run_study(spec: StudySpec, out_dir: Path, *, workers: int | None = None,
                "wall_s": time.perf_counter() - t0, "indices": indices,
                "files": ["results.csv", "indices.csv", plot.name, *extra, "summary.json",
                          "spec.toml"]}
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out_dir / "summary.json").write_text(dumps(summary, indent=2))
     return summary
 
 

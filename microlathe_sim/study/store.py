@@ -77,7 +77,8 @@ def index_columns(spec: StudySpec) -> list[str]:
         return ["parameter", "metric", "mu_star", "sigma", "mu", "mu_star_conf"]
     if spec.method == "sobol":
         return ["parameter", "metric", "S1", "S1_conf", "ST", "ST_conf"]
-    return ["parameter", "metric", "main_effect_range", "slope_per_unit", "levels"]
+    return ["parameter", "metric", "main_effect_range", "slope_per_unit", "levels", "levels_ok",
+            "levels_total"]
 
 
 def write_indices(path: Path, indices: list[dict], spec: StudySpec) -> None:
