@@ -277,6 +277,7 @@ def cmd_run(args) -> dict:
     if (args.trajectory is None) == (args.program is None):
         raise MicrolatheError("give either --trajectory or --program")
     settings = Settings.parse(args.set, seed=args.seed)
+    settings.check_controller(args.controller)
     if args.program:
         return _run_program(args, settings)
     if args.rrd:
@@ -388,6 +389,8 @@ def cmd_machine(args) -> dict:
     from microlathe_sim.output import machining
 
     settings = Settings.parse(args.set)
+    if not args.compare:  # with --compare, PI takes the pi settings and the RMs the rm ones
+        settings.check_controller(args.controller)
     out = Path(args.out) if args.out else Path("runs/machine") / Path(args.program).stem
     ctrls = ("pi", "rm", "rm_r1") if args.compare else (args.controller,)
     cuts = {}

@@ -170,6 +170,8 @@ def parse_assignments(items: Iterable[str]) -> dict[str, object]:
         if "=" not in item:
             raise MicrolatheError(f"--set expects NAME=VALUE, got '{item}'")
         name, value = (s.strip() for s in item.split("=", 1))
+        if name in out:
+            raise MicrolatheError(f"--set {name} is given twice; give each parameter once")
         out[name] = lookup(name, "--set: ").parse(value, "--set ")
     return out
 
@@ -242,6 +244,16 @@ class Settings:
         """The run's settings for ``duration_s`` on ``machine`` (its hysteresis switch)."""
         return dataclasses.replace(self.run, duration_s=duration_s,
                                    hysteresis=machine.params.pzt_hysteresis)
+
+    def check_controller(self, controller: str, option: str = "--controller") -> None:
+        """Refuse controller settings that the chosen controller would not use (``rm_r1``
+        uses the ``rm`` ones; ``none`` uses none)."""
+        family = "rm" if controller.startswith("rm") else controller
+        for name in self.values:
+            target = REGISTRY[name].target
+            if target in CONTROLLER_TARGETS and target != family:
+                raise MicrolatheError(f"--set {name} applies to {option} {target}, not "
+                                      f"{controller}")
 
     def controller_kwargs(self, name: str) -> dict:
         """Keyword arguments of controller ``name`` (``pi``, ``rm``; others have none)."""

@@ -98,6 +98,13 @@ def test_unstable_rm_warns_on_stderr():
     (["--trajectory", "step", "--controller", "rm", "--set", "rm.order=4"], "rm.order"),
     (["--trajectory", "step", "--controller", "pi", "--set", "servo.period_s=-0.005"],
      "servo.period_s"),
+    # settings the chosen controller would not use are refused, not echoed as if used
+    (["--trajectory", "step", "--controller", "pi", "--set", "rm.omega_n=280"],
+     "--set rm.omega_n applies to --controller rm, not pi"),
+    (["--trajectory", "step", "--controller", "none", "--set", "pi.kp=0.3"], "pi.kp"),
+    # a repeated --set is an error, not the last value silently
+    (["--trajectory", "step", "--controller", "pi", "--set", "pi.kp=0.3", "--set", "pi.kp=0.4"],
+     "--set pi.kp is given twice"),
 ])
 def test_run_bad_input(args, needle):
     out = microlathe("run", *args, check=False)
