@@ -8,6 +8,7 @@ import math
 import re
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -477,10 +478,42 @@ def _print_human(out: dict) -> None:
         print(f"{key:<{width}}  {text}")
 
 
+def _writable_at(path: Path, option: str, *, folder: bool) -> None:
+    """Refuse, before any work, an output that cannot be written: a file where a folder is
+    meant or the reverse, a parent that is a file, a place where nothing can be created."""
+    import tempfile
+
+    if path.exists():
+        if folder and not path.is_dir():
+            raise MicrolatheError(f"{option} {path} exists and is not a folder")
+        if not folder and path.is_dir():
+            raise MicrolatheError(f"{option} {path} is a folder; give a file name")
+    base = path if folder and path.is_dir() else path.parent
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise MicrolatheError(f"{option} {path}: {base} is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=base):
+            pass
+    except OSError as err:
+        raise MicrolatheError(f"{option} {path}: cannot write in {base} "
+                              f"({err.strerror or err})") from None
+
+
+def check_outputs(args) -> None:
+    """Every output of the command checked before it runs (issue: nothing computed is lost)."""
+    if getattr(args, "rrd", None):
+        _writable_at(Path(args.rrd), "--rrd", folder=False)
+    if getattr(args, "out", None) and args.command in ("reproduce", "study", "machine"):
+        _writable_at(Path(args.out), "--out", folder=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        check_outputs(args)
         out = COMMANDS[args.command](args)
     except StudyInterrupted as err:
         print(f"microlathe {args.command}: {err}", file=sys.stderr)

@@ -3,7 +3,7 @@
 import json
 
 import pytest
-from helpers import microlathe, strict_loads
+from helpers import CHECKOUT, microlathe, strict_loads
 
 
 def test_feed_json_reports_the_papers_feed_rate():
@@ -70,3 +70,26 @@ def test_unparsable_model_names_file_and_line(tmp_path):
     assert out.returncode == 2 and "Traceback" not in out.stderr
     line = out.stderr.strip()
     assert "broken.xml" in line and "line" in line and "\n" not in line
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["feed", "--duration", "0.05", "--rrd", "/proc/x.rrd"], "--rrd /proc/x.rrd"),
+    (["feed", "--duration", "0.05", "--rrd", "{file}/x.rrd"], "is a file, not a folder"),
+    (["hold", "--duration", "0.05", "--rrd", "{dir}"], "is a folder; give a file name"),
+    (["run", "--trajectory", "step", "--controller", "pi", "--rrd", "{file}/r.rrd"], "--rrd"),
+    (["reproduce", "--quick", "--out", "{file}/sub"], "--out"),
+    (["study", str(CHECKOUT / "studies/minimal.toml"), "--out", "{file}"], "exists and is not a folder"),
+    (["machine", "--program", str(CHECKOUT / "examples/finishing_pass.ngc"), "--out", "/proc/m"], "--out"),
+])
+def test_outputs_are_checked_before_any_work(tmp_path, args, needle):
+    """An output that cannot be written is refused at once (one line, exit 2), before the run
+    whose results it would lose; nothing is created."""
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    before = sorted(tmp_path.rglob("*"))
+    args = [a.format(file=afile, dir=tmp_path) for a in args]
+    out = microlathe(*args, check=False, timeout=60)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in out.stderr
+    assert sorted(tmp_path.rglob("*")) == before
