@@ -78,8 +78,10 @@ def test_unparsable_model_names_file_and_line(tmp_path):
     (["hold", "--duration", "0.05", "--rrd", "{dir}"], "is a folder; give a file name"),
     (["run", "--trajectory", "step", "--controller", "pi", "--rrd", "{file}/r.rrd"], "--rrd"),
     (["reproduce", "--quick", "--out", "{file}/sub"], "--out"),
-    (["study", str(CHECKOUT / "studies/minimal.toml"), "--out", "{file}"], "exists and is not a folder"),
-    (["machine", "--program", str(CHECKOUT / "examples/finishing_pass.ngc"), "--out", "/proc/m"], "--out"),
+    (["study", str(CHECKOUT / "studies/minimal.toml"), "--out", "{file}"],
+     "exists and is not a folder"),
+    (["machine", "--program", str(CHECKOUT / "examples/finishing_pass.ngc"), "--out", "/proc/m"],
+     "--out"),
 ])
 def test_outputs_are_checked_before_any_work(tmp_path, args, needle):
     """An output that cannot be written is refused at once (one line, exit 2), before the run
