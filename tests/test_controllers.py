@@ -281,3 +281,19 @@ def test_invalid_controller_arguments_are_refused():
         _rm(omega_n=0.0)
     with pytest.raises(ValueError):
         _rm(alpha2=-1.0)
+
+
+def test_more_invalid_arguments_are_refused():
+    from controllers.pi import symmetric_optimum
+
+    with pytest.raises(ValueError):
+        PI(kp=None)
+    with pytest.raises(ValueError):
+        symmetric_optimum(alpha1=A1, alpha2=A2, period_s=0.0)
+    with pytest.raises(ValueError):
+        symmetric_optimum(alpha1=A1, alpha2=0.0, period_s=D)
+    with pytest.raises(ValueError):
+        _rm(output_limit=-1.0)
+    with pytest.raises(ValueError):
+        _rm(alpha1=0.0)
+    assert "output_limit=0.5" in repr(_rm(output_limit=0.5))

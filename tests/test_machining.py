@@ -317,3 +317,9 @@ def test_surface_metrics_report_the_evaluated_length_and_a_known_oversize():
     assert m.diameter_error_um == pytest.approx(0.5, rel=1e-12)
     assert m.roundness_um == pytest.approx(0.0, abs=1e-12) and m.ra_um == pytest.approx(0.0)
     assert (m.evaluated_from_um, m.evaluated_to_um) == pytest.approx((30.0, 170.0))
+
+
+def test_a_cut_too_short_to_evaluate_is_refused():
+    s = Surface(0.0, 0.1, 100, n_theta=36, r0_um=1000.0)
+    with pytest.raises(MicrolatheError, match="too short"):
+        surface_metrics(s, np.full(s.n_a, 1000.0), (2.0, 4.0), margin_um=1.5)

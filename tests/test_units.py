@@ -175,3 +175,18 @@ def test_drive_saturates_both_ways_and_keeps_fine_moves_inside_the_pzt_range(mac
         assert abs(ext) <= half_range + 1e-12
     first_step = modes.index(STEP)
     assert modes[:first_step] == [FINE] * first_step and first_step == 10
+
+
+def test_drive_starts_demagnetised_and_idles_with_no_move(machine):
+    """Mutation-run survivors: the drive's reset state with hysteresis on, and the idle plan."""
+    drive = StepFeedDrive(machine.design, phase_s=1.25e-3, command_gain_um=1.0,
+                          fine_threshold_um=0.4, hysteresis=True)
+    ref = PrandtlIshlinskii.for_loop(machine.design.pzt_stroke_m / 2,
+                                     machine.design.pzt_hysteresis_ratio)
+    ref.reset(0.0)
+    p = drive.plan(0.3)  # a 0.3 um fine move from the demagnetised state
+    assert p.mode == FINE
+    assert p.rates_m_s[2] * 1.25e-3 == pytest.approx(ref.update(0.3e-6), rel=1e-12)
+    idle = drive.plan(0.0)
+    assert idle.mode == IDLE and idle.move_m == 0.0 and idle.clamp == (True,) * 4
+    assert len(p.clamp) == 4 and len(p.rates_m_s) == 4
