@@ -50,6 +50,27 @@ def _rrd(p: argparse.ArgumentParser) -> None:
                                      "mm, x1 to x1000)")
 
 
+MAX_STEPS = 1e9
+"""Physics steps one command may take (about 2 hours at this machine's speed)."""
+
+
+def _limits(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--max-duration", type=_positive_float("--max-duration"), default=600.0,
+                   metavar="S", help="refuse runs longer than S simulated seconds (default 600)")
+
+
+def _bounded(duration_s: float, args, what: str, timestep_s: float | None = None,
+             timestep_option: str = "--timestep") -> None:
+    """Refuse, before anything is allocated, work beyond the documented limits."""
+    if duration_s > args.max_duration:
+        raise MicrolatheError(f"{what} is {duration_s:g} s simulated, more than --max-duration "
+                              f"{args.max_duration:g} s; raise --max-duration to run it")
+    dt = timestep_s if timestep_s is not None else 1e-5
+    if duration_s / dt > MAX_STEPS:
+        raise MicrolatheError(f"{timestep_option} {dt:g} makes {duration_s / dt:.3g} physics "
+                              f"steps for {duration_s:g} s, more than {MAX_STEPS:.0e}")
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", metavar="PATH", default=None,
                    help="MJCF of the machine (default: the shipped model/microlathe.xml)")
@@ -78,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="fraction of the full step (0 < F <= 1, default 1: full stroke)")
     _common(feed)
     _rrd(feed)
+    _limits(feed)
 
     hold = sub.add_parser("hold", help="hold under the preload with the drive idle",
                           description="Clamp engaged, no drive: report the drift of the true "
@@ -90,6 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
                            "PZTs loaded by their last push (default 10; 0 holds from rest)")
     _common(hold)
     _rrd(hold)
+    _limits(hold)
 
     run = sub.add_parser(
         "run", help="closed loop: a controller on one of the paper's trajectories",
@@ -119,6 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="MJCF of the machine (default: the shipped model/microlathe.xml)")
     run.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     _rrd(run)
+    _limits(run)
 
     rep = sub.add_parser(
         "reproduce", help="the paper's experiment: identification, four trajectories, report",
@@ -176,6 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
                            "1.5 um roughness and 2.5 um roundness")
     mach.add_argument("--json", action="store_true", help="print the metrics as JSON")
     _rrd(mach)
+    _limits(mach)
 
     view = sub.add_parser("view", help="open a recording in the rerun viewer",
                           description="Open a .rrd recording in the rerun viewer. Without a "
@@ -214,6 +239,7 @@ def cmd_feed(args) -> dict:
 
     if args.stroke > 1.0:
         raise MicrolatheError(f"--stroke must be at most 1 (full stroke), got {args.stroke:g}")
+    _bounded(args.duration, args, "--duration", args.timestep)
     settings = _settings(args, trace_window_s=trace_window(args.duration) if args.rrd else None)
     machine = settings.load_machine(args.model)
     config = settings.run_config(machine, args.duration)
@@ -251,6 +277,7 @@ def cmd_hold(args) -> dict:
     # one extra period: the last command's cycle ends a latency after its sample
     lead = args.feed_first + 1 if args.feed_first else 0
     total = args.duration + lead * period
+    _bounded(total, args, "--duration plus --feed-first cycles", args.timestep)
     settings = _settings(args, trace_window_s=trace_window(total, lead * period)
                          if args.rrd else None)
     machine = settings.load_machine(args.model)
@@ -277,8 +304,13 @@ def cmd_hold(args) -> dict:
 def cmd_run(args) -> dict:
     if (args.trajectory is None) == (args.program is None):
         raise MicrolatheError("give either --trajectory or --program")
+    if args.seed < 0:
+        raise MicrolatheError(f"--seed must be >= 0, got {args.seed}")
     settings = Settings.parse(args.set, seed=args.seed)
     settings.check_controller(args.controller)
+    if args.program is None:
+        _bounded(args.duration or TRAJECTORIES[args.trajectory].default_duration_s, args,
+                 "--duration", settings.machine.timestep_s, "--set sim.timestep_s")
     if args.program:
         return _run_program(args, settings)
     if args.rrd:
@@ -307,8 +339,11 @@ def cmd_run(args) -> dict:
 def _run_program(args, settings) -> dict:
     from microlathe_sim.experiments import run_program
 
+    if args.duration is not None:
+        raise MicrolatheError("--duration applies to --trajectory; a program runs for its own "
+                              "duration (see --max-duration)")
     ex = run_program(args.program, args.controller, scale=args.scale, settings=settings,
-                     model_path=args.model)
+                     model_path=args.model, max_duration_s=args.max_duration)
     for message in ex.warnings:
         print(f"microlathe run: warning: {message}", file=sys.stderr)
     if args.rrd:
@@ -396,8 +431,8 @@ def cmd_machine(args) -> dict:
     ctrls = ("pi", "rm", "rm_r1") if args.compare else (args.controller,)
     cuts = {}
     for c in ctrls:
-        cuts[c] = machine_program(args.program, c, settings=settings,
-                                            scale=args.scale)
+        cuts[c] = machine_program(args.program, c, settings=settings, scale=args.scale,
+                                  max_duration_s=args.max_duration)
         machining.write_cut(cuts[c], out / c if args.compare else out)
         for w in cuts[c].metrics["warnings"]:
             print(f"microlathe machine: warning: {w}", file=sys.stderr)

@@ -7,3 +7,14 @@ class MicrolatheError(Exception):
 
 class ModelError(MicrolatheError):
     """The model file is missing, does not parse, or lacks a named element the simulator needs."""
+
+
+def decode_text(data: bytes, where: str, error: type[MicrolatheError] = MicrolatheError) -> str:
+    """``data`` as UTF-8 text, or one error naming ``where`` and the byte offset that is not
+    UTF-8 (part programs, specs and results are ASCII/UTF-8 text)."""
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        raise error(f"{where}:{line}: not UTF-8 text (byte {data[err.start]:#04x} at offset "
+                    f"{err.start}); save the file as UTF-8 or ASCII") from None

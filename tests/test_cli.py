@@ -95,3 +95,29 @@ def test_outputs_are_checked_before_any_work(tmp_path, args, needle):
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0] and "Traceback" not in out.stderr
     assert sorted(tmp_path.rglob("*")) == before
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["feed", "--duration", "1e12"], "--max-duration"),
+    (["hold", "--feed-first", "1000000000000"], "--max-duration"),
+    (["feed", "--timestep", "1e-12"], "--timestep 1e-12"),
+    (["run", "--trajectory", "step", "--controller", "pi", "--seed", "-1"], "--seed"),
+    (["run", "--trajectory", "step", "--controller", "pi", "--set", "sim.timestep_s=1e-12"],
+     "--set sim.timestep_s"),
+    (["run", "--program", "{dwell}", "--controller", "pi"], "dwell.ngc:2: the program runs"),
+    (["machine", "--program", "{slow}"], "slow.ngc:2: the program runs"),
+    (["run", "--program", "{slow}", "--controller", "pi", "--duration", "0.05"], "--duration"),
+    (["run", "--program", "{latin}", "--controller", "pi"], "latin.ngc:2: not UTF-8"),
+])
+def test_unbounded_or_undecodable_input_is_refused_at_once(tmp_path, args, needle):
+    """Work beyond the documented limits is refused before anything is allocated: one line,
+    exit 2, within seconds (the timeout), naming the option or the file and line."""
+    (tmp_path / "dwell.ngc").write_text("G21 G90\nG4 P100000000\nM30\n")
+    (tmp_path / "slow.ngc").write_text("G21 G90\nG1 X0.001 F0.000001\nM30\n")
+    (tmp_path / "latin.ngc").write_bytes(b"G21 G90\n(caf\xe9)\nG1 X0.01 F10\nM30\n")
+    args = [a.format(dwell=tmp_path / "dwell.ngc", slow=tmp_path / "slow.ngc",
+                     latin=tmp_path / "latin.ngc") for a in args]
+    out = microlathe(*args, check=False, timeout=60)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in out.stderr

@@ -175,14 +175,15 @@ def program_setup(path, controller: str, *, scale: float = 1.0,
                   settings: Settings | Mapping[str, object] | None = None,
                   machine: Machine | None = None,
                   model_path=None, config_overrides: Mapping[str, object] | None = None,
-                  tail_s: float = 0.2) -> ProgramSetup:
+                  tail_s: float = 0.2, max_duration_s: float = nc.MAX_DURATION_S) -> ProgramSetup:
     """Load, check and plan a program; build the machine, run config and controllers."""
     program = nc.load(path, scale=scale)
     if not program.segments:
         raise MicrolatheError(f"program {path} has no motion")
     settings = as_settings(settings).with_run(**(config_overrides or {}))
     machine = settings.load_machine(model_path, machine)
-    motion = nc.plan(program, settings.run.servo_period_s, tail_s=tail_s)
+    motion = nc.plan(program, settings.run.servo_period_s, tail_s=tail_s,
+                     max_duration_s=max_duration_s)
     config = settings.run_config(machine, motion.time_s[-1])
     ctl_kwargs = settings.controller_kwargs(controller)
     with warnings.catch_warnings(record=True) as w:
@@ -196,7 +197,8 @@ def run_program(path, controller: str, *, scale: float = 1.0,
                 settings: Settings | Mapping[str, object] | None = None,
                 machine: Machine | None = None,
                 model_path=None, config_overrides: Mapping[str, object] | None = None,
-                tail_s: float = 0.2) -> Experiment:
+                tail_s: float = 0.2,
+                max_duration_s: float = nc.MAX_DURATION_S) -> Experiment:
     """Run an NC part program (both axes and the spindle) with ``controller``.
 
     The reference of each axis is the program's pulse train (whole 0.1 um pulses), sampled at
@@ -206,7 +208,7 @@ def run_program(path, controller: str, *, scale: float = 1.0,
     """
     setup = program_setup(path, controller, scale=scale, settings=settings, machine=machine,
                           model_path=model_path, config_overrides=config_overrides,
-                          tail_s=tail_s)
+                          tail_s=tail_s, max_duration_s=max_duration_s)
     program, machine, motion, config, controllers = (
         setup.program, setup.machine, setup.motion, setup.config, setup.controllers)
     caught = setup.warnings

@@ -42,14 +42,15 @@ class CutResult:
 
 def machine_program(path, controller: str = "rm", *, settings=None, machine=None,
                     scale: float = 1.0, da_um: float = 0.1, nose_um: float = 100.0,
-                    tail_s: float = 0.05, model: CuttingModel | None = None) -> CutResult:
+                    tail_s: float = 0.05, model: CuttingModel | None = None,
+                    max_duration_s: float = nc.MAX_DURATION_S) -> CutResult:
     """Cut the part program ``path`` with ``controller`` (pi, rm, rm_r1 or none)."""
     if controller not in CONTROLLERS:
         raise MicrolatheError(f"unknown controller '{controller}' (choose from "
                               f"{', '.join(CONTROLLERS)})")
     base = "rm" if controller == "rm_r1" else controller
     setup = program_setup(path, base, scale=scale, settings=settings, machine=machine,
-                          tail_s=tail_s)
+                          tail_s=tail_s, max_duration_s=max_duration_s)
     program, machine, motion, config, controllers = (
         setup.program, setup.machine, setup.motion, setup.config, setup.controllers)
     probe = Cutting(machine, Surface(0.0, 1.0, 1, 1), nose_um=nose_um, model=model)

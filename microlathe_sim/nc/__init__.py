@@ -18,7 +18,8 @@ from microlathe_sim.nc.parser import (
     load,
     parse,
 )
-from microlathe_sim.nc.planner import Motion, contour_error_um, plan
+from microlathe_sim.nc.planner import MAX_DURATION_S, Motion, contour_error_um, plan
 
-__all__ = ["FEED_LIMIT_UM_S", "PULSE_UM", "SPINDLE_MAX_RPM", "TRAVEL_UM", "Motion", "Program",
-           "ProgramError", "Segment", "SpindleEvent", "contour_error_um", "load", "parse", "plan"]
+__all__ = ["FEED_LIMIT_UM_S", "MAX_DURATION_S", "PULSE_UM", "SPINDLE_MAX_RPM", "TRAVEL_UM",
+           "Motion", "Program", "ProgramError", "Segment", "SpindleEvent", "contour_error_um",
+           "load", "parse", "plan"]

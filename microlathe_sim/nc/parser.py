@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.errors import MicrolatheError, decode_text
 
 TRAVEL_UM = 2500.0
 FEED_LIMIT_UM_S = 400.0
@@ -420,4 +420,4 @@ def load(path: str | Path, *, scale: float = 1.0) -> Program:
     p = Path(path)
     if not p.is_file():
         raise ProgramError(f"program {p} does not exist")
-    return parse(p.read_text(), str(p), scale=scale)
+    return parse(decode_text(p.read_bytes(), str(p), ProgramError), str(p), scale=scale)

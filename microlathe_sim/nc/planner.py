@@ -12,7 +12,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from microlathe_sim.nc.parser import ACCEL_LIMIT_UM_S2, PULSE_UM, TANGENT_TOL_RAD, Program
+from microlathe_sim.nc.parser import (
+    ACCEL_LIMIT_UM_S2,
+    PULSE_UM,
+    TANGENT_TOL_RAD,
+    Program,
+    ProgramError,
+)
 
 
 @dataclass
@@ -63,9 +69,16 @@ def _profile(length, v0, vc, v1, a):
     return total, s_of
 
 
+MAX_DURATION_S = 600.0
+"""Default bound on a program's simulated duration (``--max-duration``)."""
+
+
 def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCEL_LIMIT_UM_S2,
-         tail_s: float = 0.0) -> Motion:
-    """Time the program's path and sample it at the servo period."""
+         tail_s: float = 0.0, max_duration_s: float = MAX_DURATION_S) -> Motion:
+    """Time the program's path and sample it at the servo period.
+
+    A program longer than ``max_duration_s`` is refused before anything is sampled, naming its
+    longest move (a dwell or a very slow feed)."""
     segs = program.segments
     n = len(segs)
     vj = np.zeros(n + 1)  # junction speeds
@@ -91,6 +104,12 @@ def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCE
         pieces.append((t, dur, s, s_of))
         t += dur
     duration = t
+    if duration + tail_s > max_duration_s:
+        longest = max(pieces, key=lambda p: p[1])
+        raise ProgramError(
+            f"{program.path}:{longest[2].line}: the program runs {duration:.4g} s (this move "
+            f"{longest[1]:.4g} s), more than --max-duration {max_duration_s:g} s; raise "
+            "--max-duration to run it")
     total = duration + tail_s
     ticks = np.arange(int(math.floor(total / period_s + 1e-9)) + 1) * period_s
     pts = np.zeros((ticks.size, 2))

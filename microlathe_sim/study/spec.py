@@ -11,7 +11,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.errors import MicrolatheError, decode_text
 from microlathe_sim.experiments.trajectories import TRAJECTORIES
 from microlathe_sim.settings import REGISTRY
 
@@ -75,7 +75,7 @@ def load_spec(path: str | Path) -> StudySpec:
     p = Path(path)
     if not p.is_file():
         raise MicrolatheError(f"study spec {p} does not exist")
-    text = p.read_text()
+    text = decode_text(p.read_bytes(), str(p))
     return parse_spec(text, str(p))
 
 

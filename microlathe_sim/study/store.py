@@ -8,7 +8,7 @@ import io
 import os
 from pathlib import Path
 
-from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.errors import MicrolatheError, decode_text
 from microlathe_sim.study.spec import StudySpec
 
 
@@ -26,7 +26,7 @@ def read_results(path: Path, spec: StudySpec) -> dict[int, dict]:
         data = data[: data.rfind(b"\n") + 1]
         path.write_bytes(data)
     rows = {}
-    reader = csv.DictReader(io.StringIO(data.decode()))
+    reader = csv.DictReader(io.StringIO(decode_text(data, str(path))))
     if reader.fieldnames and reader.fieldnames != columns(spec):
         raise MicrolatheError(f"{path}: its columns do not match the spec")
     for row in reader:
