@@ -216,3 +216,35 @@ def test_example_specs_parse():
     for path in sorted(Path(__file__).resolve().parents[1].joinpath("studies").glob("*.toml")):
         spec = parse_spec(path.read_text(), str(path))
         assert sample_matrix(spec)
+
+
+def test_two_studies_on_one_folder_cannot_interleave(tmp_path):
+    """While a study runs, a second study or a resume on the same --out is refused with one
+    line naming the running one's process id; once it has ended, the folder is free again."""
+    spec = tmp_path / "slow.toml"
+    spec.write_text(SLOW)
+    out_dir = tmp_path / "out"
+    results = out_dir / "results.csv"
+    cmd = [sys.executable, "-m", "microlathe_sim.cli", "study", str(spec), "--out", str(out_dir),
+           "--workers", "1", "--no-progress"]
+    first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not (results.exists() and
+                                               len(results.read_text().splitlines()) >= 2):
+            time.sleep(0.05)
+        for extra in ([], ["--resume"]):
+            second = microlathe("study", str(spec), "--out", str(out_dir), "--no-progress",
+                                *extra, check=False, timeout=60)
+            assert second.returncode == 2, second.stderr
+            line = second.stderr.strip()
+            assert "\n" not in line and f"process {first.pid}" in line and "in use" in line
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.communicate(timeout=60)
+    # the killed study's lock died with it: a resume now runs and finishes the study
+    done = microlathe("study", str(spec), "--out", str(out_dir), "--resume", "--workers", "2",
+                      "--no-progress")
+    assert sorted(int(r["sample"]) for r in _rows(results)) == list(range(24))
+    assert "0 failed" in done.stdout

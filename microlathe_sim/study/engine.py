@@ -21,10 +21,47 @@ def run_study(spec: StudySpec, out_dir: Path, *, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, progress: bool = True,
               machine_xml: str | None = None) -> dict:
     """Run (or resume) a study; write results.csv, indices.csv, the plot and summary.json."""
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lock = _lock(out_dir)
+    try:
+        return _run_locked(spec, out_dir, workers=workers, scheduler=scheduler, resume=resume,
+                           progress=progress, machine_xml=machine_xml)
+    finally:
+        lock.close()  # releases the lock; a crashed study's lock is released by the kernel
+
+
+LOCK_FILE = ".study.lock"
+
+
+def _lock(out_dir: Path):
+    """An exclusive lock on the study folder: two studies, or two resumes, cannot interleave
+    their rows in one results.csv. ``flock`` dies with its process, so a crash leaves no
+    stale lock behind."""
+    import fcntl
+    import os
+
+    f = open(out_dir / LOCK_FILE, "a+")  # noqa: SIM115 - held for the study's lifetime
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.seek(0)
+        holder = f.read().strip() or "another process"
+        f.close()
+        raise MicrolatheError(f"--out {out_dir} is in use by a running study (process "
+                              f"{holder}); wait for it or choose another --out") from None
+    f.seek(0)
+    f.truncate()
+    f.write(str(os.getpid()))
+    f.flush()
+    return f
+
+
+def _run_locked(spec: StudySpec, out_dir: Path, *, workers, scheduler, resume, progress,
+                machine_xml) -> dict:
     from microlathe_sim.experiments.parallel import Progress, default_workers
     from microlathe_sim.machine import Machine
 
-    out_dir.mkdir(parents=True, exist_ok=True)
     results_path = out_dir / "results.csv"
     spec_copy = out_dir / "spec.toml"
     if resume:
