@@ -9,10 +9,12 @@
   (slide-joint frictionloss = 2 mu P: two faces, preload P), a clamping stage whose guide friction
   is switched by the clamp PZT (the simulator writes the clamping joint's frictionloss at the
   cycle's phase boundaries), and a feed PZT: a stiff position actuator on a fixed tendon
-  (main minus clamping stage), driven through a first-order amplifier/capacitance filter.
+  (main minus clamping stage), driven by a slew-limited amplifier (an integrator actuator: control = extension rate).
 
-  No geom collides (contype=conaffinity=0): the guides act through joint friction, which with
-  noslip is exact when sliding and holds without creep (DESIGN-NOTES section 3).
+  No geom collides (contype=conaffinity=0): the guides act through joint friction. Measured
+  while the model was built (dt = 1e-5 s): with solreffriction = 2 dt, solimpfriction 0.9999 and
+  one noslip iteration a held slide creeps below 1e-7 nm/s and a sliding one feels exactly its
+  frictionloss; `microlathe hold --json` gives 0.0 nm drift over 1 s (model/README.md).
 -->
 <mujoco model="microlathe">
   <compiler angle="radian" autolimits="true"/>
