@@ -65,10 +65,22 @@ def _bounded(duration_s: float, args, what: str, timestep_s: float | None = None
     if duration_s > args.max_duration:
         raise MicrolatheError(f"{what} is {duration_s:g} s simulated, more than --max-duration "
                               f"{args.max_duration:g} s; raise --max-duration to run it")
-    dt = timestep_s if timestep_s is not None else 1e-5
+    dt = timestep_s if timestep_s is not None else _model_timestep(args.model)
     if duration_s / dt > MAX_STEPS:
         raise MicrolatheError(f"{timestep_option} {dt:g} makes {duration_s / dt:.3g} physics "
                               f"steps for {duration_s:g} s, more than {MAX_STEPS:.0e}")
+
+
+def _model_timestep(path) -> float:
+    """The timestep the model file sets (its spec is read, not compiled)."""
+    import mujoco
+
+    from microlathe_sim.machine import default_model_path
+
+    try:
+        return float(mujoco.MjSpec.from_file(str(path or default_model_path())).option.timestep)
+    except ValueError:
+        return 1e-5  # unreadable: the load that follows names the file and line
 
 
 def _common(p: argparse.ArgumentParser) -> None:

@@ -51,3 +51,19 @@ def test_a_finished_run_refuses_another_step(machine):
         loop.step()
     with pytest.raises(MicrolatheError, match="reset"):
         loop.step()
+
+
+class _Broken:
+    def reset(self):
+        pass
+
+    def update(self, reference_um, measured_um):
+        return float("nan")
+
+
+def test_a_controller_returning_nan_stops_the_run_naming_the_axis_and_time(machine):
+    m = machine.model
+    before = m.dof_frictionloss.copy()
+    with pytest.raises(MicrolatheError, match=r"controller of axis z .* at t=0 s"):
+        ServoLoop(machine, RunConfig(duration_s=0.05)).run({"z": _Broken()})
+    np.testing.assert_array_equal(m.dof_frictionloss, before)

@@ -4,13 +4,12 @@ import csv
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import microlathe, strict_loads
+from helpers import cli_command, cli_env, microlathe, strict_loads
 
 from microlathe_sim import MicrolatheError
 from microlathe_sim.study import columns, parse_spec, run_study, sample_matrix
@@ -131,24 +130,30 @@ SLOW = MINIMAL.replace("samples = 4 ", "samples = 8 ").replace("duration_s = 0.3
                                                                  "duration_s = 1.0")
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
-def test_an_interrupted_study_resumes_without_repeating_or_losing_samples(tmp_path, sig):
+def _start_slow_study(tmp_path, *, workers, rows):
+    """Start the SLOW study in its own session and wait until ``rows`` lines (the header
+    included) are in results.csv. Returns (spec, out_dir, results, process)."""
     spec = tmp_path / "slow.toml"
     spec.write_text(SLOW)
     out_dir = tmp_path / "out"
     results = out_dir / "results.csv"
-    cmd = [sys.executable, "-m", "microlathe_sim.cli", "study", str(spec), "--out", str(out_dir),
-           "--workers", "2", "--no-progress"]
+    cmd = cli_command("study", spec, "--out", out_dir, "--workers", workers, "--no-progress")
     # a shell running us in the background may have set SIGINT to "ignored", which children
     # inherit (and Python then keeps): give the study the default Ctrl-C, as in a terminal
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True,
+                            start_new_session=True, env=cli_env(),
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     while time.time() < deadline:
-        if results.exists() and len(results.read_text().splitlines()) >= 5:
+        if results.exists() and len(results.read_text().splitlines()) >= rows:
             break
         time.sleep(0.05)
+    return spec, out_dir, results, proc
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_an_interrupted_study_resumes_without_repeating_or_losing_samples(tmp_path, sig):
+    spec, out_dir, results, proc = _start_slow_study(tmp_path, workers=2, rows=5)
     os.killpg(proc.pid, sig)
     _, err = proc.communicate(timeout=60)
     if sig == signal.SIGINT:
@@ -221,19 +226,8 @@ def test_example_specs_parse():
 def test_two_studies_on_one_folder_cannot_interleave(tmp_path):
     """While a study runs, a second study or a resume on the same --out is refused with one
     line naming the running one's process id; once it has ended, the folder is free again."""
-    spec = tmp_path / "slow.toml"
-    spec.write_text(SLOW)
-    out_dir = tmp_path / "out"
-    results = out_dir / "results.csv"
-    cmd = [sys.executable, "-m", "microlathe_sim.cli", "study", str(spec), "--out", str(out_dir),
-           "--workers", "1", "--no-progress"]
-    first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             start_new_session=True)
+    spec, out_dir, results, first = _start_slow_study(tmp_path, workers=1, rows=2)
     try:
-        deadline = time.time() + 120
-        while time.time() < deadline and not (results.exists() and
-                                               len(results.read_text().splitlines()) >= 2):
-            time.sleep(0.05)
         for extra in ([], ["--resume"]):
             second = microlathe("study", str(spec), "--out", str(out_dir), "--no-progress",
                                 *extra, check=False, timeout=60)

@@ -149,12 +149,16 @@ def test_the_traced_feed_force_belongs_to_the_same_instant_as_the_positions(mach
             # 1e-9 relative: the same affine law evaluated twice in float64
             assert f == pytest.approx(d.actuator_force[machine.axis[a].feed_actuator],
                                       rel=1e-9, abs=1e-12)
-    # at a clamp release the force drops within a step or two, in the same rows as the
-    # clamp flag changes: the stale force would lag by one row
-    rel = np.flatnonzero(np.diff(tr.clamp_engaged["x"].astype(int)) == -1) + 1
-    assert rel.size >= 1
-    k = rel[0]
-    assert abs(tr.feed_force_n["x"][k + 1]) < abs(tr.feed_force_n["x"][k - 1])
+    # the traced force, recomputed from the trace's own rows: MuJoCo updates positions with
+    # the new velocity, so v_k = (q_k - q_k-1) / dt, and F = k (ext - (main - stage)) - c v
+    act = machine.axis["x"].feed_actuator
+    k_n, c = float(m.actuator_gainprm[act, 0]), -float(m.actuator_biasprm[act, 2])
+    elong = (tr.main_um["x"] - tr.clamp_stage_um["x"]) * 1e-6
+    force = k_n * (tr.extension_um["x"][1:] * 1e-6 - elong[1:]) \
+        - c * np.diff(elong) / machine.timestep_s
+    # 1e-6 N: float rounding of micrometre positions times 1e7 N/m; the force of the state
+    # before the step (what mj_step leaves in actuator_force) is off by up to 0.3 N here
+    np.testing.assert_allclose(tr.feed_force_n["x"][1:], force, rtol=0, atol=1e-6)
 
 
 def test_drive_saturates_both_ways_and_keeps_fine_moves_inside_the_pzt_range(machine):

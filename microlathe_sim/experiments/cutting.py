@@ -100,6 +100,7 @@ def machine_program(path, controller: str = "rm", *, settings=None, machine=None
         "contour_error_max_um": float(np.max(ce)),
         "contour_error_rms_um": float(np.sqrt(np.mean(ce ** 2))),
         "evaluated_axial_um": [sm.evaluated_from_um, sm.evaluated_to_um],
+        "slide_friction_n": machine.design.main_friction_n,
         "nose_radius_um": nose_um, "grid_um": da_um, "program_duration_s": motion.duration_s,
         "sim_s": result.sim_s, "wall_s": result.wall_s, "rtf": result.rtf,
         "warnings": setup.warnings,

@@ -83,7 +83,6 @@ def write_cut(cut: CutResult, out_dir) -> list:
 
 
 PAPER_ROUGHNESS_UM = 1.5
-SLIDE_FRICTION_N = 1.2  # 2 mu P of each main slide (model/README.md)
 PAPER_ROUNDNESS_UM = 2.5
 
 
@@ -123,7 +122,7 @@ def compare_report(metrics: dict, program: str) -> str:
         "roughness and wear, vibration and the material's response, none of which are "
         "modelled. The paper's figures are measurements of all of that.")
     f = max(metrics[c]["max_cutting_force_n"] for c in ctrls)
-    hold_n = metrics[ctrls[0]].get("slide_friction_n", SLIDE_FRICTION_N)
+    hold_n = metrics[ctrls[0]]["slide_friction_n"]
     lines.append(
         f"- Cutting forces peak at {f:.3f} N, "
         + (f"{hold_n / f:.0f} times below" if f < hold_n else "above")

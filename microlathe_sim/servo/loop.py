@@ -249,41 +249,39 @@ class ServoLoop:
 
         Returns the commands ``u`` of each axis (0 where no controller is given).
         """
+        return self._period(self._controller_commands)[1]
+
+    def step_command(self, commands: Mapping[str, float]) -> dict[str, float]:
+        """One servo period with the caller's commands (e.g. an agent's actions): sample the
+        encoders, then execute ``commands`` (axis -> u; missing axes idle). Returns the
+        encoder readings taken at the start of the period."""
+        return self._period(lambda _: {a: float(commands.get(a, 0.0)) for a in AXES})[0]
+
+    def _period(self, decide) -> tuple[dict[str, float], dict[str, float]]:
+        """Sample, ``decide(measured) -> commands``, execute; the model is restored if any of
+        it fails. Returns (measured, commands)."""
         t0 = time.perf_counter()
         try:
-            k = self.k
             measured = self.sample()
-            commands = {}
-            for a in AXES:
-                ctl = self.controllers.get(a)
-                u = (float(ctl.update(float(self._ref[a][k]), measured[a]))
-                     if ctl is not None else 0.0)
-                if not math.isfinite(u):
-                    raise MicrolatheError(f"controller of axis {a} returned a non-finite "
-                                          f"command at t={self.time_s[k]:g} s")
-                commands[a] = u
+            commands = decide(measured)
             self._advance(commands)
         except BaseException:
             self._close()
             raise
         finally:
             self._wall += time.perf_counter() - t0
-        return commands
+        return measured, commands
 
-    def step_command(self, commands: Mapping[str, float]) -> dict[str, float]:
-        """One servo period with the caller's commands (e.g. an agent's actions): sample the
-        encoders, then execute ``commands`` (axis -> u; missing axes idle). Returns the
-        encoder readings taken at the start of the period."""
-        t0 = time.perf_counter()
-        try:
-            measured = self.sample()
-            self._advance({a: float(commands.get(a, 0.0)) for a in AXES})
-        except BaseException:
-            self._close()
-            raise
-        finally:
-            self._wall += time.perf_counter() - t0
-        return measured
+    def _controller_commands(self, measured: Mapping[str, float]) -> dict[str, float]:
+        k, commands = self.k, {}
+        for a in AXES:
+            ctl = self.controllers.get(a)
+            u = float(ctl.update(float(self._ref[a][k]), measured[a])) if ctl is not None else 0.0
+            if not math.isfinite(u):
+                raise MicrolatheError(f"controller of axis {a} returned a non-finite command "
+                                      f"at t={self.time_s[k]:g} s")
+            commands[a] = u
+        return commands
 
     def _advance(self, commands: Mapping[str, float]) -> None:
         """Record the commands of sample k, plan them and run their drive cycles."""
