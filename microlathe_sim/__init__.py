@@ -15,10 +15,36 @@ The package is layered; each layer imports only from the layers below it (see AR
 <- ``output`` <- ``study`` <- ``cli``. ``controllers`` (a sibling package) is pure numerics.
 """
 
-from microlathe_sim.errors import MicrolatheError, ModelError
-from microlathe_sim.machine import AXES, Machine, MachineParams, default_model_path
-from microlathe_sim.servo import AxisTrace, CycleTrace, RunConfig, RunResult, ServoLoop
-from microlathe_sim.settings import Settings
+from typing import TYPE_CHECKING
+
+# The names below load on first use (PEP 562), so that ``import microlathe_sim`` stays light:
+# the ``microlathe`` command starts in ``__main__`` and can answer Ctrl-C with one line even
+# while MuJoCo, numpy and scipy are still importing.
+_EXPORTS = {
+    "MicrolatheError": "microlathe_sim.errors", "ModelError": "microlathe_sim.errors",
+    "AXES": "microlathe_sim.machine", "Machine": "microlathe_sim.machine",
+    "MachineParams": "microlathe_sim.machine", "default_model_path": "microlathe_sim.machine",
+    "AxisTrace": "microlathe_sim.servo", "CycleTrace": "microlathe_sim.servo",
+    "RunConfig": "microlathe_sim.servo", "RunResult": "microlathe_sim.servo",
+    "ServoLoop": "microlathe_sim.servo", "Settings": "microlathe_sim.settings",
+}
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and readers
+    from microlathe_sim.errors import MicrolatheError, ModelError
+    from microlathe_sim.machine import AXES, Machine, MachineParams, default_model_path
+    from microlathe_sim.servo import AxisTrace, CycleTrace, RunConfig, RunResult, ServoLoop
+    from microlathe_sim.settings import Settings
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        import importlib
+
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'microlathe_sim' has no attribute '{name}'")
+
 
 __all__ = [
     "AXES",

@@ -1,7 +1,22 @@
-"""``python -m microlathe_sim``: the ``microlathe`` command."""
+"""The ``microlathe`` command (also ``python -m microlathe_sim``).
+
+Deliberately light: MuJoCo, numpy and scipy are imported inside ``main``, so that Ctrl-C at any
+moment, even while they are still loading, ends with one line and exit code 130.
+"""
 
 import sys
 
-from microlathe_sim.cli import main
 
-sys.exit(main())
+def main(argv=None) -> int:
+    try:
+        from microlathe_sim.cli import main as cli_main
+
+        return cli_main(argv)
+    except KeyboardInterrupt:  # start-up, or a second Ctrl-C while stopping in order
+        words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
+        print(" ".join(["microlathe", *words[:1]]) + ": interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

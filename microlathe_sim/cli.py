@@ -19,7 +19,7 @@ from microlathe_sim.machine import AXES, Machine, MachineParams
 from microlathe_sim.machine.drive import STEP
 from microlathe_sim.servo import RunConfig, ServoLoop, dumps, full_stroke_command
 from microlathe_sim.settings import REGISTRY, Settings, registry_help
-from microlathe_sim.study import StudyInterrupted
+from microlathe_sim.study import StudyIncomplete, StudyInterrupted
 
 
 class _Parser(argparse.ArgumentParser):
@@ -205,6 +205,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="local worker processes (default: all cores)")
     study.add_argument("--scheduler", metavar="ADDRESS", default=None,
                        help="run on a Dask distributed cluster, e.g. tcp://127.0.0.1:8786")
+    study.add_argument("--worker-timeout", type=_positive_float("--worker-timeout"),
+                       default=60.0, metavar="S",
+                       help="with --scheduler: stop when no Dask worker has been alive for S "
+                            "seconds; the samples not run are recorded as failed, exit code 3, "
+                            "--resume runs them later (default 60)")
     study.add_argument("--resume", action="store_true",
                        help="finish a study stopped before, without repeating samples")
     study.add_argument("--model", metavar="PATH", default=None,
@@ -249,14 +254,50 @@ def trace_window(duration_s: float, start_s: float = 0.1) -> tuple[float, float]
     return (start, min(start + 0.02, duration_s))
 
 
-def _record(args, machine, result, *, circle: bool = False) -> None:
-    if not getattr(args, "rrd", None):
-        return
-    from microlathe_sim.output.recording import RecordedRun, write_recording
+# -- outputs that fail at the end -----------------------------------------------------------------
+_RESCUED: dict[str, Path] = {}  # output as given -> where it was written instead
+_RESCUE_NOTES: list[str] = []
 
-    write_recording(args.rrd, [RecordedRun("/run", machine, result, circle=circle)],
-                    magnification=args.magnification)
-    print(f"wrote {args.rrd}", file=sys.stderr)
+
+def save(write, target, option: str, *, folder: bool):
+    """``write(target)``; if that fails although the output was checked before the run (a disk
+    that filled, a folder removed meanwhile), write it into a new folder under the system's
+    temporary folder instead and note where: nothing computed is lost. ``main`` prints the
+    note as its one error line (exit code 2) after the results."""
+    import tempfile
+
+    key = str(target)
+    if key in _RESCUED:  # a folder that failed before: its later files go beside the others
+        return write(_RESCUED[key])
+    try:
+        return write(Path(target))
+    except (OSError, RuntimeError) as err:
+        reason = getattr(err, "strerror", None) or str(err).splitlines()[0]
+        base = Path(tempfile.mkdtemp(prefix="microlathe-rescued-"))
+        _RESCUED[key] = base if folder else base / Path(target).name
+        result = write(_RESCUED[key])
+        _RESCUE_NOTES.append(f"{option} {target} could not be written ({reason}); "
+                             f"saved in {_RESCUED[key]} instead")
+        return result
+
+
+def _record(args, runs) -> Path | None:
+    """The --rrd recording of ``runs`` (RecordedRun), if asked for."""
+    if not getattr(args, "rrd", None):
+        return None
+    from microlathe_sim.output.recording import write_recording
+
+    path = save(lambda p: write_recording(p, runs, magnification=args.magnification),
+                args.rrd, "--rrd", folder=False)
+    if args.rrd not in _RESCUED:  # else main's error line says where it went
+        print(f"wrote {path}", file=sys.stderr)
+    return path
+
+
+def _recorded(machine, result, **kw) -> list:
+    from microlathe_sim.output.recording import RecordedRun
+
+    return [RecordedRun("/run", machine, result, **kw)]
 
 
 def _settings(args, **run_fields) -> Settings:
@@ -279,7 +320,8 @@ def cmd_feed(args) -> dict:
     full_u = full_stroke_command(machine, config)
     u = (-1.0 if args.reverse else 1.0) * args.stroke * full_u
     result = ServoLoop(machine, config).run({args.axis: OpenLoop(command=u)})
-    _record(args, machine, result)
+    if args.rrd:
+        _record(args, _recorded(machine, result))
     tr = result.axes[args.axis]
     travel = float(tr.true_um[-1] - tr.true_um[0])
     steps = np.diff(tr.true_um)
@@ -321,7 +363,8 @@ def cmd_hold(args) -> dict:
     full_u = full_stroke_command(machine, config)
     pushes = [full_u] * args.feed_first
     result = ServoLoop(machine, config).run({a: Playback(commands=pushes) for a in AXES})
-    _record(args, machine, result)
+    if args.rrd:
+        _record(args, _recorded(machine, result))
     start = lead  # first sample of the hold: the drive is idle from here on
     out = {"axis": args.axis, "feed_first_cycles": args.feed_first,
            "settle_s": (lead - pushed) * period}
@@ -360,13 +403,7 @@ def cmd_run(args) -> dict:
     ex = run_trajectory(args.trajectory, args.controller, axis=args.axis,
                         duration_s=args.duration, settings=settings, model_path=args.model)
     if args.rrd:
-        from microlathe_sim.output.recording import RecordedRun, write_recording
-
-        # the machine of the run: rebuilt from the same settings (physics is deterministic)
-        write_recording(args.rrd, [RecordedRun("/run", ex.machine, ex.result,
-                                               circle=args.trajectory == "circle")],
-                        magnification=args.magnification)
-        print(f"wrote {args.rrd}", file=sys.stderr)
+        _record(args, _recorded(ex.machine, ex.result, circle=args.trajectory == "circle"))
     for message in ex.warnings:
         print(f"microlathe run: warning: {message}", file=sys.stderr)
     out = {"trajectory": args.trajectory, "controller": args.controller}
@@ -388,12 +425,7 @@ def _run_program(args, settings) -> dict:
     for message in ex.warnings:
         print(f"microlathe run: warning: {message}", file=sys.stderr)
     if args.rrd:
-        from microlathe_sim.output.recording import RecordedRun, write_recording
-
-        write_recording(args.rrd, [RecordedRun("/run", ex.machine, ex.result,
-                                               program=ex.program)],
-                        magnification=args.magnification)
-        print(f"wrote {args.rrd}", file=sys.stderr)
+        _record(args, _recorded(ex.machine, ex.result, program=ex.program))
     out = {"program": args.program, "controller": args.controller, "scale": args.scale}
     out.update(ex.metrics)
     out["settings"] = settings.values
@@ -427,17 +459,18 @@ def cmd_reproduce(args) -> dict:
                               run_fields=run_fields)
     summary["settings"] = dict(settings.values)
     summary["wall_s"] = time.perf_counter() - t0
-    paths = write_reproduce_outputs(summary, data, out_dir, compared=compared)
+    paths = save(lambda d: write_reproduce_outputs(summary, data, d, compared=compared),
+                 out_dir, "--out", folder=True)
     if args.rrd:
-        from microlathe_sim.output.recording import RecordedRun, write_recording
+        from microlathe_sim.output.recording import RecordedRun
 
-        runs = [RecordedRun(f"/{traj}/{ctrl}", machine, ex.result, circle=traj == "circle")
-                for (traj, ctrl), ex in data["experiments"].items()]
-        paths.append(write_recording(args.rrd, runs, magnification=args.magnification))
+        paths.append(_record(args, [
+            RecordedRun(f"/{traj}/{ctrl}", machine, ex.result, circle=traj == "circle")
+            for (traj, ctrl), ex in data["experiments"].items()]))
     summary["wall_s"] = time.perf_counter() - t0
     if not args.json:
         print(f"wrote {', '.join(str(p) for p in paths)}")
-        print(f"wall {summary['wall_s']:.1f} s; open {out_dir / 'REPORT.md'}")
+        print(f"wall {summary['wall_s']:.1f} s; open {paths[0].parent / 'REPORT.md'}")
     return summary
 
 
@@ -472,7 +505,8 @@ def cmd_study(args) -> dict:
     out = Path(args.out) if args.out else Path("runs/study") / Path(args.spec).stem
     xml = Machine.load(args.model).xml
     summary = run_study(spec, out, workers=args.workers, scheduler=args.scheduler,
-                        resume=args.resume, progress=not args.no_progress, machine_xml=xml)
+                        resume=args.resume, progress=not args.no_progress, machine_xml=xml,
+                        worker_timeout_s=args.worker_timeout)
     if not args.json:
         print(format_table(summary["indices"], spec))
         print(f"{summary['samples_ok']} ok, {summary['samples_failed']} failed of "
@@ -497,21 +531,20 @@ def cmd_machine(args) -> dict:
     for c in ctrls:
         cuts[c] = machine_program(args.program, c, settings=settings, scale=args.scale,
                                   max_duration_s=args.max_duration)
-        machining.write_cut(cuts[c], out / c if args.compare else out)
+        save(lambda d, c=c: machining.write_cut(cuts[c], d / c if args.compare else d), out,
+             "--out", folder=True)
         for w in cuts[c].metrics["warnings"]:
             print(f"microlathe machine: warning: {w}", file=sys.stderr)
     if args.rrd:
-        from microlathe_sim.output.recording import RecordedRun, write_recording
+        from microlathe_sim.output.recording import RecordedRun
 
-        runs = [RecordedRun(f"/{c}" if args.compare else "/run", cut.experiment.machine,
-                            cut.experiment.result, program=cut.experiment.program,
-                            cut=cut) for c, cut in cuts.items()]
-        write_recording(args.rrd, runs, magnification=args.magnification)
-        print(f"wrote {args.rrd}", file=sys.stderr)
+        _record(args, [RecordedRun(f"/{c}" if args.compare else "/run", cut.experiment.machine,
+                                   cut.experiment.result, program=cut.experiment.program,
+                                   cut=cut) for c, cut in cuts.items()])
     if args.compare:
         report = machining.compare_report({c: cut.metrics for c, cut in cuts.items()},
                                           args.program)
-        (out / "MACHINING.md").write_text(report)
+        save(lambda d: (d / "MACHINING.md").write_text(report), out, "--out", folder=True)
         result = {"program": args.program, "controllers": {c: cut.metrics
                                                            for c, cut in cuts.items()}}
         if not args.json:
@@ -521,7 +554,7 @@ def cmd_machine(args) -> dict:
     m["program"] = args.program
     if not args.json:
         _print_human({k: v for k, v in m.items() if not isinstance(v, list)})
-        print(f"wrote {out}")
+        print(f"wrote {_RESCUED.get(str(out), out)}")
     return m
 
 
@@ -611,12 +644,17 @@ def check_outputs(args) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _RESCUED.clear()
+    _RESCUE_NOTES.clear()
     try:
         check_outputs(args)
         out = COMMANDS[args.command](args)
     except StudyInterrupted as err:
         print(f"microlathe {args.command}: {err}", file=sys.stderr)
         return 130
+    except StudyIncomplete as err:
+        print(f"microlathe {args.command}: error: {err}", file=sys.stderr)
+        return 3
     except NoDisplay as err:
         print(f"microlathe {args.command}: {err}", file=sys.stderr)
         return 1
@@ -630,6 +668,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(dumps(out, indent=2))
     elif args.command not in ("reproduce", "view", "study", "machine"):
         _print_human(out)
+    if _RESCUE_NOTES:
+        print(f"microlathe {args.command}: error: {'; '.join(_RESCUE_NOTES)}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -18,7 +18,7 @@ def cli_env() -> dict:
 
 def cli_command(*args) -> list[str]:
     """``microlathe ARGS`` as this checkout runs it (the test's own interpreter)."""
-    return [sys.executable, "-m", "microlathe_sim.cli", *map(str, args)]
+    return [sys.executable, "-m", "microlathe_sim", *map(str, args)]
 
 
 def microlathe(*args, check=True, timeout=300):

@@ -1,6 +1,7 @@
 """Command-line tier: the ``microlathe`` command as a user types it."""
 
 import json
+from pathlib import Path
 
 import pytest
 from helpers import CHECKOUT, microlathe, strict_loads
@@ -148,3 +149,62 @@ def test_unbounded_or_undecodable_input_is_refused_at_once(tmp_path, args, needl
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0] and "Traceback" not in out.stderr
+
+
+def _rescued_path(err: str) -> Path:
+    """The one error line of an output written elsewhere: '... saved in PATH instead'."""
+    lines = [line for line in err.splitlines() if "error" in line]
+    assert len(lines) == 1 and "could not be written" in lines[0], err
+    return Path(lines[0].rsplit(" saved in ", 1)[1].removesuffix(" instead"))
+
+
+def test_an_output_that_fails_after_the_run_is_saved_elsewhere(tmp_path, monkeypatch, capsys):
+    """The check before the run passed, but writing fails at the end (a disk that filled): the
+    results still reach stdout, the recording lands in a rescue folder that the one error line
+    names, exit code 2. Oracle: the rescued file is a complete rerun recording (its RRF2 magic
+    and more than the header), and the JSON is the run's."""
+    import microlathe_sim.output.recording as recording
+    from microlathe_sim import cli
+
+    real = recording.write_recording
+
+    def full_disk(path, runs, **kw):
+        if Path(path).parent == tmp_path:
+            raise RuntimeError("Failed to create file: No space left on device")
+        return real(path, runs, **kw)
+
+    monkeypatch.setattr(recording, "write_recording", full_disk)
+    code = cli.main(["feed", "--duration", "0.05", "--rrd", str(tmp_path / "x.rrd"), "--json"])
+    out = capsys.readouterr()
+    assert code == 2
+    assert strict_loads(out.out)["travel_um"] > 10  # the results were not lost (~2 um a cycle)
+    rescued = _rescued_path(out.err)
+    assert "--rrd" in out.err and "No space left" in out.err and rescued.name == "x.rrd"
+    data = rescued.read_bytes()
+    assert data[:4] == b"RRF2" and len(data) > 10_000
+    assert not (tmp_path / "x.rrd").exists()
+
+
+def test_a_cut_whose_folder_fails_at_the_end_is_saved_elsewhere(tmp_path, monkeypatch, capsys):
+    from test_machining import PASS
+
+    from microlathe_sim import cli
+    from microlathe_sim.output import machining
+
+    real = machining.write_cut
+
+    def removed(cut, out_dir):
+        if str(out_dir).startswith(str(tmp_path / "o")):
+            raise FileNotFoundError(2, "No such file or directory")
+        return real(cut, out_dir)
+
+    monkeypatch.setattr(machining, "write_cut", removed)
+    prog = tmp_path / "pass.ngc"
+    prog.write_text(PASS.format(x="0.010"))
+    code = cli.main(["machine", "--program", str(prog), "--out", str(tmp_path / "o"), "--json"])
+    out = capsys.readouterr()
+    assert code == 2
+    metrics = strict_loads(out.out)
+    rescued = _rescued_path(out.err)
+    assert strict_loads((rescued / "machining.json").read_text())["ra_um"] == metrics["ra_um"]
+    assert (rescued / "profile.png").stat().st_size > 0

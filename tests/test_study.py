@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import cli_command, cli_env, microlathe, strict_loads
+from helpers import CHECKOUT, cli_command, cli_env, microlathe, strict_loads
 
 from microlathe_sim import MicrolatheError
 from microlathe_sim.study import columns, parse_spec, run_study, sample_matrix
@@ -290,3 +290,67 @@ def test_a_refused_study_leaves_the_folder_as_it_was_and_a_header_alone_does_not
     ok = microlathe("study", str(spec), "--out", str(out_dir), "--workers", "1", "--no-progress")
     assert ok.returncode == 0
     assert len(_rows(out_dir / "results.csv")) == len(sample_matrix(parsed))
+
+
+@pytest.mark.parametrize("delay_s", [0.2, 1.0, 2.5])
+def test_ctrl_c_while_a_study_starts_prints_one_line(tmp_path, delay_s):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) while the command is
+    still importing, while the workers are starting and once samples run: one line, exit 130,
+    no traceback from the main process or any worker. The delays span those moments on this
+    machine (imports ~1.3 s, workers' start-up ~1-2 s more)."""
+    cmd = cli_command("study", CHECKOUT / "studies" / "minimal.toml", "--out", tmp_path / "s",
+                      "--no-progress")
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env=cli_env(), start_new_session=True)
+    time.sleep(delay_s)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert err.startswith("microlathe study: interrupted"), err
+
+
+def test_a_study_whose_every_sample_fails_exits_non_zero(tmp_path):
+    """Every sample diverges (0.9e8-1e8 N/m PZT at 25 us: omega dt 5.6-5.9, beyond the explicit
+    limit 2): exit code 3, one line naming the first error, results.csv and summary.json kept."""
+    spec = tmp_path / "bad.toml"
+    spec.write_text(MINIMAL.replace('"morris"', '"grid"').replace("samples = 4 ", "samples = 2 ")
+                    .replace('"rm.omega_n" = [200.0, 320.0]',
+                             '"pzt.stiffness_n_per_m" = [9e7, 1e8]')
+                    .replace("duration_s = 0.3", "duration_s = 0.05")
+                    + '[settings]\n"guide.presliding_um" = 0.0\n"sim.timestep_s" = 2.5e-5\n')
+    proc = microlathe("study", spec, "--out", tmp_path / "o", "--workers", 1, "--no-progress",
+                      check=False)
+    assert proc.returncode == 3, proc.stderr
+    assert len(proc.stderr.splitlines()) == 1 and "every sample failed (4 of 4)" in proc.stderr
+    assert "diverged" in proc.stderr
+    rows = _rows(tmp_path / "o" / "results.csv")
+    assert len(rows) == 4 and {r["status"] for r in rows} == {"failed"}
+    assert strict_loads((tmp_path / "o" / "summary.json").read_text())["samples_ok"] == 0
+
+
+def test_a_dask_cluster_without_workers_stops_the_study_and_resume_runs_the_rest(tmp_path):
+    """No worker for worker_timeout_s: every sample recorded failed with the reason, the study
+    raises StudyIncomplete (exit code 3 on the command line); once a worker is there,
+    --resume runs exactly those samples."""
+    distributed = pytest.importorskip("distributed")
+    from microlathe_sim.study import StudyIncomplete
+
+    spec = parse_spec(MINIMAL.replace("samples = 4 ", "samples = 1 ")
+                      .replace("duration_s = 0.3", "duration_s = 0.05"), "nw.toml")
+    out = tmp_path / "o"
+    with distributed.LocalCluster(n_workers=0, threads_per_worker=1, host="127.0.0.1",
+                                  dashboard_address=None, processes=True) as cluster:
+        t0 = time.monotonic()
+        with pytest.raises(StudyIncomplete, match=r"no Dask worker alive .* for 2 s.*3 samples"):
+            run_study(spec, out, scheduler=cluster.scheduler_address, progress=False,
+                      worker_timeout_s=2.0)
+        assert time.monotonic() - t0 < 30  # it stopped, it did not hang
+        rows = _rows(out / "results.csv")
+        assert sorted(int(r["sample"]) for r in rows) == [0, 1, 2]
+        assert all(r["status"] == "failed" and "no Dask worker alive" in r["error"] for r in rows)
+        cluster.scale(1)
+        cluster.wait_for_workers(1, timeout=60)
+        summary = run_study(spec, out, scheduler=cluster.scheduler_address, progress=False,
+                            resume=True)
+    assert summary["ran_now"] == 3 and summary["samples_ok"] == 3

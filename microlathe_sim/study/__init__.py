@@ -35,13 +35,13 @@ outputs or the command line.
 """
 
 from microlathe_sim.study.analysis import analyse, format_table
-from microlathe_sim.study.engine import StudyInterrupted, run_study
+from microlathe_sim.study.engine import StudyIncomplete, StudyInterrupted, run_study
 from microlathe_sim.study.runners import DaskRunner, LocalRunner
 from microlathe_sim.study.sampling import sample_matrix
 from microlathe_sim.study.spec import METHODS, StudySpec, load_spec, parse_spec
 from microlathe_sim.study.store import columns, read_results
 from microlathe_sim.study.worker import evaluate
 
-__all__ = ["METHODS", "DaskRunner", "LocalRunner", "StudyInterrupted", "StudySpec", "analyse",
-           "columns", "evaluate", "format_table", "load_spec", "parse_spec", "read_results",
-           "run_study", "sample_matrix"]
+__all__ = ["METHODS", "DaskRunner", "LocalRunner", "StudyIncomplete", "StudyInterrupted",
+           "StudySpec", "analyse", "columns", "evaluate", "format_table", "load_spec",
+           "parse_spec", "read_results", "run_study", "sample_matrix"]

@@ -10,7 +10,7 @@ from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.servo import dumps
 from microlathe_sim.study.analysis import analyse
 from microlathe_sim.study.plots import plot_grid, plot_indices
-from microlathe_sim.study.runners import DaskRunner, LocalRunner
+from microlathe_sim.study.runners import NO_WORKER, DaskRunner, LocalRunner, NoWorkers
 from microlathe_sim.study.sampling import sample_matrix
 from microlathe_sim.study.spec import StudySpec
 from microlathe_sim.study.store import ResultsWriter, read_results, write_indices
@@ -19,14 +19,19 @@ from microlathe_sim.study.worker import evaluate
 
 def run_study(spec: StudySpec, out_dir: Path, *, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, progress: bool = True,
-              machine_xml: str | None = None) -> dict:
-    """Run (or resume) a study; write results.csv, indices.csv, the plot and summary.json."""
+              machine_xml: str | None = None, worker_timeout_s: float = 60.0) -> dict:
+    """Run (or resume) a study; write results.csv, indices.csv, the plot and summary.json.
+
+    Raises :class:`StudyInterrupted` on Ctrl-C and :class:`StudyIncomplete` when a Dask cluster
+    has had no worker for ``worker_timeout_s`` or when every sample failed; in each case what
+    was computed is saved first."""
 
     out_dir.mkdir(parents=True, exist_ok=True)
     lock = _lock(out_dir)
     try:
         return _run_locked(spec, out_dir, workers=workers, scheduler=scheduler, resume=resume,
-                           progress=progress, machine_xml=machine_xml)
+                           progress=progress, machine_xml=machine_xml,
+                           worker_timeout_s=worker_timeout_s)
     finally:
         lock.close()  # releases the lock; a crashed study's lock is released by the kernel
 
@@ -65,7 +70,7 @@ def _has_rows(results_path: Path) -> bool:
 
 
 def _run_locked(spec: StudySpec, out_dir: Path, *, workers, scheduler, resume, progress,
-                machine_xml) -> dict:
+                machine_xml, worker_timeout_s) -> dict:
     from microlathe_sim.experiments.parallel import Progress, default_workers
     from microlathe_sim.machine import Machine
 
@@ -79,7 +84,10 @@ def _run_locked(spec: StudySpec, out_dir: Path, *, workers, scheduler, resume, p
         raise MicrolatheError(f"{results_path} already holds results: run again with --resume "
                               "to finish that study, or choose another --out")
     rows = sample_matrix(spec)
-    done = read_results(results_path, spec) if resume else {}
+    # a sample that never ran for want of a Dask worker is run again by --resume (its new row,
+    # later in results.csv, is the one that counts)
+    done = ({i: r for i, r in read_results(results_path, spec).items()
+             if not r["error"].startswith(NO_WORKER)} if resume else {})
     # written only once every check has passed: a refused study leaves the folder as it was
     spec_copy.write_text(spec.text)
     if not resume and results_path.exists():
@@ -91,7 +99,8 @@ def _run_locked(spec: StudySpec, out_dir: Path, *, workers, scheduler, resume, p
     writer = ResultsWriter(results_path, spec)
     bar = Progress(len(jobs), prefix="study ", enabled=progress)
     t0 = time.perf_counter()
-    executor = DaskRunner(scheduler) if scheduler else LocalRunner(workers or default_workers())
+    executor = (DaskRunner(scheduler, worker_timeout_s) if scheduler
+                else LocalRunner(workers or default_workers()))
     counts = {"ok": 0, "failed": 0}
 
     def on_result(row: dict) -> None:
@@ -105,9 +114,14 @@ def _run_locked(spec: StudySpec, out_dir: Path, *, workers, scheduler, resume, p
             executor.run(evaluate, jobs, on_result)
     except KeyboardInterrupt:
         interrupted = True
+    except NoWorkers as err:
+        interrupted = err
     finally:
-        executor.close(cancel=interrupted)
+        executor.close(cancel=bool(interrupted))
         writer.close()
+    if isinstance(interrupted, NoWorkers):
+        raise StudyIncomplete(f"{interrupted} in {results_path}; start workers and run again "
+                              "with --resume to run them")
     if interrupted:
         saved = len(read_results(results_path, spec))
         raise StudyInterrupted(f"interrupted: {saved} of {len(rows)} samples saved in "
@@ -128,8 +142,17 @@ def _run_locked(spec: StudySpec, out_dir: Path, *, workers, scheduler, resume, p
                "files": ["results.csv", "indices.csv", plot.name, *extra, "summary.json",
                          "spec.toml"]}
     (out_dir / "summary.json").write_text(dumps(summary, indent=2))
+    if rows and summary["samples_ok"] == 0:
+        first = min(final.values(), key=lambda r: int(r["sample"]))
+        raise StudyIncomplete(f"every sample failed ({len(final)} of {len(rows)}), the first "
+                              f"with: {first['error']}; see {results_path}")
     return summary
 
 
 class StudyInterrupted(MicrolatheError):
     """Ctrl-C: what finished is saved; --resume finishes the rest."""
+
+
+class StudyIncomplete(MicrolatheError):
+    """The study ran but gave nothing usable (every sample failed) or stopped for want of Dask
+    workers; results.csv and, when the study ended, summary.json are written (exit code 3)."""

@@ -18,7 +18,15 @@ class LocalRunner:
         self._make = lambda: ProcessPoolExecutor(max_workers=workers,
                                                  mp_context=mp.get_context("spawn"),
                                                  initializer=_ignore_sigint)
-        self.pool = self._make()
+        with _sigint_blocked():
+            self.pool = self._make()
+
+    def _submit(self, fn, *job):
+        # the pool starts its worker processes inside submit(): they inherit SIGINT blocked,
+        # so a Ctrl-C while they are still importing prints nothing there (Python installs
+        # its KeyboardInterrupt handler only where SIGINT is left at its default)
+        with _sigint_blocked():
+            return self.pool.submit(fn, *job)
 
     def run(self, fn, jobs, on_result):
         from concurrent.futures import FIRST_COMPLETED, wait
@@ -29,7 +37,7 @@ class LocalRunner:
         while queue or inflight:
             while queue and len(inflight) < 2 * self.workers:
                 job = queue.pop(0)
-                inflight[self.pool.submit(fn, *job)] = job
+                inflight[self._submit(fn, *job)] = job
             done, _ = wait(inflight, return_when=FIRST_COMPLETED)
             suspects = []
             for fut in done:
@@ -46,45 +54,109 @@ class LocalRunner:
             self._restart()
             for job in suspects:  # one at a time, to find the culprit
                 try:
-                    on_result(self.pool.submit(fn, *job).result())
+                    on_result(self._submit(fn, *job).result())
                 except BrokenProcessPool:
                     on_result(_died(job))
                     self._restart()
 
     def _restart(self) -> None:
         self.pool.shutdown(wait=False, cancel_futures=True)
-        self.pool = self._make()
+        with _sigint_blocked():
+            self.pool = self._make()
 
     def close(self, cancel: bool = False) -> None:
         self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
 
 
+NO_WORKER = "no Dask worker alive"  # the error of a sample that never ran for want of workers
+
+
 class DaskRunner:
-    def __init__(self, address: str) -> None:
+    """Samples on a Dask cluster. When no worker is alive for ``worker_timeout_s``, the study
+    stops: the samples not finished are recorded as failed (the error says why) and
+    :class:`NoWorkers` is raised once they are saved."""
+
+    poll_s = 0.5
+
+    def __init__(self, address: str, worker_timeout_s: float = 60.0) -> None:
         try:
             from distributed import Client
         except ImportError:  # pragma: no cover - optional extra
             raise MicrolatheError("--scheduler needs dask.distributed: pip install "
                                   "'microlathe[dask]'") from None
+        self.address = address
+        self.worker_timeout_s = worker_timeout_s
         try:
             self.client = Client(address, timeout="10s")
         except (OSError, TimeoutError) as err:
             raise MicrolatheError(f"--scheduler {address}: cannot connect ({err})") from None
-        self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        self.workers = max(1, self._alive())
+
+    def _alive(self) -> int:
+        try:
+            return len(self.client.nthreads())
+        except (OSError, TimeoutError):  # the scheduler itself is gone
+            return 0
 
     def run(self, fn, jobs, on_result):
+        import time
+
         from distributed import as_completed
 
         futures = {self.client.submit(fn, *job, pure=False): job for job in jobs}
-        for fut in as_completed(futures):
-            job = futures[fut]
-            try:
-                on_result(fut.result())
-            except Exception as err:  # noqa: BLE001 - a worker died (KilledWorker) or similar
-                on_result(_died(job, f"{type(err).__name__}: {err}"))
+        pending = set(futures)
+        ac = as_completed(futures)
+        alone_since = None
+        while pending:
+            batch = ac.next_batch(block=False)
+            for fut in batch:
+                pending.discard(fut)
+                job = futures[fut]
+                try:
+                    on_result(fut.result())
+                except Exception as err:  # noqa: BLE001 - a worker died (KilledWorker) or similar
+                    on_result(_died(job, f"{type(err).__name__}: {err}"))
+            if batch or not pending:
+                alone_since = None
+                continue
+            if self._alive():
+                alone_since = None
+            else:
+                alone_since = alone_since or time.monotonic()
+                if time.monotonic() - alone_since >= self.worker_timeout_s:
+                    why = f"{NO_WORKER} at {self.address} for {self.worker_timeout_s:g} s"
+                    self.client.cancel(list(pending))
+                    for fut in sorted(pending, key=lambda f: futures[f][2]):
+                        on_result(_died(futures[fut], why))
+                    raise NoWorkers(f"{why} (--worker-timeout): {len(pending)} samples not "
+                                    "run, recorded as failed")
+            time.sleep(self.poll_s)
 
     def close(self, cancel: bool = False) -> None:
         self.client.close()
+
+
+class NoWorkers(MicrolatheError):
+    """The Dask cluster had no worker for the configured time; what finished is saved."""
+
+
+class _sigint_blocked:
+    """SIGINT blocked while worker processes start: they inherit the blocked signal, so a
+    Ctrl-C while they are still importing prints nothing there (their initializer then ignores
+    it for good). A Ctrl-C in that moment stays pending in the main process and is delivered
+    when the block ends: the study stops in order, nothing is lost."""
+
+    def __enter__(self):
+        import signal
+
+        self._old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
+        return False
 
 
 def _ignore_sigint() -> None:
