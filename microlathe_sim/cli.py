@@ -61,7 +61,12 @@ def _limits(p: argparse.ArgumentParser) -> None:
 
 def _bounded(duration_s: float, args, what: str, timestep_s: float | None = None,
              timestep_option: str = "--timestep") -> None:
-    """Refuse, before anything is allocated, work beyond the documented limits."""
+    """Refuse, before anything is allocated, work beyond the documented limits, and a
+    ``--duration`` shorter than one servo period (nothing would be measured)."""
+    period = RunConfig().servo_period_s
+    if getattr(args, "duration", None) is not None and args.duration < period:
+        raise MicrolatheError(f"--duration must be at least one servo period ({period:g} s), "
+                              f"got {args.duration:g}")
     if duration_s > args.max_duration:
         raise MicrolatheError(f"{what} is {duration_s:g} s simulated, more than --max-duration "
                               f"{args.max_duration:g} s; raise --max-duration to run it")

@@ -53,6 +53,8 @@ def test_help_on_every_command(args):
     (["feed", "--duration", "0"], "--duration"),
     (["feed", "--duration", "-1"], "--duration"),
     (["hold", "--duration", "abc"], "--duration"),
+    (["hold", "--duration", "1e-9"], "--duration must be at least one servo period"),
+    (["feed", "--duration", "0.001"], "--duration must be at least one servo period"),
     (["feed", "--stroke", "2"], "--stroke"),
     (["hold", "--model", "/nonexistent/lathe.xml"], "/nonexistent/lathe.xml"),
     # the friction parameters: named, with their valid range

@@ -290,6 +290,12 @@ def test_a_refused_study_leaves_the_folder_as_it_was_and_a_header_alone_does_not
     ok = microlathe("study", str(spec), "--out", str(out_dir), "--workers", "1", "--no-progress")
     assert ok.returncode == 0
     assert len(_rows(out_dir / "results.csv")) == len(sample_matrix(parsed))
+    # an unreachable scheduler is found before the folder is touched: nothing is created
+    fresh = tmp_path / "never"
+    gone = microlathe("study", str(spec), "--out", str(fresh), "--scheduler",
+                      "tcp://127.0.0.1:1", check=False, timeout=60)
+    assert gone.returncode == 2 and "cannot connect" in gone.stderr
+    assert len(gone.stderr.strip().splitlines()) == 1 and not fresh.exists()
 
 
 @pytest.mark.parametrize("delay_s", [0.2, 1.0, 2.5])

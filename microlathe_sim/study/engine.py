@@ -26,14 +26,20 @@ def run_study(spec: StudySpec, out_dir: Path, *, workers: int | None = None,
     has had no worker for ``worker_timeout_s`` or when every sample failed; in each case what
     was computed is saved first."""
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    lock = _lock(out_dir)
+    # the cluster is reached before the folder is touched: an unreachable scheduler leaves
+    # nothing behind
+    dask = DaskRunner(scheduler, worker_timeout_s) if scheduler else None
     try:
-        return _run_locked(spec, out_dir, workers=workers, scheduler=scheduler, resume=resume,
-                           progress=progress, machine_xml=machine_xml,
-                           worker_timeout_s=worker_timeout_s)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        lock = _lock(out_dir)
+        try:
+            return _run_locked(spec, out_dir, workers=workers, dask=dask, resume=resume,
+                               progress=progress, machine_xml=machine_xml)
+        finally:
+            lock.close()  # releases the lock; a crashed study's lock is released by the kernel
     finally:
-        lock.close()  # releases the lock; a crashed study's lock is released by the kernel
+        if dask is not None:
+            dask.close()
 
 
 LOCK_FILE = ".study.lock"
@@ -69,8 +75,8 @@ def _has_rows(results_path: Path) -> bool:
         return sum(1 for line in f if line.strip()) > 1
 
 
-def _run_locked(spec: StudySpec, out_dir: Path, *, workers, scheduler, resume, progress,
-                machine_xml, worker_timeout_s) -> dict:
+def _run_locked(spec: StudySpec, out_dir: Path, *, workers, dask, resume, progress,
+                machine_xml) -> dict:
     from microlathe_sim.experiments.parallel import Progress, default_workers
     from microlathe_sim.machine import Machine
 
@@ -99,8 +105,7 @@ def _run_locked(spec: StudySpec, out_dir: Path, *, workers, scheduler, resume, p
     writer = ResultsWriter(results_path, spec)
     bar = Progress(len(jobs), prefix="study ", enabled=progress)
     t0 = time.perf_counter()
-    executor = (DaskRunner(scheduler, worker_timeout_s) if scheduler
-                else LocalRunner(workers or default_workers()))
+    executor = dask or LocalRunner(workers or default_workers())
     counts = {"ok": 0, "failed": 0}
 
     def on_result(row: dict) -> None:
@@ -137,7 +142,7 @@ def _run_locked(spec: StudySpec, out_dir: Path, *, workers, scheduler, resume, p
     summary = {"spec": spec.path, "method": spec.method, "samples_total": len(rows),
                "samples_ok": status.count("ok"), "samples_failed": status.count("failed"),
                "ran_now": len(jobs), "resumed_from": len(done),
-               "executor": f"dask {scheduler}" if scheduler else f"local x{executor.workers}",
+               "executor": f"dask {dask.address}" if dask else f"local x{executor.workers}",
                "wall_s": time.perf_counter() - t0, "indices": indices,
                "files": ["results.csv", "indices.csv", plot.name, *extra, "summary.json",
                          "spec.toml"]}

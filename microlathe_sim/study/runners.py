@@ -133,7 +133,8 @@ class DaskRunner:
             time.sleep(self.poll_s)
 
     def close(self, cancel: bool = False) -> None:
-        self.client.close()
+        if self.client.status != "closed":
+            self.client.close()
 
 
 class NoWorkers(MicrolatheError):
