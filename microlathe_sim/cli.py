@@ -17,6 +17,7 @@ from microlathe_sim.experiments import CONTROLLERS, run_trajectory
 from microlathe_sim.experiments.trajectories import TRAJECTORIES
 from microlathe_sim.machine import AXES, Machine, MachineParams
 from microlathe_sim.machine.drive import STEP
+from microlathe_sim.output.palette import error_from_s
 from microlathe_sim.servo import RunConfig, ServoLoop, dumps, full_stroke_command
 from microlathe_sim.settings import REGISTRY, Settings, registry_help
 from microlathe_sim.study import StudyIncomplete, StudyInterrupted
@@ -302,7 +303,7 @@ def _record(args, runs) -> Path | None:
 def _recorded(machine, result, **kw) -> list:
     from microlathe_sim.output.recording import RecordedRun
 
-    return [RecordedRun("/run", machine, result, **kw)]
+    return [RecordedRun("/run", machine, result, **kw)]  # controller "": open loop
 
 
 def _settings(args, **run_fields) -> Settings:
@@ -408,7 +409,9 @@ def cmd_run(args) -> dict:
     ex = run_trajectory(args.trajectory, args.controller, axis=args.axis,
                         duration_s=args.duration, settings=settings, model_path=args.model)
     if args.rrd:
-        _record(args, _recorded(ex.machine, ex.result, circle=args.trajectory == "circle"))
+        _record(args, _recorded(ex.machine, ex.result, circle=args.trajectory == "circle",
+                                controller=args.controller,
+                                error_from_s=error_from_s(args.trajectory)))
     for message in ex.warnings:
         print(f"microlathe run: warning: {message}", file=sys.stderr)
     out = {"trajectory": args.trajectory, "controller": args.controller}
@@ -430,7 +433,8 @@ def _run_program(args, settings) -> dict:
     for message in ex.warnings:
         print(f"microlathe run: warning: {message}", file=sys.stderr)
     if args.rrd:
-        _record(args, _recorded(ex.machine, ex.result, program=ex.program))
+        _record(args, _recorded(ex.machine, ex.result, program=ex.program,
+                                controller=args.controller, error_percentile=95.0))
     out = {"program": args.program, "controller": args.controller, "scale": args.scale}
     out.update(ex.metrics)
     out["settings"] = settings.values
@@ -470,7 +474,8 @@ def cmd_reproduce(args) -> dict:
         from microlathe_sim.output.recording import RecordedRun
 
         paths.append(_record(args, [
-            RecordedRun(f"/{traj}/{ctrl}", machine, ex.result, circle=traj == "circle")
+            RecordedRun(f"/{traj}/{ctrl}", machine, ex.result, circle=traj == "circle",
+                        controller=ctrl, error_from_s=error_from_s(traj))
             for (traj, ctrl), ex in data["experiments"].items()]))
     summary["wall_s"] = time.perf_counter() - t0
     if not args.json:
@@ -545,7 +550,8 @@ def cmd_machine(args) -> dict:
 
         _record(args, [RecordedRun(f"/{c}" if args.compare else "/run", cut.experiment.machine,
                                    cut.experiment.result, program=cut.experiment.program,
-                                   cut=cut) for c, cut in cuts.items()])
+                                   cut=cut, controller=c, error_percentile=95.0)
+                       for c, cut in cuts.items()])
     if args.compare:
         report = machining.compare_report({c: cut.metrics for c, cut in cuts.items()},
                                           args.program)

@@ -57,7 +57,8 @@ def circle_run(machine):
 
 def test_recording_holds_every_series_equal_to_the_result(tmp_path, machine, circle_run):
     res = circle_run.result
-    path = write_recording(tmp_path / "c.rrd", [RecordedRun("/run", machine, res, circle=True)],
+    path = write_recording(tmp_path / "c.rrd", [RecordedRun("/run", machine, res, circle=True,
+                                                                 controller="pi")],
                            magnification=100.0)
     chunks, _ = read(path)
     n = res.time_s.size
@@ -95,30 +96,135 @@ def test_recording_holds_every_series_equal_to_the_result(tmp_path, machine, cir
                                                "TextDocument:text"))
 
 
-def test_blueprint_has_3d_series_circle_and_cycle_views(tmp_path, machine, circle_run):
-    path = write_recording(tmp_path / "b.rrd",
-                           [RecordedRun("/run", machine, circle_run.result, circle=True)],
-                           magnification=100.0)
-    _, views = read(path)
-    # every view's contents are paths rerun can match: a wildcard only as a trailing /**
+def layout(path):
+    """The recording's default layout: [{kind, name, origin, queries}] per view, read back from
+    its blueprint with rerun's own reader."""
     reader = rc.RrdReader(str(path))
-    queries = []
+    views: dict[str, dict] = {}
     for entry in reader.blueprints():
         for ch in reader.store(store=entry).stream():
             rb = ch.to_record_batch()
+            parts = str(ch.entity_path).split("/")
+            if len(parts) < 3 or parts[1] != "view":
+                continue
+            v = views.setdefault(parts[2], {"queries": []})
+            if "ViewBlueprint:class_identifier" in rb.schema.names:
+                for k in ("class_identifier", "display_name", "space_origin"):
+                    v[k] = _scalar(rb.column(f"ViewBlueprint:{k}").to_pylist()[0])
             if "ViewContents:query" in rb.schema.names:
-                queries += [q for row in rb.column("ViewContents:query").to_pylist()
-                            for q in (row or [])]
-    assert queries
-    for q in queries:
-        body = q.split(" ", 1)[-1]
-        assert "*" not in body.removesuffix("/**"), q
-    kinds = [v[0] for v in views]
-    names = " | ".join(v[1] for v in views)
+                v["queries"] += [q for row in rb.column("ViewContents:query").to_pylist()
+                                 for q in (row or [])]
+            if "ScalarAxis:range" in rb.schema.names:
+                v["range"] = rb.column("ScalarAxis:range").to_pylist()[0]
+    return [{"kind": v["class_identifier"], "name": v["display_name"],
+             "origin": v["space_origin"], "queries": v["queries"], "range": v.get("range")}
+            for v in views.values()]
+
+
+def with_data(chunks) -> set[str]:
+    """Entities that hold data (any component column besides the row and time columns)."""
+    return {e for e, rbs in chunks.items()
+            if any(":" in n for rb in rbs for n in rb.schema.names)}
+
+
+def matched(query: str, entities, origin: str = "/") -> set[str]:
+    """The entities a ``+ path`` or ``+ path/**`` query of a view includes (``$origin`` is
+    the view's origin)."""
+    body = query.split(" ", 1)[-1].replace("$origin", origin.rstrip("/"))
+    if body.endswith("/**"):
+        base = body[:-3]
+        return {e for e in entities if e == base or e.startswith(base + "/")}
+    return {body} & set(entities)
+
+
+def check_layout(path):
+    """Every view's every query includes at least one entity with data, no query has a
+    wildcard rerun cannot match, the error views hold only error series. Returns the views."""
+    chunks, _ = read(path)
+    data = with_data(chunks)
+    views = layout(path)
+    assert views
+    for v in views:
+        assert v["queries"], v["name"]
+        for q in v["queries"]:
+            assert "*" not in q.split(" ", 1)[-1].removesuffix("/**"), q
+            assert not q.startswith("- ") and matched(q, data, v["origin"]), (v["name"], q)
+        if " error, reference - position" in v["name"]:
+            ents = set().union(*(matched(q, data, v["origin"]) for q in v["queries"]))
+            assert ents and all(e.endswith(("/error", "/encoder_error")) for e in ents), ents
+    return views, chunks
+
+
+def test_circle_layout_every_view_shows_data_errors_apart(tmp_path, machine, circle_run):
+    path = write_recording(tmp_path / "b.rrd", [RecordedRun("/run", machine, circle_run.result,
+                                                            circle=True, controller="pi")],
+                           magnification=100.0)
+    views, chunks = check_layout(path)
+    kinds = [v["kind"] for v in views]
+    names = " | ".join(v["name"] for v in views)
     assert kinds.count("3D") == 1 and kinds.count("2D") == 1
-    assert kinds.count("TimeSeries") == 5  # x axis, z axis, three cycle views
-    for needle in ("x axis", "z axis", "circle", "clamp/push cycle", "slides x100)"):
-        assert needle in names
+    # per axis a position and an error view; command, spindle, radial error; three cycle views
+    assert kinds.count("TimeSeries") == 2 * 2 + 3 + 3
+    for needle in ("x position", "z error", "circle, x across, z up", "radial error [um]",
+                   "command u (saturates at", "spindle speed", "slides x100)",
+                   "phase and clamps", "PI run"):
+        assert needle in names, needle
+    # the error view's scale is the error's: the range holds the tracking error after 0.1 s
+    # (1.15 x its 99.5th percentile), far below the 20 um positions
+    tr, t = circle_run.result.axes["x"], circle_run.result.time_s
+    err = np.abs(np.r_[tr.error_um[t >= 0.1], tr.measured_error_um[t >= 0.1]])
+    (xerr,) = [v for v in views if v["name"].startswith("run: x error")]
+    half = max(1.15 * np.percentile(err, 99.5), 0.2)  # 0.2 um: a few encoder counts at least
+    assert _scalar(xerr["range"]) == pytest.approx(-half, rel=1e-6)
+    assert xerr["range"][0][1] == pytest.approx(half, rel=1e-6)
+    assert half < 0.1 * np.max(np.abs(tr.true_um))
+    # each series carries its style: a name and the controller's colour (never automatic)
+    from microlathe_sim.output import palette
+
+    assert column(chunks, "/run/x/true", "SeriesLines:names") == [["PI true"]]
+    rgba = column(chunks, "/run/x/true", "SeriesLines:colors")[0][0]
+    assert rgba >> 8 == int(palette.CONTROLLER_COLORS["pi"][1:], 16)
+
+
+def test_one_axis_open_loop_run_has_no_z_circle_or_error_views(tmp_path, machine):
+    from controllers import OpenLoop
+    from microlathe_sim import RunConfig, ServoLoop
+
+    res = ServoLoop(machine, RunConfig(duration_s=0.05)).run({"x": OpenLoop(command=0.5)})
+    path = write_recording(tmp_path / "f.rrd", [RecordedRun("/run", machine, res)])
+    views, chunks = check_layout(path)
+    names = " | ".join(v["name"] for v in views)
+    assert "x position" in names
+    assert not any(n in names for n in ("z position", "z error", "x error", "circle",
+                                        "program", "cutting", "cycle"))
+    assert not any(e.startswith(("/run/z/", "/run/circle")) for e in chunks)
+    assert "/run/x/reference" not in chunks and "/run/x/error" not in chunks
+
+
+def test_overlaid_controllers_carry_distinct_colours_and_names(tmp_path, machine):
+    """As in reproduce: one tab per trajectory, its controllers overlaid, each in its own
+    colour and legend name; one reference; the cycle views say whose run they show."""
+    kinds = {"pi": ("pi", {}), "rm": ("rm", {}),
+             "rm_tustin": ("rm", {"rm.discretization": "tustin"})}
+    runs = [RecordedRun(f"/sine/{c}", machine,
+                        run_trajectory("sine", kind, machine=machine, duration_s=0.1,
+                                       settings=settings,
+                                       config_overrides={"trace_window_s": (0.05, 0.06)}
+                                       ).result, controller=c)
+            for c, (kind, settings) in kinds.items()]
+    path = write_recording(tmp_path / "r.rrd", runs)
+    views, chunks = check_layout(path)
+    colours = {c: column(chunks, f"/sine/{c}/x/true", "SeriesLines:colors")[0][0]
+               for c in ("pi", "rm", "rm_tustin")}
+    assert len(set(colours.values())) == 3
+    legend = {c: column(chunks, f"/sine/{c}/x/error", "SeriesLines:names")[0][0]
+              for c in ("pi", "rm", "rm_tustin")}
+    assert legend == {"pi": "PI true error", "rm": "RM eq. 12 true error",
+                      "rm_tustin": "RM Tustin true error"}
+    (pos,) = [v for v in views if v["name"] == "sine: x position [um]"]
+    refs = [q for q in pos["queries"] if q.endswith("/reference")]
+    assert refs == ["+ /sine/pi/x/reference"]  # the reference once, not once per controller
+    assert any("sine, PI run" in v["name"] for v in views if "cycle" in v["name"])
 
 
 def _worker_writes(args):

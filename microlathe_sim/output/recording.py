@@ -38,6 +38,7 @@ from microlathe_sim.experiments.trajectories import (
     radial_error_um,
 )
 from microlathe_sim.machine import AXES, Machine
+from microlathe_sim.output import palette
 from microlathe_sim.servo.result import RunResult
 
 APPLICATION_ID = "microlathe"
@@ -54,8 +55,12 @@ class RecordedRun:
     result: RunResult
     label: str = ""
     circle: bool = False
+    controller: str = ""  # palette key (pi, rm, rm_tustin, ...); "" or "none": open loop
     program: object | None = None  # an nc.Program: its path is logged beside the true path
     cut: object | None = None  # a machining.CutResult: surface and cutting forces
+    error_from_s: float = 0.1  # the error view's scale from here on (a step: once arrived)
+    error_percentile: float = 99.5  # ... and of which percentile of |error| (programs: 95,
+    # their rapids' large following errors are then named as off scale)
 
 
 def _times(result: RunResult):
@@ -123,8 +128,42 @@ def body_poses(machine: Machine, qpos: np.ndarray, magnification: float):
     return trans, quat
 
 
+def _hex(c: str) -> list[int]:
+    return list(palette.rgb(c))
+
+
+def _line(rec, path: str, color: str, label: str, width: float) -> None:
+    """The series' own style and legend name, static on its entity (never the viewer's
+    automatic colours)."""
+    rec.log(path, rr.SeriesLines(colors=[_hex(color)], names=[label], widths=[width]),
+            static=True)
+
+
+def _points(rec, path: str, color: str, label: str, size: float = 2.0) -> None:
+    rec.log(path, rr.SeriesPoints(colors=[_hex(color)], names=[label], marker_sizes=[size],
+                                  markers=["circle"]), static=True)
+
+
+def active_axes(run: RecordedRun) -> list[str]:
+    """The axes the run drove (a controller or a command on them), in AXES order."""
+    driven = set(run.result.meta.get("controllers", run.result.axes))
+    return [a for a in AXES if a in run.result.axes and a in driven]
+
+
+def is_open_loop(run: RecordedRun) -> bool:
+    """Open-loop runs (feed, hold, --controller none) have no reference and no error."""
+    return run.controller in ("none", "")
+
+
+def command_limit(run: RecordedRun) -> float:
+    """|u| at which the drive saturates (a full step), from the run's machine."""
+    from microlathe_sim.servo import full_stroke_command
+
+    return full_stroke_command(run.machine)
+
+
 def log_run(rec: rr.RecordingStream, run: RecordedRun, *, magnification: float) -> None:
-    """Every array of one run, columnar, under ``run.prefix``."""
+    """Every array of one run, columnar, under ``run.prefix``, each series with its style."""
     p, res, mach = run.prefix, run.result, run.machine
     idx = _times(res)
     log_scene_static(rec, mach, p, magnification)
@@ -135,38 +174,86 @@ def log_run(rec: rr.RecordingStream, run: RecordedRun, *, magnification: float) 
         rec.send_columns(f"{p}/scene/{name}", indexes=[idx[0]],
                          columns=rr.Transform3D.columns(translation=trans[:, b],
                                                         quaternion=quat[:, b]))
-    for axis, tr in res.axes.items():
+    col, who = palette.color(run.controller or "none"), palette.name(run.controller or "none")
+    lim = command_limit(run)
+    for axis in active_axes(run):
+        tr = res.axes[axis]
         values = {"reference": tr.reference_um, "measured": tr.measured_um, "true": tr.true_um,
-                  "error": tr.error_um, "command": tr.command}
-        for key in SERIES:
+                  "error": tr.error_um, "encoder_error": tr.measured_error_um,
+                  "command": tr.command}
+        style = {"reference": (palette.REFERENCE_COLOR, palette.WIDTHS["reference"]),
+                 "measured": (palette.light(col), palette.WIDTHS["encoder"]),
+                 "true": (col, palette.WIDTHS["true"]),
+                 "error": (col, palette.WIDTHS["true"]),
+                 "encoder_error": (palette.light(col), palette.WIDTHS["encoder"]),
+                 "command": (col, palette.WIDTHS["true"] * 0.75)}
+        for key, arr in values.items():
+            if is_open_loop(run) and key in ("reference", "error", "encoder_error"):
+                continue  # an open-loop run follows no reference
+            label = palette.SIGNAL_NAMES[key]
+            _line(rec, f"{p}/{axis}/{key}", *style[key][:1],
+                  label if key == "reference" else f"{who} {label}", style[key][1])
             rec.send_columns(f"{p}/{axis}/{key}", indexes=idx,
-                             columns=rr.Scalars.columns(scalars=values[key]))
+                             columns=rr.Scalars.columns(scalars=arr))
+        ends = [rr.TimeColumn("sim_time", duration=res.time_s[[0, -1]])]
+        for side, sign in (("upper", 1.0), ("lower", -1.0)):
+            path = f"{p}/{axis}/command_limit/{side}"
+            _line(rec, path, palette.REFERENCE_COLOR, f"saturation {'+' if sign > 0 else '-'}"
+                  f"{lim:.3g}", 1.0)
+            rec.send_columns(path, indexes=ends, columns=rr.Scalars.columns(
+                scalars=np.full(2, sign * lim)))
+    _line(rec, f"{p}/spindle/speed_rpm", col, f"{who} spindle [rpm]", palette.WIDTHS["true"])
     rec.send_columns(f"{p}/spindle/speed_rpm", indexes=idx,
                      columns=rr.Scalars.columns(scalars=res.spindle_speed_rpm))
     if res.trace is not None and res.trace.time_s.size:
-        tr = res.trace
-        tidx = [rr.TimeColumn("sim_time", duration=tr.time_s)]
-        rec.send_columns(f"{p}/cycle/phase", indexes=tidx,
-                         columns=rr.Scalars.columns(scalars=tr.phase.astype(float)))
-        for axis in AXES:
-            main, stage = tr.main_um[axis], tr.clamp_stage_um[axis]
-            for key, arr in (("extension_um", tr.extension_um[axis]),
-                             ("clamp_engaged", tr.clamp_engaged[axis].astype(float)),
-                             ("main_disp_um", main - main[0]),
-                             ("clamp_stage_disp_um", stage - stage[0]),
-                             ("feed_force_n", tr.feed_force_n[axis])):
-                rec.send_columns(f"{p}/cycle/{axis}/{key}", indexes=tidx,
-                                 columns=rr.Scalars.columns(scalars=arr))
+        log_cycle(rec, p, res)
     if run.circle:
-        log_circle(rec, p, res, idx)
+        log_circle(rec, run, idx)
     if run.program is not None:
-        log_program(rec, p, res, run.program, idx)
+        log_program(rec, run, idx)
     if run.cut is not None:
-        log_cut(rec, p, run.cut, magnification=magnification)
+        log_cut(rec, p, run.cut, magnification=magnification, color=col, who=who)
+
+
+PHASES = ("release", "settle", "push", "dwell")
+"""The four phases of a cycle (drive.py), as the cycle views name them."""
+AXIS_COLORS = {"x": "#1f77b4", "z": "#ff7f0e"}
+"""The cycle views draw the two axes (not controllers): x blue, z orange."""
+
+
+def log_cycle(rec: rr.RecordingStream, p: str, res: RunResult) -> None:
+    tr = res.trace
+    tidx = [rr.TimeColumn("sim_time", duration=tr.time_s)]
+    _line(rec, f"{p}/cycle/phase", "#bbbbbb",
+          "phase: " + ", ".join(f"{i} {n}" for i, n in enumerate(PHASES)), 1.5)
+    rec.send_columns(f"{p}/cycle/phase", indexes=tidx,
+                     columns=rr.Scalars.columns(scalars=tr.phase.astype(float)))
+    for axis in AXES:
+        c = AXIS_COLORS[axis]
+        main, stage = tr.main_um[axis], tr.clamp_stage_um[axis]
+        series = (("extension_um", tr.extension_um[axis], c, f"{axis} feed PZT extension", 2.0),
+                  ("main_disp_um", main - main[0], palette.light(c, 0.3),
+                   f"{axis} main slide", 1.2),
+                  ("clamp_stage_disp_um", stage - stage[0], palette.light(c, 0.6),
+                   f"{axis} clamping stage", 0.8),
+                  ("feed_force_n", tr.feed_force_n[axis], c, f"{axis} feed PZT force [N]", 1.5))
+        for key, arr, color, label, width in series:
+            _line(rec, f"{p}/cycle/{axis}/{key}", color, label, width)
+            rec.send_columns(f"{p}/cycle/{axis}/{key}", indexes=tidx,
+                             columns=rr.Scalars.columns(scalars=arr))
+        # the two clamps in their axis colours; z as points so that x's line never hides it
+        path = f"{p}/cycle/{axis}/clamp_engaged"
+        if axis == "x":
+            _line(rec, path, c, "x clamp engaged (1) / released (0)", 2.5)
+        else:
+            _points(rec, path, c, "z clamp engaged (1) / released (0)", 2.0)
+        rec.send_columns(path, indexes=tidx, columns=rr.Scalars.columns(
+            scalars=tr.clamp_engaged[axis].astype(float)))
 
 
 def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
-            n_theta: int = 90, n_axial: int = 300) -> None:
+            n_theta: int = 90, n_axial: int = 300, color: str = "#1f77b4",
+            who: str = "") -> None:
     """The machined surface as a mesh on the spindle (deviation from the programmed surface
     magnified), and the cutting forces over time."""
     s = cut.surface
@@ -177,10 +264,10 @@ def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
     dev_um = r - nominal[None, :]
     # a skin 20 um outside the stock (the pin's cylinder would hide the real radius); the
     # deviation from the programmed surface magnified so that its 99th percentile shows as
-    # 10 um, and clipped there, so that the skin never dips into the pin
+    # about 10 um (a 1-2-5 factor, never rounded below what shows the texture), clipped at
+    # 1.5 x that percentile so that the skin never dips into the pin
     p99 = max(float(np.percentile(np.abs(dev_um), 99)), 1e-6)
-    k = 10.0 / p99
-    k = float(10 ** math.floor(math.log10(k)))
+    k = palette.nice_factor(10.0 / p99)
     shown = np.clip(dev_um, -1.5 * p99, 1.5 * p99)
     r_vis = (s.r0_um + 20.0 + k * shown) * 1e-6  # m
     th = ti * s.dtheta
@@ -194,127 +281,291 @@ def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
     ys = np.broadcast_to(y[None, :], xs.shape)
     verts = np.stack([xs, ys, zs], axis=-1).reshape(-1, 3)
     na = len(ai)
-    tris = []
-    for i in range(n_theta):
-        i2 = (i + 1) % n_theta
-        for j in range(na - 1):
-            a0, a1 = i * na + j, i2 * na + j
-            tris.append([a0, a1, a0 + 1])
-            tris.append([a1, a1 + 1, a0 + 1])
+    i = np.arange(n_theta)[:, None]
+    j = np.arange(na - 1)[None, :]
+    a0, a1 = i * na + j, ((i + 1) % n_theta) * na + j
+    tris = np.stack([np.stack([a0, a1, a0 + 1], -1), np.stack([a1, a1 + 1, a0 + 1], -1)],
+                    axis=2).reshape(-1, 3)
     u = np.clip(shown.reshape(-1) / (1.5 * p99), -1, 1)  # blue below, white, red above
     colors = np.stack([np.where(u > 0, 255, 255 * (1 + u)), 255 * (1 - np.abs(u)),
                        np.where(u < 0, 255, 255 * (1 - u))], axis=-1).astype(np.uint8)
     rec.log(f"{prefix}/scene/spindle/machined_surface",
-            rr.Mesh3D(vertex_positions=verts, triangle_indices=np.array(tris),
-                      vertex_colors=colors), static=True)
+            rr.Mesh3D(vertex_positions=verts, triangle_indices=tris, vertex_colors=colors),
+            static=True)
+    legend = (f"surface skin x{k:g}: red +{1.5 * p99:.3g} um above, white as programmed, "
+              f"blue -{1.5 * p99:.3g} um below")
     rec.log(f"{prefix}/scene/spindle/machined_surface/note",
             rr.TextDocument(f"Machined surface, drawn as a skin 20 um outside the 2 mm pin: its "
                             f"deviation from the programmed surface magnified x{k:g} and "
                             f"clipped at +/-{1.5 * p99:.3g} um (red: above, white: as "
                             "programmed, blue: below)."), static=True)
+    rec.log(f"{prefix}/scene/skin_legend", rr.TextDocument(legend), static=True)
     f = cut.forces
     tidx = [rr.TimeColumn("sim_time", duration=f["time_s"])]
-    for key in ("main_force_n", "thrust_force_n", "feed_force_n", "chip_area_um2",
-                "chip_thickness_um"):
+    styles = {"main_force_n": (color, "main force [N]", 2.0),
+              "thrust_force_n": (palette.light(color, 0.35), "thrust force [N]", 1.2),
+              "feed_force_n": (palette.light(color, 0.65), "feed force [N]", 0.8),
+              "chip_area_um2": (palette.light(color, 0.35), "chip area [um^2]", 1.2),
+              "chip_thickness_um": (color, "chip thickness [um]", 1.5)}
+    for key, (c, label, width) in styles.items():
+        _line(rec, f"{prefix}/cutting/{key}", c, f"{who} {label}".strip(), width)
         rec.send_columns(f"{prefix}/cutting/{key}", indexes=tidx,
                          columns=rr.Scalars.columns(scalars=f[key]))
+    _line(rec, f"{prefix}/cutting/spindle_rpm", color, f"{who} spindle [rpm]".strip(), 1.5)
     rec.send_columns(f"{prefix}/cutting/spindle_rpm", indexes=tidx,
                      columns=rr.Scalars.columns(scalars=f["spindle_speed_rad_s"] * 60 /
                                                 (2 * np.pi)))
 
 
-def log_program(rec: rr.RecordingStream, prefix: str, res: RunResult, program, idx) -> None:
-    """The programmed path and the true tool path in the x-z plane [um]."""
+def program_stretch(program) -> float:
+    """The factor on x (radius) that keeps the program-path view from being a sliver: a long
+    pass 10 um deep over 500 um would be one pixel high at 1:1. 1 when the path's x extent is
+    at least a quarter of its z extent; else the 1-2-5 factor that brings it near that."""
+    pts = np.vstack([seg.point(np.linspace(0.0, seg.length, 3)) for seg in program.segments
+                     if seg.kind != "dwell"] or [np.zeros((1, 2))])
+    ex, ez = np.ptp(pts[:, 0]), np.ptp(pts[:, 1])
+    if ex <= 0 or ez <= 0 or ex >= ez / 4:
+        return 1.0
+    return palette.nice_factor(ez / 4 / ex)
+
+
+def log_program(rec: rr.RecordingStream, run: RecordedRun, idx) -> None:
+    """The programmed path and the true tool path in the x-z plane [um]: z across, x down (as
+    LinuxCNC's preview of a front-tool lathe), x stretched when the path is long and shallow;
+    the contour error (distance from the programmed path) over time."""
+    from microlathe_sim.nc import contour_error_um
+
+    prefix, res, program = run.prefix, run.result, run.program
+    k = program_stretch(program)
     strips = []
     for seg in program.segments:
         if seg.kind == "dwell":
             continue
         n = max(2, int(np.ceil(seg.length / 0.5)) + 1) if seg.kind == "arc" else 2
-        strips.append(seg.point(np.linspace(0.0, seg.length, n)))
-    rec.log(f"{prefix}/program/path", rr.LineStrips2D(strips, colors=[[120, 120, 120]]),
-            static=True)
+        pts = seg.point(np.linspace(0.0, seg.length, n))
+        strips.append(np.c_[pts[:, 1], k * pts[:, 0]])
+    rec.log(f"{prefix}/program/path", rr.LineStrips2D(strips, colors=[_hex(
+        palette.REFERENCE_COLOR)], radii=[rr.Radius.ui_points(1.0)]), static=True)
     x, z = res.axes["x"].true_um, res.axes["z"].true_um
-    rec.log(f"{prefix}/program/actual", rr.LineStrips2D([np.c_[x, z]], colors=[[31, 119, 180]]),
+    col = palette.color(run.controller or "none")
+    rec.log(f"{prefix}/program/actual", rr.LineStrips2D([np.c_[z, k * x]], colors=[_hex(col)],
+                                                        radii=[rr.Radius.ui_points(1.5)]),
             static=True)
     rec.send_columns(f"{prefix}/program/position", indexes=idx,
-                     columns=rr.Points2D.columns(positions=np.c_[x, z]))
+                     columns=rr.Points2D.columns(positions=np.c_[z, k * x]))
+    rec.log(f"{prefix}/program/position", rr.Points2D.from_fields(
+        colors=[_hex(col)], radii=[rr.Radius.ui_points(4.0)]), static=True)
+    _line(rec, f"{prefix}/program/contour_error_um", col,
+          f"{palette.name(run.controller or 'none')} contour error", palette.WIDTHS["true"])
+    rec.send_columns(f"{prefix}/program/contour_error_um", indexes=idx,
+                     columns=rr.Scalars.columns(scalars=contour_error_um(program, x, z)))
 
 
-def log_circle(rec: rr.RecordingStream, prefix: str, res: RunResult, idx) -> None:
+def log_circle(rec: rr.RecordingStream, run: RecordedRun, idx) -> None:
+    """The circle in the x-z plane of the slides, x across and z up as in circle.png (rerun's
+    2D y axis points down, so z is drawn negated), the radial error magnified; the radial
+    error over time."""
+    prefix, res = run.prefix, run.result
+    col = palette.color(run.controller or "none")
     th = np.linspace(0, 2 * np.pi, 361)
     cx, cz, r0 = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"], CIRCLE_RADIUS_UM
+
+    def up(x, z):
+        return np.c_[x, -np.asarray(z)]
+
     rec.log(f"{prefix}/circle/reference",
-            rr.LineStrips2D([np.c_[cx + r0 * np.cos(th), cz + r0 * np.sin(th)]],
-                            colors=[[120, 120, 120]]), static=True)
+            rr.LineStrips2D([up(cx + r0 * np.cos(th), cz + r0 * np.sin(th))],
+                            colors=[_hex(palette.REFERENCE_COLOR)],
+                            radii=[rr.Radius.ui_points(1.0)]), static=True)
     x, z = res.axes["x"].true_um, res.axes["z"].true_um
-    rec.log(f"{prefix}/circle/actual", rr.LineStrips2D([np.c_[x, z]], colors=[[31, 119, 180]]),
-            static=True)
+    rec.log(f"{prefix}/circle/actual", rr.LineStrips2D(
+        [up(x, z)], colors=[_hex(palette.light(col))], radii=[rr.Radius.ui_points(1.0)]),
+        static=True)
     er = radial_error_um(x, z)
     ang = np.arctan2(z - cz, x - cx)
     k = CIRCLE_MAGNIFICATION
     rec.log(f"{prefix}/circle/radial_error",
-            rr.LineStrips2D([np.c_[cx + (r0 + k * er) * np.cos(ang),
-                                   cz + (r0 + k * er) * np.sin(ang)]],
-                            colors=[[214, 39, 40]]), static=True)
+            rr.LineStrips2D([up(cx + (r0 + k * er) * np.cos(ang),
+                                cz + (r0 + k * er) * np.sin(ang))],
+                            colors=[_hex(col)], radii=[rr.Radius.ui_points(2.0)]),
+            static=True)
     rec.send_columns(f"{prefix}/circle/position", indexes=idx,
-                     columns=rr.Points2D.columns(positions=np.c_[x, z]))
+                     columns=rr.Points2D.columns(positions=up(x, z)))
+    rec.log(f"{prefix}/circle/position", rr.Points2D.from_fields(
+        colors=[_hex(col)], radii=[rr.Radius.ui_points(4.0)]), static=True)
+    _line(rec, f"{prefix}/circle/radial_error_um", col,
+          f"{palette.name(run.controller or 'none')} radial error", palette.WIDTHS["true"])
     rec.send_columns(f"{prefix}/circle/radial_error_um", indexes=idx,
                      columns=rr.Scalars.columns(scalars=er))
 
 
-def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Blueprint:
-    """Default layout: 3D view, a time-series view per axis, the circle view, the cycle view.
+# -- the default layout ------------------------------------------------------------------------
+def _error_axis(members: Sequence[RecordedRun], axis: str) -> tuple[float, float]:
+    """(half-range, peak) of the error view: the errors after each run's ``error_from_s``
+    (tracking, or a step once arrived) at their own scale; the peak, if larger, is named."""
+    errs = []
+    for r in members:
+        if is_open_loop(r) or axis not in active_axes(r):
+            continue
+        t, tr = r.result.time_s, r.result.axes[axis]
+        keep = t >= min(r.error_from_s, t[-1])
+        errs += [tr.error_um[keep], tr.measured_error_um[keep]]
+    if not errs:
+        return 1.0, 0.0
+    v = np.abs(np.concatenate(errs))
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return 1.0, 0.0
+    q = min(r.error_percentile for r in members)
+    return palette.error_limit_um(float(v.max()), float(np.percentile(v, q))), float(v.max())
 
-    With several runs (reproduce), one tab per trajectory whose series views overlay its runs.
-    """
+
+def _legend():
+    return rrb.PlotLegend(corner=rrb.Corner2D.LeftTop, visible=True)
+
+
+def scene_camera(machine: Machine) -> rrb.EyeControls3D:
+    """The 3D view's eye on the operator's side: beyond the workpiece's free end, above and to
+    the side away from the tool post, looking at the point between the diamond's tip and the
+    workpiece's end, so the cut is in view and nothing stands in front of it."""
+    m = machine.model
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    tip = d.geom_xpos[m.geom("diamond_tool").id]
+    wp = m.geom("workpiece").id
+    axis = d.geom_xmat[wp].reshape(3, 3)[:, 2]  # the cylinder's axis (towards its free end)
+    end = d.geom_xpos[wp] + m.geom_size[wp][1] * axis
+    end = end if end[1] > d.geom_xpos[wp][1] else d.geom_xpos[wp] - m.geom_size[wp][1] * axis
+    target = 0.5 * (tip + end)
+    post = d.geom_xpos[m.geom("tool_post").id]
+    away = np.sign(target[0] - post[0]) or -1.0  # x side opposite the tool post
+    # 45 mm away, from above the free end: the tool's tip beside the workpiece, the lathe whole
+    eye = target + np.array([away * 0.008, 0.028, 0.034])
+    return rrb.EyeControls3D(position=eye.tolist(), look_target=target.tolist(),
+                             eye_up=[0.0, 0.0, 1.0])
+
+
+def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Blueprint:
+    """The default layout, one tab per group of runs (one group for a single run; one per
+    trajectory in reproduce, its controllers overlaid in their colours), plus a tab for the
+    clamp/push cycle. Only views with data are made: the axes a run drove, error views for
+    closed loops, circle or program views where there is one, the cut's views for a cut."""
     groups: dict[str, list[RecordedRun]] = {}
     for r in runs:
         groups.setdefault(r.prefix.rsplit("/", 1)[0] if r.prefix.count("/") > 1 else r.prefix,
                           []).append(r)
-    tabs = []
+    tabs, cycle_tab = [], None
     for group, members in groups.items():
-        first = members[0].prefix
+        first = members[0]
         title = group.strip("/") or "run"
-        axes = [a for a in AXES if any(a in r.result.axes for r in members)]
-        series = [rrb.TimeSeriesView(origin=group, name=f"{title}: {a} axis [um]",
-                                     contents=[f"+ {r.prefix}/{a}/**" for r in members] +
-                                              [f"- {r.prefix}/{a}/command" for r in members])
-                  for a in axes]
-        if any(r.program is not None for r in members):
-            circle = rrb.Spatial2DView(origin=group, name=f"{title}: program path, x-z [um]",
-                                       contents=[f"+ {r.prefix}/program/**" for r in members])
-        else:
-            circle = rrb.Spatial2DView(origin=group,
-                                       name=f"{title}: circle [um], radial error x"
-                                            f"{CIRCLE_MAGNIFICATION:g}",
-                                       contents=[f"+ {r.prefix}/circle/**" for r in members])
-        c = f"{first}/cycle"
-        has_trace = any(r.result.trace is not None for r in members)
-        cycle = rrb.Vertical(
-            rrb.TimeSeriesView(origin=c, name=f"{title}: clamp/push cycle, PZT and slides [um]",
-                               contents=[f"+ {c}/{a}/{k}" for a in AXES
-                                         for k in ("extension_um", "main_disp_um",
-                                                   "clamp_stage_disp_um")]),
-            rrb.TimeSeriesView(origin=c, name=f"{title}: clamp/push cycle, phase and clamp",
-                               contents=[f"+ {c}/phase"] +
-                                        [f"+ {c}/{a}/clamp_engaged" for a in AXES]),
-            rrb.TimeSeriesView(origin=c, name=f"{title}: clamp/push cycle, feed force [N]",
-                               contents=[f"+ {c}/{a}/feed_force_n" for a in AXES]))
-        scene = rrb.Spatial3DView(
-            origin=f"{first}/scene", name=f"{title}: lathe 3D (slides x{magnification:g})",
-            eye_controls=rrb.EyeControls3D(position=[0.030, -0.004, 0.036],
-                                           look_target=[0.002, 0.013, 0.020],
-                                           eye_up=[0.0, 0.0, 1.0]))
-        right = [circle, cycle] if has_trace else [circle]
-        if any(r.cut is not None for r in members):
-            right.insert(1, rrb.TimeSeriesView(
+        axes = [a for a in AXES if any(a in active_axes(r) for r in members)]
+        closed = [r for r in members if not is_open_loop(r)]
+        middle = []
+        for a in axes:
+            ref = next((r for r in closed if a in active_axes(r)), None)
+            pos = ([f"+ {ref.prefix}/{a}/reference"] if ref else []) + [
+                f"+ {r.prefix}/{a}/{k}" for r in members if a in active_axes(r)
+                for k in ("measured", "true")]
+            middle.append(rrb.TimeSeriesView(origin=group, name=f"{title}: {a} position [um]",
+                                             contents=pos, plot_legend=_legend()))
+            if ref:
+                lim, peak = _error_axis(members, a)
+                note = f", peaks to {peak:.3g} off scale" if peak > lim else ""
+                middle.append(rrb.TimeSeriesView(
+                    origin=group, name=f"{title}: {a} error, reference - position [um]"
+                                       f" (+/-{lim:.3g}{note})",
+                    contents=[f"+ {r.prefix}/{a}/{k}" for r in closed if a in active_axes(r)
+                              for k in ("error", "encoder_error")],
+                    axis_y=rrb.ScalarAxis(range=(-lim, lim)), plot_legend=_legend()))
+        lim_u = command_limit(first)
+        right = [rrb.TimeSeriesView(
+            origin=group, name=f"{title}: command u (saturates at +/-{lim_u:.3g})",
+            contents=[f"+ {r.prefix}/{a}/command" for r in members for a in active_axes(r)] +
+                     [f"+ {first.prefix}/{axes[0]}/command_limit/**"] if axes else [],
+            plot_legend=_legend())]
+        if any(np.any(r.result.spindle_speed_rad_s != 0) for r in members):
+            right.append(rrb.TimeSeriesView(origin=group, name=f"{title}: spindle speed [rpm]",
+                                            contents=[f"+ {r.prefix}/spindle/speed_rpm"
+                                                      for r in members],
+                                            plot_legend=_legend()))
+        circles = [r for r in members if r.circle]
+        if circles:
+            right.append(rrb.Spatial2DView(
+                origin=group, name=f"{title}: circle, x across, z up [um]; radial error "
+                                   f"x{CIRCLE_MAGNIFICATION:g}",
+                contents=[f"+ {circles[0].prefix}/circle/reference"] +
+                         [f"+ {r.prefix}/circle/{k}" for r in circles
+                          for k in ("actual", "radial_error", "position")]))
+            right.append(rrb.TimeSeriesView(
+                origin=group, name=f"{title}: radial error [um]",
+                contents=[f"+ {r.prefix}/circle/radial_error_um" for r in circles],
+                plot_legend=_legend()))
+        programs = [r for r in members if r.program is not None]
+        if programs:
+            k = program_stretch(programs[0].program)
+            stretch = f", x stretched x{k:g}" if k != 1 else ""
+            right.append(rrb.Spatial2DView(
+                origin=group, name=f"{title}: program path, z across, x down [um]{stretch}",
+                contents=[f"+ {r.prefix}/program/{k}" for r in programs
+                          for k in ("path", "actual", "position")]))
+            right.append(rrb.TimeSeriesView(
+                origin=group, name=f"{title}: contour error [um]",
+                contents=[f"+ {r.prefix}/program/contour_error_um" for r in programs],
+                plot_legend=_legend()))
+        cuts = [r for r in members if r.cut is not None]
+        if cuts:
+            right.append(rrb.TimeSeriesView(
                 origin=group, name=f"{title}: cutting forces [N]",
-                contents=[f"+ {r.prefix}/cutting/{k}" for r in members
-                          for k in ("main_force_n", "thrust_force_n", "feed_force_n")]))
-        tabs.append(rrb.Horizontal(scene, rrb.Vertical(*series), rrb.Vertical(*right),
-                                   name=title))
+                contents=[f"+ {r.prefix}/cutting/{k}" for r in cuts
+                          for k in ("main_force_n", "thrust_force_n", "feed_force_n")],
+                plot_legend=_legend()))
+            right.append(rrb.TimeSeriesView(
+                origin=group, name=f"{title}: chip thickness [um]",
+                contents=[f"+ {r.prefix}/cutting/chip_thickness_um" for r in cuts],
+                plot_legend=_legend()))
+        skin = f"; {_skin_name(cuts[0])}" if cuts else ""
+        scene = rrb.Spatial3DView(
+            origin=f"{first.prefix}/scene",
+            name=f"{title}: lathe 3D (slides x{magnification:g}{skin})",
+            eye_controls=scene_camera(first.machine))
+        tabs.append(rrb.Horizontal(scene, rrb.Vertical(*middle), rrb.Vertical(*right),
+                                   column_shares=[1.0, 1.3, 1.1], name=title))
+        traced = next((r for r in members if r.result.trace is not None
+                       and r.result.trace.time_s.size), None)
+        if cycle_tab is None and traced is not None:
+            cycle_tab = _cycle_tab(traced, title)
+    tabs += [cycle_tab] if cycle_tab is not None else []
     root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs)
     return rrb.Blueprint(root, collapse_panels=False)
+
+
+def _skin_name(run: RecordedRun) -> str:
+    s, nominal = run.cut.surface, run.cut.nominal_um
+    dev = np.abs(s.r - nominal[None, :])
+    p99 = max(float(np.percentile(dev, 99)), 1e-6)
+    k = palette.nice_factor(10.0 / p99)
+    return f"surface skin x{k:g}, red +{1.5 * p99:.3g} um / blue -{1.5 * p99:.3g} um"
+
+
+def _cycle_tab(run: RecordedRun, title: str):
+    c = f"{run.prefix}/cycle"
+    who = palette.name(run.controller or "none")
+    t0, t1 = run.result.trace.time_s[[0, -1]]
+    span = f"{title}, {who} run, {t0:.3f}-{t1:.3f} s"
+    return rrb.Vertical(
+        rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): PZT and slides [um]",
+                           contents=[f"+ {c}/{a}/{k}" for a in AXES
+                                     for k in ("extension_um", "main_disp_um",
+                                               "clamp_stage_disp_um")],
+                           plot_legend=_legend()),
+        rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): phase and clamps",
+                           contents=[f"+ {c}/phase"] +
+                                    [f"+ {c}/{a}/clamp_engaged" for a in AXES],
+                           plot_legend=_legend()),
+        rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): feed PZT force [N]",
+                           contents=[f"+ {c}/{a}/feed_force_n" for a in AXES],
+                           plot_legend=_legend()),
+        name=f"cycle ({who})")
 
 
 def auto_magnification(runs: Sequence[RecordedRun], *, target_mm: float = 3.0) -> float:
