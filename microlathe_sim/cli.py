@@ -471,16 +471,19 @@ def cmd_reproduce(args) -> dict:
     paths = save(lambda d: write_reproduce_outputs(summary, data, d, compared=compared),
                  out_dir, "--out", folder=True)
     if args.rrd:
+        from microlathe_sim.experiments.reproduce import distinct_controllers
         from microlathe_sim.output.recording import RecordedRun
 
+        shown = distinct_controllers(summary)  # RM at the best wn, if it is 320, is rm's run
         paths.append(_record(args, [
             RecordedRun(f"/{traj}/{ctrl}", machine, ex.result, circle=traj == "circle",
                         controller=ctrl, error_from_s=error_from_s(traj))
-            for (traj, ctrl), ex in data["experiments"].items()]))
-    summary["wall_s"] = time.perf_counter() - t0
-    if not args.json:
+            for (traj, ctrl), ex in data["experiments"].items() if ctrl in shown]))
+    if not args.json:  # REPORT.md's wall time is the runs'; writing the outputs comes after
         print(f"wrote {', '.join(str(p) for p in paths)}")
-        print(f"wall {summary['wall_s']:.1f} s; open {paths[0].parent / 'REPORT.md'}")
+        print(f"wall {summary['wall_s']:.1f} s (as in REPORT.md), "
+              f"{time.perf_counter() - t0:.1f} s with the outputs; "
+              f"open {paths[0].parent / 'REPORT.md'}")
     return summary
 
 

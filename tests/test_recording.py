@@ -221,7 +221,7 @@ def test_overlaid_controllers_carry_distinct_colours_and_names(tmp_path, machine
               for c in ("pi", "rm", "rm_tustin")}
     assert legend == {"pi": "PI true error", "rm": "RM eq. 12 true error",
                       "rm_tustin": "RM Tustin true error"}
-    (pos,) = [v for v in views if v["name"] == "sine: x position [um]"]
+    (pos,) = [v for v in views if v["name"].startswith("sine: x position [um]")]
     refs = [q for q in pos["queries"] if q.endswith("/reference")]
     assert refs == ["+ /sine/pi/x/reference"]  # the reference once, not once per controller
     assert any("sine, PI run" in v["name"] for v in views if "cycle" in v["name"])

@@ -9,6 +9,7 @@ from helpers import microlathe, strict_loads
 
 from controllers import DirectForm, sampled_plant
 from controllers.identification import fit_eq10, prbs
+from microlathe_sim.experiments.reproduce import distinct_controllers
 
 
 @pytest.mark.parametrize("alpha1, alpha2", [(6.67e-6, 0.0033), (2.0e-5, 0.005)])
@@ -69,10 +70,14 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
     assert summary["wall_s"] > 0
     # every number in the report's tables equals the summary's
     report = (out_dir / "REPORT.md").read_text()
+    # one column per distinct run: RM at the scan's best wn only when that is not 320
+    ctrls = distinct_controllers(summary)
+    best = summary["design"]["rm"]["omega_n_best"]
+    assert ("rm_best" in ctrls) == (best != 320.0)
     rows = {}
     for line in report.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) == 8 and cells[0] in ("linear", "sine", "step", "circle"):
+        if len(cells) == 4 + len(ctrls) and cells[0] in ("linear", "sine", "step", "circle"):
             rows[(cells[0], cells[1])] = cells[4:]
     expect = {
         ("linear", "max following error after 0.1 s [um]"): ("linear", "tracking_max_abs_error_um"),
@@ -81,7 +86,6 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
         ("step", "steady-state error, mean of last 0.5 s [um]"): ("step", "steady_state_error_um"),
         ("step", "peak-to-peak oscillation, last 0.5 s [um]"): ("step", "oscillation_pp_um"),
     }
-    ctrls = ("pi", "rm", "rm_best", "rm_tustin")
     for row, (traj, key) in expect.items():
         assert rows[row] == [_cell(runs[(traj, c)]["axes"]["x"][key]) for c in ctrls], row
     assert rows[("circle", "max radial error [um]")] == [
@@ -122,11 +126,15 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
     reader = rc.RrdReader(str(out_dir / "reproduce.rrd"))
     rows = {}
     for ch in reader.store().stream():
-        if ch.entity_path.endswith("/x/true"):
+        if ch.entity_path.endswith("/x/true") and any(
+                n.startswith("Scalars:") for n in ch.to_record_batch().schema.names):
             rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
     for (traj, ctrl), r in runs.items():
         n = int(round(r["duration_s"] / 0.005)) + 1
-        assert rows[f"/{traj}/{ctrl}/x/true"] == n, (traj, ctrl)
+        if ctrl in ctrls:
+            assert rows[f"/{traj}/{ctrl}/x/true"] == n, (traj, ctrl)
+        else:  # the same run as rm's: recorded once
+            assert f"/{traj}/{ctrl}/x/true" not in rows
 
 
 def test_reproduce_refuses_a_file_as_output_folder(tmp_path):

@@ -45,6 +45,13 @@ CONTROLLER_LABELS = {
 }
 
 
+def distinct_controllers(summary: dict) -> list[str]:
+    """The controllers of a reproduce run that are distinct runs: ``rm_best`` is left out when
+    the scan's best wn is the paper's (it is then the same run as ``rm``, drawn once)."""
+    best = summary["design"]["rm"]["omega_n_best"]
+    return [c for c in CONTROLLER_LABELS if not (c == "rm_best" and best == PAPER_OMEGA_N)]
+
+
 @dataclass(frozen=True)
 class Plan:
     """Durations and grids of a reproduce run (``quick`` shortens everything for tests)."""

@@ -11,28 +11,59 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from microlathe_sim.experiments.reproduce import CONTROLLER_LABELS  # noqa: E402
+from microlathe_sim.experiments.reproduce import (  # noqa: E402
+    CONTROLLER_LABELS,
+    PAPER_OMEGA_N,
+    distinct_controllers,
+)
 from microlathe_sim.experiments.trajectories import (  # noqa: E402
     CIRCLE_CENTRE_UM,
     CIRCLE_RADIUS_UM,
     radial_error_um,
 )
-from microlathe_sim.output.palette import CONTROLLER_COLORS as COLORS  # noqa: E402
+from microlathe_sim.output import palette  # noqa: E402
 
 CIRCLE_MAGNIFICATION = 20.0
 
 
 def _labels(summary):
+    """Panel titles of the distinct runs, in order (``rm_best`` merged into ``rm`` when the
+    scan's best wn is the paper's: one run, one panel)."""
     best = summary["design"]["rm"]["omega_n_best"]
     labels = dict(CONTROLLER_LABELS)
     labels["rm_best"] = f"RM eq. 12, wn = {best:g} (best)"
-    return labels
+    if best == PAPER_OMEGA_N:
+        labels["rm"] = f"RM eq. 12, wn = {PAPER_OMEGA_N:g} (also the scan's best)"
+    return {c: labels[c] for c in distinct_controllers(summary)}
 
 
 def _error_limits(errors):
     vals = np.concatenate([np.abs(e) for e in errors])
-    lim = float(np.percentile(vals, 99.5)) if vals.size else 1.0
-    return max(lim * 1.15, 0.2)
+    vals = vals[np.isfinite(vals)]
+    if not vals.size:
+        return 1.0
+    return palette.error_limit_um(float(vals.max()), float(np.percentile(vals, 99.5)))
+
+
+def mark_off_scale(ax, t, values, lim: float, unit: str = "um") -> list:
+    """Mark where ``values`` leave the axis's +/-``lim``: an arrow at the edge and the peak's
+    value and time, for the largest excursion above and the largest below. Returns the
+    annotations made (none when everything is on scale)."""
+    t, v = np.asarray(t), np.asarray(values)
+    notes = []
+    for sign in (1.0, -1.0):
+        out = np.flatnonzero(np.isfinite(v) & (sign * v > lim))
+        if not out.size:
+            continue
+        k = out[np.argmax(sign * v[out])]
+        frac = (t[k] - t[0]) / (t[-1] - t[0]) if t[-1] > t[0] else 0.5
+        ha = "left" if frac < 0.2 else "right" if frac > 0.8 else "center"  # stay inside
+        notes.append(ax.annotate(
+            f"{v[k]:+.3g} {unit} at {t[k]:.3g} s (off scale)", xy=(t[k], sign * lim),
+            xytext=(t[k], sign * 0.72 * lim), fontsize=7, ha=ha,
+            va="top" if sign > 0 else "bottom", color="0.25",
+            arrowprops={"arrowstyle": "->", "color": "0.25", "lw": 0.8}))
+    return notes
 
 
 def trajectory_figure(summary, experiments, trajectory: str, path: Path) -> Path:
@@ -56,16 +87,19 @@ def trajectory_figure(summary, experiments, trajectory: str, path: Path) -> Path
         tr = ex.result.axes[axis]
         t = ex.result.time_s
         top, bottom = axes[0, j], axes[1, j]
-        top.plot(t, tr.reference_um, "k--", lw=1.0, label="reference")
-        top.plot(t, tr.true_um, color=COLORS[c], lw=1.2, label="true position")
+        top.plot(t, tr.reference_um, "--", color=palette.REFERENCE_COLOR,
+                 lw=palette.WIDTHS["reference"], label="reference")
+        top.plot(t, tr.true_um, color=palette.color(c), lw=palette.WIDTHS["true"] * 0.6,
+                 label="true position")
         top.set_title(labels[c], fontsize=10)
         top.set_ylabel(f"{axis} position [um]")
         top.grid(alpha=0.3)
-        bottom.plot(t, tr.measured_error_um, color="0.6", lw=0.8, label="encoder error")
-        bottom.plot(t, tr.error_um, color=COLORS[c], lw=1.2, label="following error (true)")
+        bottom.plot(t, tr.measured_error_um, color=palette.light(palette.color(c)),
+                    lw=palette.WIDTHS["encoder"], label="encoder error")
+        bottom.plot(t, tr.error_um, color=palette.color(c), lw=palette.WIDTHS["true"] * 0.6,
+                    label="following error (true)")
         bottom.set_ylim(-lim, lim)
-        if trajectory == "step":
-            bottom.set_title("(initial 100 um error off scale)", fontsize=8)
+        mark_off_scale(bottom, t, tr.error_um, lim)
         bottom.set_xlabel("time [s]")
         bottom.set_ylabel("error [um]")
         bottom.grid(alpha=0.3)
@@ -94,10 +128,11 @@ def circle_figure(summary, experiments, path: Path) -> Path:
         er = radial_error_um(x, z)
         ang = np.arctan2(z - cz, x - cx)
         ax = axes[0, j]
-        ax.plot(cx + r0 * np.cos(th), cz + r0 * np.sin(th), "k--", lw=1.0, label="reference")
-        ax.plot(x, z, color=COLORS[c], lw=1.0, label="true path")
+        ax.plot(cx + r0 * np.cos(th), cz + r0 * np.sin(th), "--", color=palette.REFERENCE_COLOR,
+                lw=palette.WIDTHS["reference"], label="reference")
+        ax.plot(x, z, color=palette.light(palette.color(c)), lw=1.0, label="true path")
         ax.plot(cx + (r0 + k * er) * np.cos(ang), cz + (r0 + k * er) * np.sin(ang),
-                color="0.35", lw=0.9, label=f"radial error x{k:g}")
+                color=palette.color(c), lw=1.2, label=f"radial error x{k:g}")
         ax.set_aspect("equal")
         ax.set_title(f"{labels[c]}\nradial error max {np.max(np.abs(er)):.3f} um", fontsize=10)
         ax.set_xlabel("x [um]")
@@ -105,7 +140,7 @@ def circle_figure(summary, experiments, path: Path) -> Path:
         ax.grid(alpha=0.3)
         if j == 0:
             ax.legend(fontsize=8, loc="upper right")
-        axes[1, j].plot(ex.result.time_s, er, color=COLORS[c], lw=1.0)
+        axes[1, j].plot(ex.result.time_s, er, color=palette.color(c), lw=1.0)
         axes[1, j].set_xlabel("time [s]")
         axes[1, j].set_ylabel("radial error [um]")
         axes[1, j].grid(alpha=0.3)
@@ -116,29 +151,55 @@ def circle_figure(summary, experiments, path: Path) -> Path:
     return path
 
 
-def identification_figure(summary, ident: dict, path: Path) -> Path:
+def free_run_um(alpha1: float, alpha2: float, u: np.ndarray, y0: float,
+               period_s: float = 0.005) -> np.ndarray:
+    """The identified eq. 10 model driven by the recorded command alone (a free-run
+    simulation, no measured output fed back): y[k] with y[0] = ``y0``."""
     from controllers.identification import eq10_increment_coefficients
 
-    fig, axes = plt.subplots(len(ident), 1, figsize=(9, 3.0 * len(ident)), squeeze=False)
+    p, b1, b2 = eq10_increment_coefficients(alpha1, alpha2, period_s)
+    dy = np.zeros(len(u) - 1)
+    dy[0] = b1 * u[0]  # from rest: no motion and no command before the record
+    for j in range(1, dy.size):  # the one-step predictor's recursion on its own output
+        dy[j] = p * dy[j - 1] + b1 * u[j] + b2 * u[j - 1]
+    return y0 + np.r_[0.0, np.cumsum(dy)]
+
+
+def identification_figure(summary, ident: dict, path: Path) -> Path:
+    """Per axis: the PRBS command, the measured position beside the identified model's
+    free-run simulation, and the motion per period beside the one-step prediction; the
+    whole record."""
+    from controllers.identification import eq10_increment_coefficients
+
+    fig, axes = plt.subplots(3 * len(ident), 1, figsize=(10, 2.4 * 3 * len(ident)),
+                             squeeze=False, sharex=True)
     for i, (axis, rec) in enumerate(ident.items()):
         t, u, y = rec["_time_s"], rec["_command"], rec["_measured_um"]
+        a1, a2 = rec["alpha1"], rec["alpha2"]
         dy = np.diff(y)
-        p, b1, b2 = eq10_increment_coefficients(rec["alpha1"], rec["alpha2"], 0.005)
+        p, b1, b2 = eq10_increment_coefficients(a1, a2, 0.005)
         pred = np.zeros_like(dy)
         pred[1:] = p * dy[:-1] + b1 * u[1:-1] + b2 * u[:-2]
-        ax = axes[i, 0]
-        n = min(len(dy), 120)
-        ax.step(t[:n], dy[:n], where="post", color="k", lw=1.0, label="measured motion per period")
-        ax.step(t[:n], pred[:n], where="post", color="#d62728", lw=1.0,
-                label="eq. 10 fit, one step ahead")
-        ax.set_ylabel(f"{axis}: dy per 5 ms [um]")
-        ax.set_title(f"{axis} axis: alpha1 = {rec['alpha1']:.3g}, alpha2 = {rec['alpha2']:.4g} "
-                     f"(paper 6.67e-6, 0.0033), fit {100 * rec['fit_ratio']:.1f} %", fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
+        sim = free_run_um(a1, a2, u, float(y[0]))
+        ax_u, ax_y, ax_d = axes[3 * i, 0], axes[3 * i + 1, 0], axes[3 * i + 2, 0]
+        ax_u.step(t, u, where="post", color="0.3", lw=0.8)
+        ax_u.set_ylabel(f"{axis}: command u")
+        ax_u.set_title(f"{axis} axis: alpha1 = {a1:.3g}, alpha2 = {a2:.4g} (paper 6.67e-6, "
+                       f"0.0033), one-step fit {100 * rec['fit_ratio']:.1f} %", fontsize=10)
+        ax_y.plot(t, y, color="k", lw=1.0, label="measured (encoder)")
+        ax_y.plot(t, sim, color="#d62728", lw=1.0, label="identified model, free run")
+        ax_y.set_ylabel(f"{axis} position [um]")
+        ax_y.legend(fontsize=8, loc="best")
+        ax_d.step(t[:-1], dy, where="post", color="k", lw=0.8, label="measured motion per 5 ms")
+        ax_d.step(t[:-1], pred, where="post", color="#d62728", lw=0.8,
+                  label="eq. 10, one step ahead")
+        ax_d.set_ylabel(f"{axis}: dy [um]")
+        ax_d.legend(fontsize=8, loc="upper right")
+        for ax in (ax_u, ax_y, ax_d):
+            ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 

@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from microlathe_sim.output import palette
+
 if TYPE_CHECKING:
     from microlathe_sim.experiments.cutting import CutResult
 
@@ -56,14 +58,24 @@ def roundness_figure(cut: CutResult, path) -> None:
     dev = (r - r.mean()) * 1e3
     span = max(float(np.ptp(dev)), 1e-3)
     th = np.linspace(0, 2 * np.pi, s.n_theta, endpoint=False)
-    fig = plt.figure(figsize=(5.5, 5.5))
+    fig = plt.figure(figsize=(5.8, 6.0))
     ax = fig.add_subplot(projection="polar")
+    # the reference circle (the section's mean radius) drawn at radius `base`; the deviation
+    # around it at 1:1 in nm on the radial axis, so the rings read in nm of deviation
     base = 2 * span
-    ax.plot(np.r_[th, th[0]], np.r_[base + dev, base + dev[0]], color="#1f77b4")
-    ax.plot(th, np.full_like(th, base), "k:", lw=0.8)
-    ax.set_yticklabels([])
-    ax.set_title(f"roundness at {s.a_um[mid]:.0f} um: {float(np.ptp(dev)):.2f} nm "
-                 f"(deviation magnified, reference circle dotted)", fontsize=9)
+    ax.plot(np.r_[th, th[0]], np.r_[base + dev, base + dev[0]], color=palette.color(
+        cut.metrics.get("controller", "rm")), lw=1.2)
+    ax.plot(th, np.full_like(th, base), "--", color=palette.REFERENCE_COLOR, lw=0.8)
+    ticks = base + np.array([-1.0, -0.5, 0.0, 0.5, 1.0]) * span
+    ax.set_ylim(0, base + 1.2 * span)
+    ax.set_yticks(ticks, [f"{v - base:+.3g}" if v != base else "0" for v in ticks], fontsize=7)
+    ax.set_rlabel_position(90)
+    ax.text(np.deg2rad(95), base + 1.25 * span, "deviation [nm]", fontsize=7, ha="left")
+    r0_um = float(r.mean())
+    mag = r0_um * 1e3 / base  # the mean radius, in nm, over its drawn radius
+    ax.set_title(f"roundness at {s.a_um[mid]:.0f} um from the free end: {float(np.ptp(dev)):.2f}"
+                 f" nm max-min\nradius {r0_um:.1f} um drawn at the dashed circle; deviation "
+                 f"magnified x{mag:.3g} against the radius", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -403,21 +403,23 @@ def log_circle(rec: rr.RecordingStream, run: RecordedRun, idx) -> None:
 def _error_axis(members: Sequence[RecordedRun], axis: str) -> tuple[float, float]:
     """(half-range, peak) of the error view: the errors after each run's ``error_from_s``
     (tracking, or a step once arrived) at their own scale; the peak, if larger, is named."""
-    errs = []
+    errs, peak = [], 0.0
     for r in members:
         if is_open_loop(r) or axis not in active_axes(r):
             continue
         t, tr = r.result.time_s, r.result.axes[axis]
         keep = t >= min(r.error_from_s, t[-1])
         errs += [tr.error_um[keep], tr.measured_error_um[keep]]
+        whole = np.abs(np.r_[tr.error_um, tr.measured_error_um])  # the peak: the whole run
+        peak = max(peak, float(np.max(whole[np.isfinite(whole)], initial=0.0)))
     if not errs:
         return 1.0, 0.0
     v = np.abs(np.concatenate(errs))
     v = v[np.isfinite(v)]
     if not v.size:
-        return 1.0, 0.0
+        return 1.0, peak
     q = min(r.error_percentile for r in members)
-    return palette.error_limit_um(float(v.max()), float(np.percentile(v, q))), float(v.max())
+    return palette.error_limit_um(float(v.max()), float(np.percentile(v, q))), peak
 
 
 def _legend():
@@ -461,12 +463,19 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
         axes = [a for a in AXES if any(a in active_axes(r) for r in members)]
         closed = [r for r in members if not is_open_loop(r)]
         middle = []
+        # overlaid controllers: their true series only, so the legend stays short (the
+        # encoder's series are in the recording, one click away in the entity tree)
+        solo = len(members) == 1
+        pos_keys, err_keys = (("measured", "true"), ("error", "encoder_error")) if solo else \
+            (("true",), ("error",))
+        also = "" if solo else " (true; encoder series in the tree)"
         for a in axes:
             ref = next((r for r in closed if a in active_axes(r)), None)
             pos = ([f"+ {ref.prefix}/{a}/reference"] if ref else []) + [
                 f"+ {r.prefix}/{a}/{k}" for r in members if a in active_axes(r)
-                for k in ("measured", "true")]
-            middle.append(rrb.TimeSeriesView(origin=group, name=f"{title}: {a} position [um]",
+                for k in pos_keys]
+            middle.append(rrb.TimeSeriesView(origin=group,
+                                             name=f"{title}: {a} position [um]{also}",
                                              contents=pos, plot_legend=_legend()))
             if ref:
                 lim, peak = _error_axis(members, a)
@@ -475,7 +484,7 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
                     origin=group, name=f"{title}: {a} error, reference - position [um]"
                                        f" (+/-{lim:.3g}{note})",
                     contents=[f"+ {r.prefix}/{a}/{k}" for r in closed if a in active_axes(r)
-                              for k in ("error", "encoder_error")],
+                              for k in err_keys],
                     axis_y=rrb.ScalarAxis(range=(-lim, lim)), plot_legend=_legend()))
         lim_u = command_limit(first)
         right = [rrb.TimeSeriesView(

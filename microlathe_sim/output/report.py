@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import datetime as _dt
 
+from microlathe_sim.experiments.reproduce import distinct_controllers
+
 
 def f3(x: float) -> str:
     return f"{x:.3f}"
@@ -282,12 +284,19 @@ def render(summary, compared=()) -> str:
                      f"{f3(s['max_pole_magnitude'])} |")
     lines.append("\n## Results beside the paper (x axis; circle: both axes)\n")
     best = rm["omega_n_best"]
-    lines.append(f"| test | metric | paper PI | paper RM | PI | RM eq. 12, wn 320 | "
-                 f"RM eq. 12, wn {best:g} | RM Tustin, wn 320 |")
-    lines.append("|---|---|---|---|---|---|---|---|")
+    shown = distinct_controllers(summary)  # rm_best is rm's own run when best wn is 320
+    heads = {"pi": "PI", "rm": "RM eq. 12, wn 320" + (" (also the best)" if "rm_best" not in
+                                                       shown else ""),
+             "rm_best": f"RM eq. 12, wn {best:g}", "rm_tustin": "RM Tustin, wn 320"}
+    lines.append("| test | metric | paper PI | paper RM | "
+                 + " | ".join(heads[c] for c in shown) + " |")
+    lines.append("|---|---|---|---|" + "---|" * len(shown))
     for test, metric, ppi, prm, vals in results_rows(summary):
-        cells = " | ".join(f3(v) for v in vals)
+        cells = " | ".join(f3(v) for c, v in zip(CTRLS, vals, strict=True) if c in shown)
         lines.append(f"| {test} | {metric} | {ppi} | {prm} | {cells} |")
+    if "rm_best" not in shown:
+        lines.append(f"\nThe scan's best wn is the paper's {best:g}: RM at the best wn is the "
+                     "same run, shown once.")
     lines.append("\n## Friction and fine positioning\n")
     fr = summary.get("friction")
     if fr:

@@ -10,6 +10,26 @@ import numpy as np
 from microlathe_sim.study.analysis import metric_matrix
 from microlathe_sim.study.spec import StudySpec
 
+_SUFFIX_UNITS = (("omega_n", "rad/s"), ("_n_per_m", "N/m"), ("_mm_s", "mm/s"), ("_um", "um"),
+                 ("_nm", "nm"),
+                 ("_kg", "kg"), ("_n", "N"), ("_s", "s"), ("_rpm", "rpm"),
+                 ("_magnitude", "1"))
+
+
+def unit_of(name: str) -> str:
+    """The unit a metric or parameter name carries in its suffix (the project's naming);
+    '1' for a dimensionless number, '' when the name does not say."""
+    for suffix, unit in _SUFFIX_UNITS:
+        if name.endswith(suffix):
+            return unit
+    return {"guide.friction": "1", "guide.static_ratio": "1", "pi.kp": "1",
+            "pi.ki": "1/s"}.get(name, "")
+
+
+def _label(name: str) -> str:
+    u = unit_of(name)
+    return f"{name} [{u}]" if u else name
+
 
 def plot_indices(path: Path, indices: list[dict], spec: StudySpec) -> Path:
     import matplotlib
@@ -29,8 +49,9 @@ def plot_indices(path: Path, indices: list[dict], spec: StudySpec) -> Path:
             ax.scatter(xs, ys, color="#1f77b4")
             for n, xv, yv in zip(names, xs, ys, strict=True):
                 ax.annotate(n, (xv, yv), fontsize=8, xytext=(4, 4), textcoords="offset points")
-            ax.set_xlabel("mu* (mean |elementary effect|)")
-            ax.set_ylabel("sigma (interaction / nonlinearity)")
+            u = unit_of(m) or "metric's unit"
+            ax.set_xlabel(f"mu*, mean |elementary effect| [{u}]")
+            ax.set_ylabel(f"sigma, interaction / nonlinearity [{u}]")
             finite = [v for v in xs + ys if np.isfinite(v)]
             top = max(finite) if finite else 1.0
             ax.plot([0, top], [0, top], ":", color="0.6", lw=0.8)
@@ -41,13 +62,15 @@ def plot_indices(path: Path, indices: list[dict], spec: StudySpec) -> Path:
             ax.bar(k + 0.2, [r["ST"] for r in rows], 0.4, yerr=[r["ST_conf"] for r in rows],
                    label="ST", capsize=3)
             ax.set_xticks(k, names, rotation=20, fontsize=8)
-            ax.set_ylabel("Sobol index")
+            ax.set_xlabel("parameter")
+            ax.set_ylabel("Sobol index (share of the variance) [1]")
             ax.legend(fontsize=8)
         else:
             ax.bar(names, [r["main_effect_range"] for r in rows], color="#2ca02c")
-            ax.set_ylabel("range of the main effect")
+            ax.set_ylabel(f"range of the main effect [{unit_of(m) or 'metric unit'}]")
+            ax.set_xlabel("parameter")
             ax.tick_params(axis="x", rotation=20, labelsize=8)
-        ax.set_title(m, fontsize=10)
+        ax.set_title(_label(m), fontsize=10)
         ax.grid(alpha=0.3)
     fig.suptitle(f"{spec.method} study: {spec.trajectory}, {spec.controller} "
                  f"({Path(spec.path).name})", fontsize=11)
@@ -80,8 +103,9 @@ def plot_grid(path: Path, spec: StudySpec, rows: list[dict], results: dict[int, 
             ax.plot([rows[i][a] for i in idx], y[idx, j], "o-", ms=4, label=f"{b} = {lev}")
         if m == "rm_max_pole_magnitude":
             ax.axhline(1.0, color="0.4", ls=":", lw=0.8)
-        ax.set_xlabel(a)
-        ax.set_title(m, fontsize=10)
+        ax.set_xlabel(_label(a))
+        ax.set_ylabel(_label(m))
+        ax.set_title(_label(m), fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(f"grid study: {spec.trajectory}, {spec.controller} ({Path(spec.path).name})",
