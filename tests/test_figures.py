@@ -56,3 +56,14 @@ def test_study_plots_name_their_units():
     assert unit_of("guide.preload_n") == "N"
     assert unit_of("rm_max_pole_magnitude") == "1"
     assert unit_of("servo.period_s") == "s"
+
+
+def test_rm_at_the_best_wn_gets_a_panel_only_when_it_is_another_run():
+    from microlathe_sim.output.figures import _labels
+
+    def summary(best):
+        return {"design": {"rm": {"omega_n_best": best}}}
+
+    assert list(_labels(summary(320.0))) == ["pi", "rm", "rm_tustin"]
+    assert "also the scan's best" in _labels(summary(320.0))["rm"]
+    assert list(_labels(summary(300.0))) == ["pi", "rm", "rm_best", "rm_tustin"]

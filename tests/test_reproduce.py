@@ -116,6 +116,16 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
                if line.startswith("| PI, linear: max following error"))
     mine = runs[("linear", "pi")]["axes"]["x"]["tracking_max_abs_error_um"]
     assert row.endswith(f"| {_cell(mine)} | 9.876 |")
+    # RM at the best wn is its own column only when it is another run than RM at 320
+    same = copy.deepcopy(summary)
+    same["design"]["rm"]["omega_n_best"] = 320.0
+    table = [line for line in render(same).splitlines() if line.startswith("| linear |")]
+    assert table and all(len(line.strip("|").split("|")) == 7 for line in table)
+    assert "same run, shown once" in render(same)
+    other = copy.deepcopy(summary)
+    other["design"]["rm"]["omega_n_best"] = 280.0
+    table = [line for line in render(other).splitlines() if line.startswith("| linear |")]
+    assert table and all(len(line.strip("|").split("|")) == 8 for line in table)
     # the report's explanation follows the pole it reads, not a fixed sentence
     for pole, words in ((1.2, "outside the unit circle"), (0.9, "does not explain it")):
         other = copy.deepcopy(summary)

@@ -8,14 +8,19 @@ entity prefix ``P`` (``/run`` for one run; ``/<trajectory>/<controller>`` in rep
   spheres, with their colours); ``P/scene/<body>`` carries the body's pose over time. Slide
   motion is magnified (by default so that the largest excursion shows as about 3 mm, x1 to
   x1000 in 1-2-5 steps; stated in ``P/scene/magnification`` and the view name).
-* ``P/<axis>/{reference,measured,true,error,command}``: servo-rate series per axis [um].
+* ``P/<axis>/{reference,measured,true,error,encoder_error,command}`` and
+  ``P/<axis>/command_limit/{upper,lower}``: servo-rate series of each driven axis [um]
+  (open-loop runs have no reference and no errors).
 * ``P/spindle/speed_rpm``.
 * ``P/cycle/phase``, ``P/cycle/<axis>/{extension_um,clamp_engaged,main_disp_um,
   clamp_stage_disp_um,feed_force_n}``: the clamp/push cycle at physics rate over the trace window
   (the slide displacements relative to the window's start, so they share a scale with the PZT).
-* ``P/circle/{reference,actual,radial_error}``: the circle test in the x-z plane [um], the
-  radial error magnified; ``P/circle/position`` is the current point over time.
+* ``P/circle/{reference,actual,radial_error,position}``: the circle test, x across and z up
+  (stored as -z: rerun's 2D y axis points down), the radial error magnified;
+  ``P/circle/radial_error_um`` over time.
+* ``P/program/{path,actual,position,contour_error_um}``; ``P/cutting/...`` for a cut.
 
+Every series carries its style (colour, width, legend name) from :mod:`.palette`.
 Timelines: ``sim_time`` (a duration) everywhere, ``servo_tick`` (a sequence) on servo-rate data.
 A default blueprint is saved in the recording.
 """
