@@ -56,6 +56,8 @@ class Param:
     def parse(self, value, where: str = "") -> object:
         """Convert and check a value (text or number); raise MicrolatheError naming it."""
         label = f"{where}{self.name}"
+        if self.kind == "auto":  # a user controller's own argument: a number, bool or text
+            return _auto(value, label)
         if self.kind == "bool":
             if isinstance(value, bool):
                 return value
@@ -74,12 +76,17 @@ class Param:
         if self.kind == "optional_float" and str(value).strip().lower() in ("none", "null", ""):
             return None
         try:
-            number = float(value) if self.kind != "int" else _int(value)
+            number = float(value)
         except (TypeError, ValueError):
             raise MicrolatheError(f"{label} must be a number, got {value!r}") from None
         if not math.isfinite(number):
             rng = f" (valid range {self.valid_range})" if self.valid_range else ""
             raise MicrolatheError(f"{label} must be finite{rng}, got {value!r}")
+        if self.kind == "int":
+            try:
+                number = _int(number)
+            except ValueError:
+                raise MicrolatheError(f"{label} must be a whole number, got {value!r}") from None
         if self.choices and number not in self.choices:
             raise MicrolatheError(
                 f"{label} must be one of {', '.join(map(str, self.choices))}, got {value!r}")
@@ -182,6 +189,14 @@ REGISTRY: dict[str, Param] = {p.name: p for p in [
        doc="how R(s) is discretised; paper = eq. 12"),
     _P("rm.output_limit", "rm", "output_limit", kind="optional_float", upper=1e3,
        doc="RM output saturation [command]; none = unlimited; default: the drive's full stroke"),
+    _P("ilc.gain", "ilc", "gain", upper=2.0,
+       doc="learning gain of pi_ilc/rm_ilc [um of reference correction per um of error]"),
+    _P("ilc.lead", "ilc", "lead", kind="int", lower=0, lower_open=False, upper=50,
+       doc="phase lead of the learning [servo samples] (the loop's delay)"),
+    _P("ilc.q_taps", "ilc", "q_taps", kind="int", lower=1, lower_open=False, upper=101,
+       doc="width of the zero-phase robustness filter Q [samples, odd]"),
+    _P("ilc.max_correction_um", "ilc", "max_correction_um", upper=50.0,
+       doc="bound of the learned reference correction [um]"),
 ]}
 
 
@@ -198,7 +213,35 @@ def registry_help() -> str:
     return ", ".join(parts)
 
 
+def _auto(value, label: str):
+    """A user controller's argument as written: an int, a float, true/false, none, or text."""
+    if not isinstance(value, str):
+        return value
+    text = value.strip()
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if low in ("none", "null"):
+        return None
+    for conv in (int, float):
+        try:
+            number = conv(text)
+        except ValueError:
+            continue
+        if isinstance(number, float) and not math.isfinite(number):
+            raise MicrolatheError(f"{label} must be finite, got '{text}'")
+        return number
+    return text
+
+
+USER_PREFIX = "ctl."
+"""``--set ctl.KEY=VALUE``: keyword ``KEY`` of a user controller (``--controller module:Name``)."""
+
+
 def lookup(name: str, where: str = "") -> Param:
+    if name.startswith(USER_PREFIX) and name[len(USER_PREFIX):].isidentifier():
+        return Param(name, "ctl", name[len(USER_PREFIX):], kind="auto", lower=None,
+                     doc="keyword argument of the --controller module:Name class")
     try:
         return REGISTRY[name]
     except KeyError:
@@ -219,7 +262,20 @@ def parse_assignments(items: Iterable[str]) -> dict[str, object]:
     return out
 
 
-CONTROLLER_TARGETS = ("pi", "rm")
+CONTROLLER_TARGETS = ("pi", "rm", "ilc", "ctl")
+
+
+def controller_targets(controller: str) -> set[str]:
+    """The setting families a controller uses: ``pi``, ``rm`` (also ``rm_r1``), ``pi_ilc`` and
+    ``rm_ilc`` their own and ``ilc``, a user ``module:Name`` the ``ctl.`` ones (and
+    ``ilc`` when it ends in ``+ilc``); ``none`` none."""
+    if ":" in controller:
+        return {"ctl", "ilc"} if controller.endswith("+ilc") else {"ctl"}
+    base, _, extra = controller.partition("_")
+    out = {base} if base in ("pi", "rm") else set()
+    if extra == "ilc":
+        out.add("ilc")
+    return out
 
 
 @dataclass(frozen=True)
@@ -254,10 +310,10 @@ class Settings:
         groups: dict[str, dict] = {"machine": {}, "run": dict(run_fields),
                                    **{t: {} for t in CONTROLLER_TARGETS}}
         for name, value in checked.items():
-            p = REGISTRY[name]
+            p = lookup(name)
             groups[p.target][p.field] = value
         if "servo_period_s" in groups["run"]:
-            for t in CONTROLLER_TARGETS:
+            for t in ("pi", "rm"):
                 groups[t].setdefault("period_s", groups["run"]["servo_period_s"])
         if groups["run"].get("friction", "native") == "native":
             for name in ("guide.static_ratio", "guide.stribeck_velocity_mm_s"):
@@ -298,24 +354,28 @@ class Settings:
     def check_controller(self, controller: str, option: str = "--controller") -> None:
         """Refuse controller settings that the chosen controller would not use (``rm_r1``
         uses the ``rm`` ones; ``none`` uses none)."""
-        family = "rm" if controller.startswith("rm") else controller
+        used = controller_targets(controller)
         for name in self.values:
-            target = REGISTRY[name].target
-            if target in CONTROLLER_TARGETS and target != family:
-                raise MicrolatheError(f"--set {name} applies to {option} {target}, not "
+            target = lookup(name).target
+            if target in CONTROLLER_TARGETS and target not in used:
+                owner = {"ilc": "pi_ilc or rm_ilc", "ctl": "module:Name"}.get(target, target)
+                raise MicrolatheError(f"--set {name} applies to {option} {owner}, not "
                                       f"{controller}")
 
     def refuse_controller_settings(self, why: str) -> None:
         """Refuse every controller setting (a command that runs no controller of its own
         choosing); ``why`` ends the message."""
         for name in self.values:
-            if REGISTRY[name].target in CONTROLLER_TARGETS:
+            if lookup(name).target in CONTROLLER_TARGETS:
                 raise MicrolatheError(f"--set {name}: {why}, so controller settings do not "
                                       "apply")
 
     def controller_kwargs(self, name: str) -> dict:
-        """Keyword arguments of controller ``name`` (``pi``, ``rm``; others have none)."""
-        return dict(self.controllers.get(name, {}))
+        """Keyword arguments of controller family ``name`` (``pi``, ``rm``, ``ilc``, ``ctl``;
+        a controller's own name, e.g. ``rm_ilc``, gives its base's)."""
+        if name not in self.controllers and ":" not in name:
+            name = name.partition("_")[0]
+        return dict(self.controllers.get("ctl" if ":" in name else name, {}))
 
 
 def as_settings(settings: Settings | Mapping[str, object] | None) -> Settings:

@@ -79,3 +79,28 @@ def test_bad_learning_parameters_are_refused(kw, needle):
     args = {"period_s": 1.0, **kw}
     with pytest.raises(ValueError, match=needle):
         IterativeLearning(PI(period_s=DT), args.pop("period_s"), **args)
+
+
+def test_learning_on_the_machine_cuts_the_sines_error_and_reports_the_last_period(machine):
+    """PI with learning on the simulated machine (friction, latency, 62.5 nm encoder): after 10
+    periods of the 1 Hz sine the RMS error is below a third of the first period's, and the
+    reported last-period figures are those of the run's last second."""
+    from microlathe_sim.experiments.closed_loop import run_trajectory
+
+    ex = run_trajectory("sine", "pi_ilc", machine=machine, duration_s=10.0)
+    e = ex.result.axes["x"].error_um
+    per = e[:-1].reshape(10, 200)  # 200 samples of 5 ms a period
+    rms = np.sqrt(np.mean(per ** 2, axis=1))
+    assert rms[-1] < rms[0] / 3, np.round(rms, 3)
+    m = ex.metrics["axes"]["x"]
+    last = e[-200:]  # the samples after t = 9 s
+    assert m["last_period_rms_error_um"] == pytest.approx(np.sqrt(np.mean(last ** 2)))
+    assert m["last_period_max_abs_error_um"] == pytest.approx(np.max(np.abs(last)))
+
+
+def test_learning_needs_a_periodic_reference():
+    from helpers import microlathe
+
+    out = microlathe("run", "--trajectory", "step", "--controller", "rm_ilc", check=False)
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
+    assert "periodic reference" in out.stderr and "Traceback" not in out.stderr

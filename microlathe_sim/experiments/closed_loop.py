@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controllers import PI, OpenLoop, ReferenceModel
+from controllers.learning import IterativeLearning
 from microlathe_sim import nc
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.trajectories import TRAJECTORIES, radial_error_um
@@ -22,7 +23,76 @@ from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command
 from microlathe_sim.servo.result import RunResult
 from microlathe_sim.settings import Settings, as_settings
 
-CONTROLLERS = ("pi", "rm", "none")
+CONTROLLERS = ("pi", "rm", "none", "pi_ilc", "rm_ilc")
+"""Built-in controllers; ``module:Name`` (an importable class) is a user's own (add ``+ilc``,
+``module:Name+ilc``, to learn around it on a periodic reference)."""
+
+
+def check_controller_name(name: str, option: str = "--controller") -> str:
+    """``name`` if it is a built-in controller or looks like ``module:Name``; else one error."""
+    if name in CONTROLLERS or is_user_controller(name):
+        return name
+    raise MicrolatheError(f"{option}: unknown controller '{name}' (choose from "
+                          f"{', '.join(CONTROLLERS)}, or module:Name for your own class)")
+
+
+def is_user_controller(name: str) -> bool:
+    module, _, cls = name.removesuffix("+ilc").partition(":")
+    return bool(module) and cls.isidentifier() and all(
+        part.isidentifier() for part in module.split("."))
+
+
+def load_user_controller(name: str):
+    """The class of ``module:Name`` (``+ilc`` stripped), imported; one clear error if the
+    module does not import or the class has no ``update``."""
+    import importlib
+    import os
+    import sys
+
+    module, _, cls = name.removesuffix("+ilc").partition(":")
+    if os.getcwd() not in sys.path:  # a module in the folder the command runs from, last
+        sys.path.append(os.getcwd())
+    try:
+        mod = importlib.import_module(module)
+    except Exception as err:  # noqa: BLE001 - any import failure is the user's to see
+        raise MicrolatheError(f"--controller {name}: cannot import module '{module}' "
+                              f"({type(err).__name__}: {err})") from None
+    klass = getattr(mod, cls, None)
+    if klass is None:
+        raise MicrolatheError(f"--controller {name}: module '{module}' has no '{cls}'")
+    if not callable(klass) or not callable(getattr(klass, "update", None)):
+        raise MicrolatheError(f"--controller {name}: '{cls}' is not a controller class (it "
+                              "needs update(reference_um, measured_um) -> command)")
+    return klass
+
+
+def _build_user(name: str, kw: dict):
+    """A user's controller from its ``--set ctl.KEY=VALUE`` arguments; ``period_s`` and
+    ``output_limit`` are passed only when its constructor takes them."""
+    import inspect
+
+    klass = load_user_controller(name)
+    try:
+        params = inspect.signature(klass).parameters
+    except (TypeError, ValueError):
+        params = {}
+    takes_any = any(p.kind is p.VAR_KEYWORD for p in params.values())
+    extra = {k: kw.pop(k) for k in ("period_s", "output_limit")}
+    for k, v in extra.items():
+        if takes_any or k in params:
+            kw.setdefault(k, v)
+    try:
+        ctl = klass(**kw)
+    except Exception as err:  # noqa: BLE001 - the user's constructor
+        raise MicrolatheError(f"--controller {name}: {cls_name(klass)}(**{kw}) failed: "
+                              f"{type(err).__name__}: {err}") from None
+    if not callable(getattr(ctl, "reset", None)):
+        ctl.reset = lambda: None  # a controller without state to reset
+    return ctl
+
+
+def cls_name(klass) -> str:
+    return getattr(klass, "__name__", str(klass))
 STEADY_WINDOW_S = 0.5
 
 
@@ -41,15 +111,32 @@ class Experiment:
 
 
 def make_controller(name: str, machine: Machine, config: RunConfig,
-                    kwargs: Mapping[str, object] | None = None):
-    """Build controller ``name`` ("pi", "rm" or "none") with its keyword arguments.
+                    kwargs: Mapping[str, object] | None = None, *,
+                    learning: Mapping[str, object] | None = None,
+                    reference_period_s: float | None = None):
+    """Build controller ``name`` with its keyword arguments: "pi", "rm", "none", the learning
+    forms "pi_ilc" and "rm_ilc" (``learning``: the IterativeLearning arguments, over the
+    reference's period ``reference_period_s``), or a user's ``module:Name`` (``+ilc``).
 
     Unless given, ``period_s`` is the run's servo period and ``output_limit`` the drive's
     saturation command (the full step), as a servo's command range would be.
     """
+    if name.endswith(("_ilc", "+ilc")):
+        if reference_period_s is None:
+            raise MicrolatheError(f"--controller {name} learns over the periods of a periodic "
+                                  "reference: use it with --trajectory sine or circle")
+        base = make_controller(name.removesuffix("_ilc").removesuffix("+ilc"), machine, config,
+                               kwargs)
+        try:
+            return IterativeLearning(base, reference_period_s,
+                                     servo_period_s=config.servo_period_s, **(learning or {}))
+        except ValueError as err:
+            raise MicrolatheError(f"{name}: {err}") from None
     kw = dict(kwargs or {})
     kw.setdefault("period_s", config.servo_period_s)
     kw.setdefault("output_limit", full_stroke_command(machine, config))
+    if is_user_controller(name):
+        return _build_user(name, kw)
     try:
         if name == "pi":
             return PI(**kw)
@@ -72,7 +159,7 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
 
     Args:
         trajectory: "linear", "sine", "step" or "circle" (the circle servoes both axes).
-        controller: "pi", "rm" or "none".
+        controller: "pi", "rm", "none", "pi_ilc", "rm_ilc" or a user's "module:Name".
         axis: the servoed axis of a single-axis trajectory.
         duration_s: simulated seconds; default the trajectory's own.
         settings: the run's :class:`~microlathe_sim.settings.Settings` (parsed once at the
@@ -87,9 +174,7 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
     if trajectory not in TRAJECTORIES:
         raise MicrolatheError(f"unknown trajectory '{trajectory}' "
                               f"(choose from {', '.join(TRAJECTORIES)})")
-    if controller not in CONTROLLERS:
-        raise MicrolatheError(f"unknown controller '{controller}' "
-                              f"(choose from {', '.join(CONTROLLERS)})")
+    check_controller_name(controller, "controller")
     if axis not in AXES:
         raise MicrolatheError(f"unknown axis '{axis}' (axes: {', '.join(AXES)})")
     traj = TRAJECTORIES[trajectory]
@@ -105,7 +190,9 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
         for a in axes:
             kw = dict(ctl_kwargs)
             kw.update((axis_kwargs or {}).get(a, {}))
-            controllers[a] = make_controller(controller, machine, config, kw)
+            controllers[a] = make_controller(controller, machine, config, kw,
+                                             learning=settings.controller_kwargs("ilc"),
+                                             reference_period_s=traj.period_s)
     caught = sorted({str(x.message) for x in w})
     refs = traj.references(axis)
     result = ServoLoop(machine, config).run(controllers, references=refs)
@@ -143,8 +230,24 @@ def axis_metrics(result: RunResult, axis: str, trajectory: str) -> dict[str, flo
     return out
 
 
+def last_period(result: RunResult, period_s: float) -> np.ndarray | None:
+    """Mask of the samples of the run's last whole period of the reference (the last
+    ``period_s`` seconds), or None when the run is shorter than one period."""
+    t = result.time_s
+    if t.size < 2 or t[-1] < period_s - 1e-9:
+        return None
+    return t > t[-1] - period_s + 1e-9
+
+
 def metrics(result: RunResult, trajectory: str, axes) -> dict:
     out: dict = {"axes": {a: axis_metrics(result, a, trajectory) for a in axes}}
+    traj = TRAJECTORIES.get(trajectory)
+    last = last_period(result, traj.period_s) if traj and traj.period_s else None
+    if last is not None:  # periodic references: what learning leaves, measured after it
+        for a in axes:
+            e = result.axes[a].error_um[last]
+            out["axes"][a]["last_period_rms_error_um"] = float(np.sqrt(np.mean(e ** 2)))
+            out["axes"][a]["last_period_max_abs_error_um"] = float(np.max(np.abs(e)))
     if trajectory == "circle":
         r = radial_error_um(result.axes["x"].true_um, result.axes["z"].true_um)
         rm_ = radial_error_um(result.axes["x"].measured_um, result.axes["z"].measured_um)
@@ -152,6 +255,8 @@ def metrics(result: RunResult, trajectory: str, axes) -> dict:
         out["radial_error_rms_um"] = float(np.sqrt(np.mean(r ** 2)))
         out["measured_radial_error_max_um"] = float(np.max(np.abs(rm_)))
         out["measured_radial_error_rms_um"] = float(np.sqrt(np.mean(rm_ ** 2)))
+        if last is not None:
+            out["last_period_radial_error_max_um"] = float(np.max(np.abs(r[last])))
     out["sim_s"] = result.sim_s
     out["wall_s"] = result.wall_s
     out["rtf"] = result.rtf
@@ -188,7 +293,9 @@ def program_setup(path, controller: str, *, scale: float = 1.0,
     ctl_kwargs = settings.controller_kwargs(controller)
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
-        controllers = {a: make_controller(controller, machine, config, ctl_kwargs) for a in AXES}
+        controllers = {a: make_controller(controller, machine, config, ctl_kwargs,
+                                          learning=settings.controller_kwargs("ilc"))
+                       for a in AXES}
     caught = sorted({str(x.message) for x in w}) + program.warnings
     return ProgramSetup(program, machine, motion, config, controllers, settings, caught)
 

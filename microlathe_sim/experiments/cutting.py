@@ -14,7 +14,11 @@ import numpy as np
 from controllers import WithRejection
 from microlathe_sim import nc
 from microlathe_sim.errors import MicrolatheError
-from microlathe_sim.experiments.closed_loop import Experiment, program_setup
+from microlathe_sim.experiments.closed_loop import (
+    Experiment,
+    is_user_controller,
+    program_setup,
+)
 from microlathe_sim.experiments.closed_loop import metrics as run_metrics
 from microlathe_sim.machine import AXES
 from microlathe_sim.machining import (
@@ -45,9 +49,9 @@ def machine_program(path, controller: str = "rm", *, settings=None, machine=None
                     tail_s: float = 0.05, model: CuttingModel | None = None,
                     max_duration_s: float = nc.MAX_DURATION_S) -> CutResult:
     """Cut the part program ``path`` with ``controller`` (pi, rm, rm_r1 or none)."""
-    if controller not in CONTROLLERS:
+    if controller not in CONTROLLERS and not is_user_controller(controller):
         raise MicrolatheError(f"unknown controller '{controller}' (choose from "
-                              f"{', '.join(CONTROLLERS)})")
+                              f"{', '.join(CONTROLLERS)}, or module:Name for your own class)")
     base = "rm" if controller == "rm_r1" else controller
     setup = program_setup(path, base, scale=scale, settings=settings, machine=machine,
                           tail_s=tail_s, max_duration_s=max_duration_s)

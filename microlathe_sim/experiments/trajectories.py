@@ -25,6 +25,7 @@ class Trajectory:
     references: Callable[[str], dict[str, Callable[[np.ndarray], np.ndarray]]]
     two_axis: bool = False
     description: str = ""
+    period_s: float | None = None  # a periodic reference's period (learning control's trial)
 
 
 LINEAR_SPEED_UM_S = 100.0
@@ -64,10 +65,11 @@ TRAJECTORIES = {
     "linear": Trajectory("linear", 2 * LINEAR_REVERSAL_S, lambda axis: {axis: linear},
                          description="100 um/s, reversal at 1.25 s"),
     "sine": Trajectory("sine", 2.0, lambda axis: {axis: sine},
-                       description="20 um amplitude, 1 s period"),
+                       description="20 um amplitude, 1 s period", period_s=SINE_PERIOD_S),
     "step": Trajectory("step", 1.5, lambda axis: {axis: step}, description="100 um step"),
     "circle": Trajectory("circle", CIRCLE_PERIOD_S, lambda axis: {"x": circle_x, "z": circle_z},
-                         two_axis=True, description="20 um radius, 2 s per turn, x-z plane"),
+                         two_axis=True, description="20 um radius, 2 s per turn, x-z plane",
+                         period_s=CIRCLE_PERIOD_S),
 }
 
 

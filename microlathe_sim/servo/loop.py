@@ -292,10 +292,20 @@ class ServoLoop:
         k, commands = self.k, {}
         for a in AXES:
             ctl = self.controllers.get(a)
-            u = float(ctl.update(float(self._ref[a][k]), measured[a])) if ctl is not None else 0.0
+            if ctl is None:
+                commands[a] = 0.0
+                continue
+            try:
+                u = float(ctl.update(float(self._ref[a][k]), measured[a]))
+            except MicrolatheError:
+                raise
+            except Exception as err:  # noqa: BLE001 - a (user's) controller failed: say where
+                raise MicrolatheError(f"controller {type(ctl).__name__} of axis {a} raised "
+                                      f"{type(err).__name__}: {err} at t={self.time_s[k]:g} s"
+                                      ) from None
             if not math.isfinite(u):
-                raise MicrolatheError(f"controller of axis {a} returned a non-finite command "
-                                      f"at t={self.time_s[k]:g} s")
+                raise MicrolatheError(f"controller {type(ctl).__name__} of axis {a} returned "
+                                      f"a non-finite command ({u}) at t={self.time_s[k]:g} s")
             commands[a] = u
         return commands
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from microlathe_sim.errors import MicrolatheError, decode_text
 from microlathe_sim.experiments.trajectories import TRAJECTORIES
-from microlathe_sim.settings import REGISTRY
+from microlathe_sim.settings import REGISTRY, USER_PREFIX, lookup
 
 METHODS = ("morris", "sobol", "oat", "grid")
 AXIS_METRICS = (
@@ -131,8 +131,12 @@ def parse_spec(text: str, where: str = "spec") -> StudySpec:
     if raw["trajectory"] not in TRAJECTORIES:
         fail("trajectory", f"must be one of {', '.join(TRAJECTORIES)}, "
                            f"got {raw['trajectory']!r}")
-    if raw["controller"] not in ("pi", "rm", "none"):
-        fail("controller", f"must be pi, rm or none, got {raw['controller']!r}")
+    from microlathe_sim.experiments.closed_loop import CONTROLLERS, is_user_controller
+
+    ctl = raw["controller"]
+    if not isinstance(ctl, str) or not (ctl in CONTROLLERS or is_user_controller(ctl)):
+        fail("controller", f"must be one of {', '.join(CONTROLLERS)} or module:Name (your own "
+                           f"class), got {ctl!r}")
     dur = raw["duration_s"]
     if isinstance(dur, bool) or not isinstance(dur, int | float) or not dur > 0 \
             or not math.isfinite(dur):
@@ -203,12 +207,14 @@ def parse_spec(text: str, where: str = "spec") -> StudySpec:
         fail("settings", "must be a table")
     fixed = {}
     for name, value in settings.items():
-        if name not in REGISTRY:
-            fail(name, f"unknown parameter (known: {', '.join(sorted(REGISTRY))})")
+        user_arg = name.startswith(USER_PREFIX) and is_user_controller(ctl)
+        if name not in REGISTRY and not user_arg:
+            fail(name, f"unknown parameter (known: {', '.join(sorted(REGISTRY))}, or "
+                       f"{USER_PREFIX}KEY for a module:Name controller)")
         if name in parsed:
             fail(name, "is both sampled and fixed")
         try:
-            fixed[name] = REGISTRY[name].parse(value)
+            fixed[name] = lookup(name).parse(value)
         except MicrolatheError as err:
             fail(name, str(err))
     return StudySpec(method=method, samples=samples, seed=seed, trajectory=raw["trajectory"],
