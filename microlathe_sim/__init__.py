@@ -15,7 +15,7 @@ The package is layered; each layer imports only from the layers below it (see AR
 <- ``output`` <- ``study`` <- ``cli``. ``controllers`` (a sibling package) is pure numerics.
 """
 
-from typing import TYPE_CHECKING
+TYPE_CHECKING = False  # (typing.TYPE_CHECKING without importing typing: a light start)
 
 # The names below load on first use (PEP 562), so that ``import microlathe_sim`` stays light:
 # the ``microlathe`` command starts in ``__main__`` and can answer Ctrl-C with one line even

@@ -676,6 +676,30 @@ def check_outputs(args) -> None:
         _writable_at(Path(args.out), "--out", folder=True)
 
 
+def preload(argv: Sequence[str]) -> None:
+    """Import what the command will import anyway, at start-up (``__main__`` holds Ctrl-C back
+    meanwhile): figures for reproduce, machine and study, the study engine, rerun for --rrd
+    and view. Nothing is imported that the command would not use."""
+    import importlib
+
+    words = [a for a in argv if not a.startswith("-")]
+    command = words[0] if words else ""
+    wanted = []
+    if command in ("reproduce", "machine", "study"):
+        wanted.append("matplotlib.pyplot")
+    if command == "study":
+        wanted += ["microlathe_sim.study.engine", "concurrent.futures.process"]
+    if command == "reproduce":
+        wanted.append("microlathe_sim.experiments.reproduce")
+    if "--rrd" in argv or command == "view":
+        wanted.append("rerun")
+    for name in wanted:
+        try:
+            importlib.import_module(name)
+        except ImportError:  # the command says so itself, in its own words
+            pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)

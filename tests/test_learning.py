@@ -11,7 +11,10 @@ A1, A2, DT = 6.67e-6, 0.0033, 0.005
 
 def _trials(ilc, trials, n=200):
     """Per-trial RMS error of ``ilc`` around the ZOH-sampled eq. 10 plant on the paper's sine."""
-    plant = DirectForm(*sampled_plant(alpha1=A1, alpha2=A2, period_s=DT))
+    num, den = sampled_plant(alpha1=A1, alpha2=A2, period_s=DT)
+    # num[0] = 0 (the hold's one-sample delay): without it, step(u[k]) returns y[k+1], the
+    # encoder reading of the next sample, as on the machine
+    plant = DirectForm(num[1:], den)
     y, errs = 0.0, []
     for k in range(n * trials):
         r = 20.0 * np.sin(2 * np.pi * k * DT)
@@ -55,12 +58,16 @@ def test_learning_converges_monotonically_to_the_predicted_error():
 
 
 def test_without_the_robustness_filter_learning_diverges_here():
-    """Q matters: with no filter (1 tap) the high-frequency part of the learning grows on this
-    loop (|1 - gain z^lead T| > 1 near Nyquist), the reason Q is there."""
+    """Q matters: with no filter (1 tap) and 3 samples of lead the high-frequency part of the
+    learning grows on this loop (|1 - gain z^lead T| > 1 near Nyquist): the error falls, then
+    rises again; with the 9-tap Q the same learning settles at its fixed point."""
     g = symmetric_optimum(alpha1=A1, alpha2=A2, period_s=DT)
-    rms = _trials(IterativeLearning(PI(kp=g["kp"], ki=g["ki"], period_s=DT), 1.0, gain=0.5,
-                                    lead=2, q_taps=1), 15)
-    assert rms[-1] > rms[0]
+    bare = _trials(IterativeLearning(PI(kp=g["kp"], ki=g["ki"], period_s=DT), 1.0, gain=0.5,
+                                     lead=3, q_taps=1), 60)
+    assert bare[-1] > 3 * bare.min()
+    filtered = _trials(IterativeLearning(PI(kp=g["kp"], ki=g["ki"], period_s=DT), 1.0,
+                                         gain=0.5, lead=3, q_taps=9), 60)
+    assert filtered[-1] < 1.01 * filtered.min()
 
 
 def test_q_filter_is_zero_phase_and_keeps_constants():

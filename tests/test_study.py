@@ -298,7 +298,7 @@ def test_a_refused_study_leaves_the_folder_as_it_was_and_a_header_alone_does_not
     assert len(gone.stderr.strip().splitlines()) == 1 and not fresh.exists()
 
 
-@pytest.mark.parametrize("delay_s", [0.2, 1.0, 2.5])
+@pytest.mark.parametrize("delay_s", [0.05, 0.2, 1.0, 2.5])
 def test_ctrl_c_while_a_study_starts_prints_one_line(tmp_path, delay_s):
     """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) while the command is
     still importing, while the workers are starting and once samples run: one line, exit 130,

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controllers import PI, OpenLoop, ReferenceModel
+from controllers.adaptive import AdaptiveReferenceModel
 from controllers.learning import IterativeLearning
 from microlathe_sim import nc
 from microlathe_sim.errors import MicrolatheError
@@ -23,7 +24,7 @@ from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command
 from microlathe_sim.servo.result import RunResult
 from microlathe_sim.settings import Settings, as_settings
 
-CONTROLLERS = ("pi", "rm", "none", "pi_ilc", "rm_ilc")
+CONTROLLERS = ("pi", "rm", "none", "pi_ilc", "rm_ilc", "rm_adaptive")
 """Built-in controllers; ``module:Name`` (an importable class) is a user's own (add ``+ilc``,
 ``module:Name+ilc``, to learn around it on a periodic reference)."""
 
@@ -142,6 +143,8 @@ def make_controller(name: str, machine: Machine, config: RunConfig,
             return PI(**kw)
         if name == "rm":
             return ReferenceModel(**kw)
+        if name == "rm_adaptive":
+            return AdaptiveReferenceModel(**kw)
     except ValueError as err:
         raise MicrolatheError(f"{name}: {err}") from None
     if name == "none":
