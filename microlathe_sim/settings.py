@@ -197,6 +197,12 @@ REGISTRY: dict[str, Param] = {p.name: p for p in [
        doc="width of the zero-phase robustness filter Q [samples, odd]"),
     _P("ilc.max_correction_um", "ilc", "max_correction_um", upper=50.0,
        doc="bound of the learned reference correction [um]"),
+    _P("dob.q_bandwidth", "dob", "q_bandwidth", upper=600.0,
+       doc="bandwidth of pi_dob/rm_dob's Q filter [rad/s] (below the 628 rad/s Nyquist)"),
+    _P("dob.alpha1", "dob", "alpha1", lower=1e-9, lower_open=False, upper=1.0,
+       doc="the observer's nominal eq. 10 alpha1 (default 6.67e-6)"),
+    _P("dob.alpha2", "dob", "alpha2", lower=1e-6, lower_open=False, upper=10.0,
+       doc="the observer's nominal eq. 10 alpha2 (default 0.0033)"),
 ]}
 
 
@@ -262,19 +268,20 @@ def parse_assignments(items: Iterable[str]) -> dict[str, object]:
     return out
 
 
-CONTROLLER_TARGETS = ("pi", "rm", "ilc", "ctl")
+CONTROLLER_TARGETS = ("pi", "rm", "ilc", "dob", "ctl")
 
 
 def controller_targets(controller: str) -> set[str]:
-    """The setting families a controller uses: ``pi``, ``rm`` (also ``rm_r1``), ``pi_ilc`` and
-    ``rm_ilc`` their own and ``ilc``, a user ``module:Name`` the ``ctl.`` ones (and
+    """The setting families a controller uses: ``pi``, ``rm`` (also ``rm_r1``,
+    ``rm_adaptive``), ``pi_ilc``/``rm_ilc`` their own and ``ilc``, ``pi_dob``/``rm_dob`` their
+    own and ``dob``, a user ``module:Name`` the ``ctl.`` ones (and
     ``ilc`` when it ends in ``+ilc``); ``none`` none."""
     if ":" in controller:
         return {"ctl", "ilc"} if controller.endswith("+ilc") else {"ctl"}
     base, _, extra = controller.partition("_")
     out = {base} if base in ("pi", "rm") else set()
-    if extra == "ilc":
-        out.add("ilc")
+    if extra in ("ilc", "dob"):
+        out.add(extra)
     return out
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from controllers import PI, OpenLoop, ReferenceModel
 from controllers.adaptive import AdaptiveReferenceModel
 from controllers.learning import IterativeLearning
+from controllers.observer import DisturbanceObserver
 from microlathe_sim import nc
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.trajectories import TRAJECTORIES, radial_error_um
@@ -24,7 +25,7 @@ from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command
 from microlathe_sim.servo.result import RunResult
 from microlathe_sim.settings import Settings, as_settings
 
-CONTROLLERS = ("pi", "rm", "none", "pi_ilc", "rm_ilc", "rm_adaptive")
+CONTROLLERS = ("pi", "rm", "none", "pi_ilc", "rm_ilc", "rm_adaptive", "pi_dob", "rm_dob")
 """Built-in controllers; ``module:Name`` (an importable class) is a user's own (add ``+ilc``,
 ``module:Name+ilc``, to learn around it on a periodic reference)."""
 
@@ -114,7 +115,8 @@ class Experiment:
 def make_controller(name: str, machine: Machine, config: RunConfig,
                     kwargs: Mapping[str, object] | None = None, *,
                     learning: Mapping[str, object] | None = None,
-                    reference_period_s: float | None = None):
+                    reference_period_s: float | None = None,
+                    observer: Mapping[str, object] | None = None):
     """Build controller ``name`` with its keyword arguments: "pi", "rm", "none", the learning
     forms "pi_ilc" and "rm_ilc" (``learning``: the IterativeLearning arguments, over the
     reference's period ``reference_period_s``), or a user's ``module:Name`` (``+ilc``).
@@ -122,6 +124,12 @@ def make_controller(name: str, machine: Machine, config: RunConfig,
     Unless given, ``period_s`` is the run's servo period and ``output_limit`` the drive's
     saturation command (the full step), as a servo's command range would be.
     """
+    if name.endswith("_dob"):
+        base = make_controller(name.removesuffix("_dob"), machine, config, kwargs)
+        try:
+            return DisturbanceObserver(base, period_s=config.servo_period_s, **(observer or {}))
+        except ValueError as err:
+            raise MicrolatheError(f"{name}: {err}") from None
     if name.endswith(("_ilc", "+ilc")):
         if reference_period_s is None:
             raise MicrolatheError(f"--controller {name} learns over the periods of a periodic "
@@ -195,7 +203,8 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
             kw.update((axis_kwargs or {}).get(a, {}))
             controllers[a] = make_controller(controller, machine, config, kw,
                                              learning=settings.controller_kwargs("ilc"),
-                                             reference_period_s=traj.period_s)
+                                             reference_period_s=traj.period_s,
+                                             observer=settings.controller_kwargs("dob"))
     caught = sorted({str(x.message) for x in w})
     refs = traj.references(axis)
     result = ServoLoop(machine, config).run(controllers, references=refs)
@@ -297,7 +306,8 @@ def program_setup(path, controller: str, *, scale: float = 1.0,
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         controllers = {a: make_controller(controller, machine, config, ctl_kwargs,
-                                          learning=settings.controller_kwargs("ilc"))
+                                          learning=settings.controller_kwargs("ilc"),
+                                          observer=settings.controller_kwargs("dob"))
                        for a in AXES}
     caught = sorted({str(x.message) for x in w}) + program.warnings
     return ProgramSetup(program, machine, motion, config, controllers, settings, caught)

@@ -31,7 +31,7 @@ from microlathe_sim.machining import (
 )
 from microlathe_sim.servo import ServoLoop
 
-CONTROLLERS = ("pi", "rm", "rm_r1", "none")
+CONTROLLERS = ("pi", "rm", "rm_r1", "none", "rm_adaptive", "pi_dob", "rm_dob")
 
 
 @dataclass
