@@ -67,7 +67,7 @@ class _Broken:
 def test_a_controller_returning_nan_stops_the_run_naming_the_axis_and_time(machine):
     m = machine.model
     before = m.dof_frictionloss.copy(), m.tendon_frictionloss.copy()
-    with pytest.raises(MicrolatheError, match=r"controller of axis z .* at t=0 s"):
+    with pytest.raises(MicrolatheError, match=r"controller _Broken of axis z .* at t=0 s"):
         ServoLoop(machine, RunConfig(duration_s=0.05)).run({"z": _Broken()})
     np.testing.assert_array_equal(m.dof_frictionloss, before[0])
     np.testing.assert_array_equal(m.tendon_frictionloss, before[1])
