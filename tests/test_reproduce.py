@@ -152,3 +152,23 @@ def test_reproduce_refuses_a_file_as_output_folder(tmp_path):
     target.write_text("x")
     out = microlathe("reproduce", "--quick", "--out", str(target), check=False)
     assert out.returncode == 2 and "--out" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_ctrl_c_while_reproduce_starts_its_workers_prints_one_line(tmp_path):
+    """SIGINT to the process group 4 s in (the worker processes are importing, or starting
+    their first runs): one line, exit 130, no worker's traceback."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from helpers import cli_command, cli_env
+
+    p = subprocess.Popen(cli_command("reproduce", "--quick", "--out", tmp_path / "r",
+                                     "--no-progress"), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=cli_env(),
+                         start_new_session=True)
+    time.sleep(4.0)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130 and err == "microlathe reproduce: interrupted\n", err

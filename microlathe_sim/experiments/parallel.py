@@ -65,6 +65,32 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+class sigint_blocked:
+    """SIGINT blocked while worker processes start: they inherit the blocked signal, so a
+    Ctrl-C while they are still importing prints nothing there (their initializer then ignores
+    it for good). A Ctrl-C in that moment stays pending in the main process and is delivered
+    when the block ends: the study stops in order, nothing is lost."""
+
+    def __enter__(self):
+        import signal
+
+        self._old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
+        return False
+
+
+def ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the main process, which stops the study in order."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class TaskPool:
     """Runs independent tasks on ``workers`` processes (spawned once, reused by every batch).
 
@@ -77,9 +103,12 @@ class TaskPool:
         self.pool: ProcessPoolExecutor | None = None
 
     def __enter__(self) -> TaskPool:
-        if self.workers > 1:
-            self.pool = ProcessPoolExecutor(max_workers=self.workers,
-                                            mp_context=mp.get_context("spawn"))
+        if self.workers > 1:  # workers start with Ctrl-C blocked, then ignore it (the main
+            # process stops the batch in order): a Ctrl-C while they import prints nothing
+            with sigint_blocked():
+                self.pool = ProcessPoolExecutor(max_workers=self.workers,
+                                                mp_context=mp.get_context("spawn"),
+                                                initializer=ignore_sigint)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -96,7 +125,8 @@ class TaskPool:
                 if progress:
                     progress.step(key)
             return out
-        pending = {self.pool.submit(fn, *args): key for key, args in tasks}
+        with sigint_blocked():  # the pool starts its processes inside submit()
+            pending = {self.pool.submit(fn, *args): key for key, args in tasks}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:

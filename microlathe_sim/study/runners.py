@@ -4,6 +4,8 @@
 from __future__ import annotations
 
 from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.experiments.parallel import ignore_sigint as _ignore_sigint
+from microlathe_sim.experiments.parallel import sigint_blocked as _sigint_blocked
 
 
 # -- execution -----------------------------------------------------------------------------------
@@ -139,32 +141,6 @@ class DaskRunner:
 
 class NoWorkers(MicrolatheError):
     """The Dask cluster had no worker for the configured time; what finished is saved."""
-
-
-class _sigint_blocked:
-    """SIGINT blocked while worker processes start: they inherit the blocked signal, so a
-    Ctrl-C while they are still importing prints nothing there (their initializer then ignores
-    it for good). A Ctrl-C in that moment stays pending in the main process and is delivered
-    when the block ends: the study stops in order, nothing is lost."""
-
-    def __enter__(self):
-        import signal
-
-        self._old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-        return self
-
-    def __exit__(self, *exc):
-        import signal
-
-        signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
-        return False
-
-
-def _ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the main process, which stops the study in order."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _died(job, why: str = "worker died while running this sample") -> dict:
