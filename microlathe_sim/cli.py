@@ -86,7 +86,7 @@ def _bounded(duration_s: float, args, what: str, timestep_s: float | None = None
     if duration_s > args.max_duration:
         raise MicrolatheError(f"{what} is {duration_s:g} s simulated, more than --max-duration "
                               f"{args.max_duration:g} s; raise --max-duration to run it")
-    dt = timestep_s if timestep_s is not None else _model_timestep(args.model)
+    dt = timestep_s if timestep_s is not None else _model_timestep(getattr(args, "model", None))
     if duration_s / dt > MAX_STEPS:
         raise MicrolatheError(f"{timestep_option} {dt:g} makes {duration_s / dt:.3g} physics "
                               f"steps for {duration_s:g} s, more than {MAX_STEPS:.0e}")
@@ -216,6 +216,26 @@ def build_parser() -> argparse.ArgumentParser:
                      help="MJCF of the machine (default: the shipped model/microlathe.xml)")
     rep.add_argument("--no-progress", action="store_true", help="no progress display")
     _rrd(rep)
+
+    cmp_ = sub.add_parser(
+        "compare", help="every controller on the paper's four tests, learning measured after",
+        description="Run every controller (or --controllers) with its defaults on linear, "
+                    "step, sine and circle, the sine and the circle for --periods periods, and "
+                    "write COMPARE.md, compare.json and compare.png.")
+    cmp_.add_argument("--out", metavar="DIR", default="runs/compare",
+                      help="output folder (default runs/compare)")
+    cmp_.add_argument("--controllers", metavar="A,B,...", default=None,
+                      help="comma-separated controllers (default: all built-in but none)")
+    cmp_.add_argument("--periods", type=int, default=10, metavar="N",
+                      help="periods of the sine (1 s) and the circle (2 s) (default 10)")
+    cmp_.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                      help="a machine or run parameter for every run (controllers keep their "
+                           "defaults)")
+    cmp_.add_argument("--workers", type=int, default=None, metavar="N",
+                      help="parallel worker processes (default: all cores)")
+    cmp_.add_argument("--json", action="store_true", help="print compare.json to stdout")
+    cmp_.add_argument("--no-progress", action="store_true", help="no progress display")
+    _limits(cmp_)
 
     study = sub.add_parser(
         "study", help="parameter sensitivity study (Morris, Sobol, one-at-a-time, grid)",
@@ -523,6 +543,37 @@ def _load_summary(folder: str) -> tuple[str, dict]:
     return folder, summary
 
 
+def cmd_compare(args) -> dict:
+    from microlathe_sim.experiments.compare import DEFAULT_CONTROLLERS, compare
+    from microlathe_sim.output import compare as compare_out
+
+    if args.workers is not None and args.workers < 1:
+        raise MicrolatheError(f"--workers must be at least 1, got {args.workers}")
+    ctrls = (tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+             if args.controllers else DEFAULT_CONTROLLERS)
+    if not ctrls:
+        raise MicrolatheError("--controllers names no controller")
+    settings = Settings.parse(args.set)
+    settings.refuse_controller_settings("compare runs each controller with its defaults")
+    periods = args.periods
+    # simulated time of all runs: per controller the sine's and the circle's periods (1 + 2 s)
+    # and linear and step (2.5 + 1.5 s)
+    _bounded((3.0 * periods + 4.0) * len(ctrls), args, "--periods x --controllers",
+             settings.machine.timestep_s, "--set sim.timestep_s")
+    machine = settings.load_machine(None)
+    run_fields = {REGISTRY[n].field: v for n, v in settings.values.items()
+                  if REGISTRY[n].target == "run"}
+    result = compare(machine, ctrls, periods=periods, workers=args.workers,
+                     progress=not args.no_progress, run_fields=run_fields)
+    result["settings"] = dict(settings.values)
+    paths = save(lambda d: compare_out.write(result, d), Path(args.out), "--out", folder=True)
+    if not args.json:
+        print("\n".join(line for line in compare_out.render(result).splitlines()
+                        if line.startswith(("|", "- "))))  # the table and who is best
+        print(f"wrote {', '.join(str(p) for p in paths)}")
+    return result
+
+
 def cmd_study(args) -> dict:
     from pathlib import Path
 
@@ -624,6 +675,7 @@ class NoDisplay(MicrolatheError):
 
 
 COMMANDS = {"feed": cmd_feed, "hold": cmd_hold, "run": cmd_run, "reproduce": cmd_reproduce,
+            "compare": cmd_compare,
             "study": cmd_study, "machine": cmd_machine, "view": cmd_view}
 
 
@@ -672,7 +724,8 @@ def check_outputs(args) -> None:
     """Every output of the command checked before it runs (issue: nothing computed is lost)."""
     if getattr(args, "rrd", None):
         _writable_at(Path(args.rrd), "--rrd", folder=False)
-    if getattr(args, "out", None) and args.command in ("reproduce", "study", "machine"):
+    if getattr(args, "out", None) and args.command in ("reproduce", "study", "machine",
+                                                       "compare"):
         _writable_at(Path(args.out), "--out", folder=True)
 
 
@@ -725,7 +778,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     if getattr(args, "json", False):
         print(dumps(out, indent=2))
-    elif args.command not in ("reproduce", "view", "study", "machine"):
+    elif args.command not in ("reproduce", "view", "study", "machine", "compare"):
         _print_human(out)
     if _RESCUE_NOTES:
         print(f"microlathe {args.command}: error: {'; '.join(_RESCUE_NOTES)}", file=sys.stderr)

@@ -12,16 +12,20 @@ import math
 import zlib
 
 CONTROLLER_COLORS = {"pi": "#1f77b4", "rm": "#d62728", "rm_best": "#2ca02c",
-                     "rm_tustin": "#9467bd", "rm_r1": "#ff7f0e", "none": "#7f7f7f"}
+                     "rm_tustin": "#9467bd", "rm_r1": "#ff7f0e", "none": "#7f7f7f",
+                     "pi_ilc": "#17becf", "rm_ilc": "#e377c2", "rm_adaptive": "#8c564b",
+                     "pi_dob": "#393b79", "rm_dob": "#bcbd22"}
 """Matplotlib's tab10 colours, one per controller (hex RGB)."""
 
 CONTROLLER_NAMES = {"pi": "PI", "rm": "RM eq. 12", "rm_best": "RM best wn",
-                    "rm_tustin": "RM Tustin", "rm_r1": "RM+R1", "none": "open loop"}
+                    "rm_tustin": "RM Tustin", "rm_r1": "RM+R1", "none": "open loop",
+                    "pi_ilc": "PI+ILC", "rm_ilc": "RM+ILC", "rm_adaptive": "adaptive RM",
+                    "pi_dob": "PI+DOB", "rm_dob": "RM+DOB"}
 """Short names for legends (the figures' panel titles say more)."""
 
 # further colours, for controllers without a fixed one (later controllers, your own)
-_MORE = ("#8c564b", "#e377c2", "#bcbd22", "#17becf", "#393b79", "#637939", "#8c6d31",
-         "#843c39", "#7b4173")
+_MORE = ("#637939", "#8c6d31", "#843c39", "#7b4173", "#5254a3", "#ad494a", "#8ca252",
+         "#bd9e39", "#a55194")
 
 REFERENCE_COLOR = "#8c8c8c"  # mid grey: visible on white figures and the viewer's dark theme
 WIDTHS = {"reference": 1.0, "true": 2.0, "encoder": 0.8}

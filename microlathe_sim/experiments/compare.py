@@ -1,0 +1,79 @@
+"""Every controller on the paper's four tests, the periodic ones over many periods.
+
+:func:`compare` runs each controller with its defaults (PI's symmetric optimum of the paper's
+model, RM at the paper's wn = 320, the learning, adaptive and observer forms around them) on
+linear, step, sine and circle, the sine and the circle for ``periods`` periods (so that learning
+is measured after it has happened), in parallel worker processes. Learning controllers need a
+periodic reference: they run the sine and the circle only.
+"""
+
+from __future__ import annotations
+
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.experiments.closed_loop import CONTROLLERS, run_trajectory
+from microlathe_sim.experiments.parallel import Progress, TaskPool, default_workers, worker_machine
+from microlathe_sim.experiments.trajectories import TRAJECTORIES
+
+TESTS = ("linear", "step", "sine", "circle")
+DEFAULT_CONTROLLERS = tuple(c for c in CONTROLLERS if c != "none")
+
+FIGURES = {  # (test, metric key, where) shown in COMPARE.md, in this order
+    "linear max after 0.1 s [um]": ("linear", "tracking_max_abs_error_um", "x"),
+    "linear RMS [um]": ("linear", "rms_error_um", "x"),
+    "step steady-state [um]": ("step", "steady_state_error_um", "x"),
+    "step oscillation p-p [um]": ("step", "oscillation_pp_um", "x"),
+    "sine last-period RMS [um]": ("sine", "last_period_rms_error_um", "x"),
+    "sine last-period max [um]": ("sine", "last_period_max_abs_error_um", "x"),
+    "circle last-period max radial [um]": ("circle", "last_period_radial_error_max_um", None),
+    "circle RMS radial [um]": ("circle", "radial_error_rms_um", None),
+}
+
+
+def _task(xml: str, trajectory: str, controller: str, duration_s: float, run_fields: dict):
+    machine = worker_machine(xml)
+    ex = run_trajectory(trajectory, controller, machine=machine, duration_s=duration_s,
+                        config_overrides=run_fields)
+    return ex.metrics, ex.controller_repr
+
+
+def applies(controller: str, trajectory: str) -> bool:
+    """Learning needs a periodic reference."""
+    return not controller.endswith("_ilc") or TRAJECTORIES[trajectory].period_s is not None
+
+
+def compare(machine, controllers=DEFAULT_CONTROLLERS, *, periods: int = 10,
+            workers: int | None = None, progress: bool = True,
+            run_fields: dict | None = None) -> dict:
+    """Run ``controllers`` on the four tests; return ``{"runs": {test: {controller: metrics}},
+    "figures": {controller: {figure: value or None}}, ...}``."""
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise MicrolatheError(f"--controllers: unknown controller '{c}' (choose from "
+                                  f"{', '.join(DEFAULT_CONTROLLERS)})")
+    if not 1 <= periods <= 100:
+        raise MicrolatheError(f"--periods must be between 1 and 100, got {periods}")
+    durations = {t: (TRAJECTORIES[t].period_s * periods if TRAJECTORIES[t].period_s
+                     else TRAJECTORIES[t].default_duration_s) for t in TESTS}
+    tasks = [(f"{t} {c}", (machine.xml, t, c, durations[t], dict(run_fields or {})))
+             for c in controllers for t in TESTS if applies(c, t)]
+    bar = Progress(len(tasks), prefix="compare ", enabled=progress)
+    with TaskPool(workers or default_workers()) as pool:
+        done = pool.run(_task, tasks, bar)
+    runs: dict = {t: {} for t in TESTS}
+    reprs: dict = {}
+    for key, (metrics, rep) in done.items():
+        t, c = key.split(" ", 1)
+        runs[t][c] = metrics
+        reprs[c] = rep.get("x", "")
+    figures = {}
+    for c in controllers:
+        row = {}
+        for name, (t, key, axis) in FIGURES.items():
+            m = runs[t].get(c)
+            if m is None:
+                row[name] = None
+            else:
+                row[name] = float(m["axes"][axis][key] if axis else m[key])
+        figures[c] = row
+    return {"controllers": list(controllers), "periods": periods, "durations_s": durations,
+            "runs": runs, "figures": figures, "controller_repr": reprs}

@@ -1,0 +1,77 @@
+"""COMPARE.md, compare.json and compare.png of ``microlathe compare``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from microlathe_sim.output import palette
+
+
+def render(result: dict) -> str:
+    figs = result["figures"]
+    ctrls = result["controllers"]
+    names = list(next(iter(figs.values())))
+    lines = ["# Every controller on the paper's four tests (simulated micro-lathe)\n",
+             f"Made by `microlathe compare` with {result['periods']} periods of the sine "
+             f"({result['durations_s']['sine']:g} s) and the circle "
+             f"({result['durations_s']['circle']:g} s); linear and step at their own "
+             "durations. Each controller with its defaults (PI: the symmetric optimum of the "
+             "paper's model; RM: eq. 12 at wn = 320; the learning, adaptive and observer forms "
+             "around them), x axis; the circle on both axes. Errors on the true position; "
+             "last-period figures are those of the run's last period, after any learning. "
+             "n/a: learning needs a periodic reference. `compare.json` holds every number.\n",
+             "| controller | " + " | ".join(names) + " |",
+             "|---|" + "---|" * len(names)]
+    for c in ctrls:
+        cells = ["n/a" if figs[c][n] is None else f"{figs[c][n]:.3f}" for n in names]
+        lines.append(f"| {palette.name(c)} (`{c}`) | " + " | ".join(cells) + " |")
+    lines.append("")
+    for n in names:
+        have = {c: v for c, v in ((c, figs[c][n]) for c in ctrls) if v is not None}
+        if len(have) > 1:
+            key = abs if "steady-state" in n else float
+            best = min(have, key=lambda c: key(have[c]))
+            lines.append(f"- {n}: smallest with `{best}` ({have[best]:.3f}).")
+    lines.append("\n![compare.png](compare.png)")
+    return "\n".join(lines) + "\n"
+
+
+def figure(result: dict, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    figs, ctrls = result["figures"], result["controllers"]
+    names = list(next(iter(figs.values())))
+    fig, axes = plt.subplots(2, (len(names) + 1) // 2, figsize=(3.2 * ((len(names) + 1) // 2),
+                                                               6.5), squeeze=False)
+    for ax, n in zip(axes.ravel(), names, strict=False):
+        vals = [figs[c][n] for c in ctrls]
+        x = np.arange(len(ctrls))
+        ax.bar(x, [0 if v is None else abs(v) for v in vals],
+               color=[palette.color(c) for c in ctrls])
+        for xi, v in zip(x, vals, strict=True):
+            if v is None:
+                ax.text(xi, 0, "n/a", ha="center", va="bottom", fontsize=7)
+        ax.set_xticks(x, [palette.name(c) for c in ctrls], rotation=60, fontsize=7)
+        ax.set_title(n.replace(" [um]", ""), fontsize=8)
+        ax.set_ylabel("|error| [um]", fontsize=8)
+        ax.grid(alpha=0.3, axis="y")
+    for ax in axes.ravel()[len(names):]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def write(result: dict, out_dir: Path) -> list[Path]:
+    from microlathe_sim.servo import dumps
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "compare.json").write_text(dumps(result, indent=2))
+    (out_dir / "COMPARE.md").write_text(render(result))
+    return [out_dir / "compare.json", out_dir / "COMPARE.md",
+            figure(result, out_dir / "compare.png")]
