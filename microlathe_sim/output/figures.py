@@ -42,7 +42,7 @@ def _error_limits(errors):
     vals = vals[np.isfinite(vals)]
     if not vals.size:
         return 1.0
-    return palette.error_limit_um(float(vals.max()), float(np.percentile(vals, 99.5)))
+    return palette.error_limit_um(float(np.percentile(vals, 99.5)))
 
 
 def mark_off_scale(ax, t, values, lim: float, unit: str = "um") -> list:

@@ -70,10 +70,11 @@ def rgb(hex_color: str) -> tuple[int, int, int]:
     return int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16)
 
 
-def error_limit_um(peak_um: float, p995_um: float) -> float:
-    """Half-range of an error axis: 1.15 x the 99.5th percentile of |error| (so a spike does
-    not flatten the rest), at least 0.2 um (the encoder's 62.5 nm steps stay visible)."""
-    return max(1.15 * p995_um, 0.2) if math.isfinite(p995_um) else max(peak_um, 0.2)
+def error_limit_um(p995_um: float) -> float:
+    """Half-range of an error axis from the 99.5th percentile of the finite |error|: 1.15 x
+    it (so a spike does not flatten the rest), at least 0.2 um (the encoder's 62.5 nm steps
+    stay visible)."""
+    return max(1.15 * p995_um, 0.2)
 
 
 def nice_factor(k: float) -> float:

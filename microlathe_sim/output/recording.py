@@ -161,10 +161,9 @@ def is_open_loop(run: RecordedRun) -> bool:
 
 
 def command_limit(run: RecordedRun) -> float:
-    """|u| at which the drive saturates (a full step), from the run's machine."""
-    from microlathe_sim.servo import full_stroke_command
-
-    return full_stroke_command(run.machine)
+    """|u| at which the drive saturates (a full step) in the run, as its loop computed it (its
+    own command gain: a --set drive.command_gain_um moves it)."""
+    return run.result.meta["command_limit"]
 
 
 def log_run(rec: rr.RecordingStream, run: RecordedRun, *, magnification: float) -> None:
@@ -256,23 +255,31 @@ def log_cycle(rec: rr.RecordingStream, p: str, res: RunResult) -> None:
             scalars=tr.clamp_engaged[axis].astype(float)))
 
 
+SKIN_GRID = (90, 300)
+"""Angles and axial positions of the surface skin's mesh."""
+
+
+def skin_scale(cut, n_theta: int = SKIN_GRID[0], n_axial: int = SKIN_GRID[1]):
+    """The skin's grid and scale: (angle indices, axial indices, deviation from the programmed
+    surface there [um], its 99th percentile p99, the magnification k). The skin sits 20 um
+    outside the stock (the pin's cylinder would hide the real radius); the deviation is
+    magnified so that p99 shows as about 10 um (a 1-2-5 factor, never rounded below what shows
+    the texture) and clipped at 1.5 p99, so that the skin never dips into the pin."""
+    s = cut.surface
+    ti = np.linspace(0, s.n_theta - 1, n_theta).astype(int)
+    ai = np.linspace(0, s.n_a - 1, min(n_axial, s.n_a)).astype(int)
+    dev_um = s.r[np.ix_(ti, ai)] - cut.nominal_um[ai][None, :]
+    p99 = max(float(np.percentile(np.abs(dev_um), 99)), 1e-6)
+    return ti, ai, dev_um, p99, palette.nice_factor(10.0 / p99)
+
+
 def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
-            n_theta: int = 90, n_axial: int = 300, color: str = "#1f77b4",
+            n_theta: int = SKIN_GRID[0], n_axial: int = SKIN_GRID[1], color: str = "#1f77b4",
             who: str = "") -> None:
     """The machined surface as a mesh on the spindle (deviation from the programmed surface
     magnified), and the cutting forces over time."""
     s = cut.surface
-    ti = np.linspace(0, s.n_theta - 1, n_theta).astype(int)
-    ai = np.linspace(0, s.n_a - 1, min(n_axial, s.n_a)).astype(int)
-    r = s.r[np.ix_(ti, ai)]
-    nominal = cut.nominal_um[ai]
-    dev_um = r - nominal[None, :]
-    # a skin 20 um outside the stock (the pin's cylinder would hide the real radius); the
-    # deviation from the programmed surface magnified so that its 99th percentile shows as
-    # about 10 um (a 1-2-5 factor, never rounded below what shows the texture), clipped at
-    # 1.5 x that percentile so that the skin never dips into the pin
-    p99 = max(float(np.percentile(np.abs(dev_um), 99)), 1e-6)
-    k = palette.nice_factor(10.0 / p99)
+    ti, ai, dev_um, p99, k = skin_scale(cut, n_theta, n_axial)
     shown = np.clip(dev_um, -1.5 * p99, 1.5 * p99)
     r_vis = (s.r0_um + 20.0 + k * shown) * 1e-6  # m
     th = ti * s.dtheta
@@ -424,7 +431,7 @@ def _error_axis(members: Sequence[RecordedRun], axis: str) -> tuple[float, float
     if not v.size:
         return 1.0, peak
     q = min(r.error_percentile for r in members)
-    return palette.error_limit_um(float(v.max()), float(np.percentile(v, q))), peak
+    return palette.error_limit_um(float(np.percentile(v, q))), peak
 
 
 def _legend():
@@ -554,10 +561,7 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
 
 
 def _skin_name(run: RecordedRun) -> str:
-    s, nominal = run.cut.surface, run.cut.nominal_um
-    dev = np.abs(s.r - nominal[None, :])
-    p99 = max(float(np.percentile(dev, 99)), 1e-6)
-    k = palette.nice_factor(10.0 / p99)
+    *_, p99, k = skin_scale(run.cut)  # the same grid and scale as the skin drawn
     return f"surface skin x{k:g}, red +{1.5 * p99:.3g} um / blue -{1.5 * p99:.3g} um"
 
 

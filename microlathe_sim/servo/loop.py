@@ -422,7 +422,8 @@ class ServoLoop:
                          wall_s=self._wall, timestep_s=self.machine.timestep_s,
                          servo_period_s=cfg.servo_period_s,
                          trace=self._tracer.result() if self._tracer else None,
-                         meta={"controllers": sorted(self.controllers)})
+                         meta={"controllers": sorted(self.controllers),
+                               "command_limit": full_stroke_command(self.machine, cfg)})
 
     # ------------------------------------------------------------------------------------------
     def run(self, controllers: Mapping[str, Controller],
