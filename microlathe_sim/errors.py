@@ -2,7 +2,14 @@
 
 
 class MicrolatheError(Exception):
-    """A user error: bad input, option or file. The message is one line naming what was wrong."""
+    """A user error: bad input, option or file. The message is one line naming what was wrong.
+
+    ``exit_code`` is the command's exit code when it ends with this error, ``label`` what the
+    command line prints before the message (a subclass may differ: a study stopped by Ctrl-C
+    exits with 130, unlabelled)."""
+
+    exit_code = 2
+    label = "error: "
 
 
 class ModelError(MicrolatheError):

@@ -25,6 +25,7 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
+from microlathe_sim import controller_spec
 from microlathe_sim.errors import MicrolatheError
 
 TYPE_CHECKING = False  # (typing.TYPE_CHECKING without importing typing)
@@ -293,18 +294,11 @@ def parse_assignments(items: Iterable[str]) -> dict[str, object]:
 CONTROLLER_TARGETS = ("pi", "rm", "ilc", "dob", "ctl")
 
 
-def controller_targets(controller: str) -> set[str]:
-    """The setting families a controller uses: ``pi``, ``rm`` (also ``rm_r1``,
-    ``rm_adaptive``), ``pi_ilc``/``rm_ilc`` their own and ``ilc``, ``pi_dob``/``rm_dob`` their
-    own and ``dob``, a user ``module:Name`` the ``ctl.`` ones (and
-    ``ilc`` when it ends in ``+ilc``); ``none`` none."""
-    if ":" in controller:
-        return {"ctl", "ilc"} if controller.endswith("+ilc") else {"ctl"}
-    base, _, extra = controller.partition("_")
-    out = {base} if base in ("pi", "rm") else set()
-    if extra in ("ilc", "dob"):
-        out.add(extra)
-    return out
+def controller_targets(controller) -> set[str]:
+    """The setting families a controller (a name or a spec) uses: its base's (``pi``, ``rm``;
+    ``ctl`` for a user's ``module:Name``) and its wrappers' (``ilc``, ``dob``); ``none`` none
+    (:attr:`~microlathe_sim.controller_spec.ControllerSpec.families`)."""
+    return set(controller_spec.parse(controller).families)
 
 
 @dataclass(frozen=True)
@@ -385,13 +379,14 @@ class Settings:
     def check_controller(self, controller: str, option: str = "--controller") -> None:
         """Refuse controller settings that the chosen controller would not use (``rm_r1``
         uses the ``rm`` ones; ``none`` uses none)."""
-        used = controller_targets(controller)
+        controller = controller_spec.parse(controller, option)
+        used = set(controller.families)
         for name in self.values:
             target = lookup(name).target
             if target in CONTROLLER_TARGETS and target not in used:
                 owner = {"ilc": "pi_ilc or rm_ilc", "ctl": "module:Name"}.get(target, target)
                 raise MicrolatheError(f"--set {name} applies to {option} {owner}, not "
-                                      f"{controller}")
+                                      f"{controller.name}")
 
     def refuse_controller_settings(self, why: str) -> None:
         """Refuse every controller setting (a command that runs no controller of its own
@@ -401,12 +396,13 @@ class Settings:
                 raise MicrolatheError(f"--set {name}: {why}, so controller settings do not "
                                       "apply")
 
-    def controller_kwargs(self, name: str) -> dict:
-        """Keyword arguments of controller family ``name`` (``pi``, ``rm``, ``ilc``, ``ctl``;
-        a controller's own name, e.g. ``rm_ilc``, gives its base's)."""
-        if name not in self.controllers and ":" not in name:
-            name = name.partition("_")[0]
-        return dict(self.controllers.get("ctl" if ":" in name else name, {}))
+    def controller_kwargs(self, name) -> dict:
+        """Keyword arguments of controller family ``name`` (``pi``, ``rm``, ``ilc``, ``dob``,
+        ``ctl``); a controller (its name or spec, e.g. ``rm_ilc``) gives its base's."""
+        if isinstance(name, str) and name in self.controllers:
+            return dict(self.controllers[name])
+        family = controller_spec.parse(name).base_family
+        return dict(self.controllers.get(family, {})) if family else {}
 
 
 def as_settings(settings: Settings | Mapping[str, object] | None) -> Settings:

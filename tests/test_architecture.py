@@ -19,12 +19,13 @@ PACKAGE = ROOT / "microlathe_sim"
 
 LAYERS = [
     ("errors", "lazy"),
-    ("machine", "nc"),
+    ("machine", "nc", "controller_spec"),
     ("servo", "machining"),
     ("settings",),
     ("experiments",),
     ("output",),
     ("study",),
+    ("commands",),
     ("cli", "__init__"),
     ("__main__",),
 ]
@@ -83,11 +84,12 @@ def graph():
 def test_the_walker_sees_imports_of_every_form():
     """The walker itself: a module that is known to import lazily and with ``from X import Y``."""
     known, edges = graph()
-    # cli imports study and experiments lazily inside functions, experiments.names at module
-    # level
-    assert "microlathe_sim.study" in edges["microlathe_sim.cli"]
-    assert "microlathe_sim.experiments" in edges["microlathe_sim.cli"]
-    assert "microlathe_sim.experiments.names" in edges["microlathe_sim.cli"]
+    # commands.studies imports study and experiments lazily inside functions, the settings at
+    # module level; cli imports servo lazily (its dumps)
+    assert "microlathe_sim.study" in edges["microlathe_sim.commands.studies"]
+    assert "microlathe_sim.experiments.compare" in edges["microlathe_sim.commands.studies"]
+    assert "microlathe_sim.settings" in edges["microlathe_sim.commands.studies"]
+    assert "microlathe_sim.servo" in edges["microlathe_sim.cli"]
     # ``from microlathe_sim import nc`` is an import of the nc package
     assert "microlathe_sim.nc" in edges["microlathe_sim.experiments.closed_loop"]
     assert len(known) > 30
@@ -201,3 +203,33 @@ def _write(code: str) -> str:
     f.write(textwrap.dedent(code))
     f.close()
     return f.name
+
+
+def test_the_cli_holds_no_experiment_logic():
+    """cli.py parses, dispatches and prints: it imports neither MuJoCo nor numpy nor any
+    simulating layer (those are the commands' and the experiments'), lists no command by name
+    (each is one record in microlathe_sim.commands) and keeps no run state in module
+    globals (a command's exit code and rescued outputs are its Outcome)."""
+    path = PACKAGE / "cli.py"
+    tree = ast.parse(path.read_text())
+    imported = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            imported |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            imported.add(node.module or "")
+    heavy = {m for m in imported if m.split(".")[0] in ("mujoco", "numpy", "scipy", "controllers")
+             or m.startswith(("microlathe_sim.experiments", "microlathe_sim.machine",
+                              "microlathe_sim.study", "microlathe_sim.output",
+                              "microlathe_sim.machining", "microlathe_sim.nc"))}
+    assert not heavy, heavy
+    names = {c for c in ("feed", "hold", "check", "drive-curve", "run", "reproduce", "compare",
+                         "study", "machine", "view")}
+    literals = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
+                and isinstance(n.value, str)}
+    assert not names & literals, names & literals
+    mutable = [t.id for n in tree.body if isinstance(n, ast.Assign | ast.AnnAssign)
+               for t in (n.targets if isinstance(n, ast.Assign) else [n.target])
+               if isinstance(t, ast.Name) and isinstance(n.value, ast.Dict | ast.List | ast.Set)]
+    assert not mutable, mutable
+    assert len(path.read_text().splitlines()) <= 400

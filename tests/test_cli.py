@@ -71,7 +71,6 @@ def test_the_parsers_names_are_the_simulators():
     assert names.TRAJECTORY_NAMES == tuple(trajectories.TRAJECTORIES)
     assert closed_loop.CONTROLLERS == names.CONTROLLERS
     assert cutting.CONTROLLERS == names.CUTTING_CONTROLLERS
-    assert closed_loop.is_user_controller is names.is_user_controller
 
 
 def test_feed_json_reports_the_papers_feed_rate():

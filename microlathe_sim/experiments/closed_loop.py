@@ -7,19 +7,20 @@
 
 from __future__ import annotations
 
+import importlib
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from controllers import PI, OpenLoop, ReferenceModel
-from controllers.adaptive import AdaptivePI, AdaptiveReferenceModel
+from controllers import OpenLoop
 from controllers.learning import IterativeLearning
 from controllers.observer import DisturbanceObserver
-from microlathe_sim import nc
+from microlathe_sim import controller_spec, nc
+from microlathe_sim.controller_spec import ControllerSpec
 from microlathe_sim.errors import MicrolatheError
-from microlathe_sim.experiments.names import CONTROLLERS, is_user_controller
+from microlathe_sim.experiments.names import CONTROLLERS  # noqa: F401 - compare and tests read it here
 from microlathe_sim.experiments.trajectories import TRAJECTORIES, radial_error_um
 from microlathe_sim.machine import AXES, Machine
 from microlathe_sim.nc.planner import SpindleFollower
@@ -28,44 +29,43 @@ from microlathe_sim.servo.result import RunResult
 from microlathe_sim.settings import Settings, as_settings
 
 
-def check_controller_name(name: str, option: str = "--controller") -> str:
-    """``name`` if it is a built-in controller or looks like ``module:Name``; else one error."""
-    if name in CONTROLLERS or is_user_controller(name):
-        return name
-    raise MicrolatheError(f"{option}: unknown controller '{name}' (choose from "
-                          f"{', '.join(CONTROLLERS)}, or module:Name for your own class)")
+def check_controller_name(name, option: str = "--controller") -> ControllerSpec:
+    """The spec of ``name`` (:meth:`ControllerSpec.parse`: a built-in or ``module:Name``)."""
+    return controller_spec.parse(name, option)
 
 
-def load_user_controller(name: str):
-    """The class of ``module:Name`` (``+ilc`` stripped), imported; one clear error if the
-    module does not import or the class has no ``update``."""
+def load_user_controller(name):
+    """The class of a user's ``module:Name`` (a name or a spec), imported; one clear error if
+    the module does not import or the class has no ``update``."""
     import importlib
     import os
     import sys
 
-    module, _, cls = name.removesuffix("+ilc").partition(":")
+    spec = controller_spec.parse(name)
+    module, _, cls = spec.user.partition(":")
     if os.getcwd() not in sys.path:  # a module in the folder the command runs from, last
         sys.path.append(os.getcwd())
     try:
         mod = importlib.import_module(module)
     except Exception as err:  # noqa: BLE001 - any import failure is the user's to see
-        raise MicrolatheError(f"--controller {name}: cannot import module '{module}' "
+        raise MicrolatheError(f"--controller {spec.name}: cannot import module '{module}' "
                               f"({type(err).__name__}: {err})") from None
     klass = getattr(mod, cls, None)
     if klass is None:
-        raise MicrolatheError(f"--controller {name}: module '{module}' has no '{cls}'")
+        raise MicrolatheError(f"--controller {spec.name}: module '{module}' has no '{cls}'")
     if not callable(klass) or not callable(getattr(klass, "update", None)):
-        raise MicrolatheError(f"--controller {name}: '{cls}' is not a controller class (it "
+        raise MicrolatheError(f"--controller {spec.name}: '{cls}' is not a controller class (it "
                               "needs update(reference_um, measured_um) -> command)")
     return klass
 
 
-def _build_user(name: str, kw: dict):
+def _build_user(spec: ControllerSpec, kw: dict):
     """A user's controller from its ``--set ctl.KEY=VALUE`` arguments; ``period_s`` and
     ``output_limit`` are passed only when its constructor takes them."""
     import inspect
 
-    klass = load_user_controller(name)
+    name = spec.name
+    klass = load_user_controller(spec)
     try:
         params = inspect.signature(klass).parameters
     except (TypeError, ValueError):
@@ -104,70 +104,88 @@ class Experiment:
     machine: Machine | None = field(default=None, repr=False, compare=False)
 
 
-def make_controller(name: str, machine: Machine, config: RunConfig,
+def identify_drives(spec: ControllerSpec, machine: Machine, config: RunConfig,
+                    axes) -> dict:
+    """The drive models a controller needs before it can be built: for a hysteresis-
+    compensated one (``pi_hc``, ``rm_hc``), each axis's per-cycle curve identified on
+    ``machine`` with ``config``'s servo settings (:func:`~microlathe_sim.experiments.
+    drive_curve.identify_drive`, a ladder of open-loop runs); none for the others. Identify
+    once and hand the result to every run on the same machine and settings (``drives=``)."""
+    if not spec.hysteresis_compensated:
+        return {}
+    from microlathe_sim.experiments.drive_curve import identify_drive
+
+    return {a: identify_drive(machine, a, config) for a in axes}
+
+
+def make_controller(name, machine: Machine, config: RunConfig,
                     kwargs: Mapping[str, object] | None = None, *,
                     learning: Mapping[str, object] | None = None,
                     reference_period_s: float | None = None,
-                    observer: Mapping[str, object] | None = None, axis: str = "x"):
-    """Build controller ``name`` with its keyword arguments: "pi", "rm", "none", the learning
-    forms "pi_ilc" and "rm_ilc" (``learning``: the IterativeLearning arguments, over the
-    reference's period ``reference_period_s``), the hysteresis-compensated "pi_hc" and "rm_hc"
-    (the drive's per-cycle curve of ``axis`` identified on ``machine`` first, see
-    :mod:`~microlathe_sim.experiments.drive_curve`), or a user's ``module:Name`` (``+ilc``).
+                    observer: Mapping[str, object] | None = None, axis: str = "x",
+                    drive=None):
+    """Build the controller ``name`` (a name or a :class:`ControllerSpec`) with its keyword
+    arguments: its base, then each wrapper around it: learning (``ilc``: the
+    IterativeLearning arguments ``learning``, over the reference's period
+    ``reference_period_s``), a disturbance observer (``dob``: ``observer``), the hysteresis
+    compensation (``hc``: ``drive``, the axis's identified drive model, see
+    :func:`identify_drives`; identified here when not given).
 
     Unless given, ``period_s`` is the run's servo period and ``output_limit`` the drive's
     saturation command (the full step), as a servo's command range would be.
     """
-    if name.endswith("_hc"):
-        from controllers.hysteresis import HysteresisCompensation
-        from microlathe_sim.experiments.drive_curve import identify_drive
+    spec = controller_spec.parse(name, "controller")
+    if spec.learns and reference_period_s is None:
+        raise MicrolatheError(f"--controller {spec.name} learns over the periods of a periodic "
+                              "reference: use it with --trajectory sine or circle")
+    ctl = _make_base(spec, machine, config, kwargs)
+    for wrapper in spec.wrappers:
+        try:
+            if wrapper == "hc":
+                from controllers.hysteresis import HysteresisCompensation
 
-        base = make_controller(name.removesuffix("_hc"), machine, config, kwargs)
-        return HysteresisCompensation(base, identify_drive(machine, axis, config))
-    if name.endswith("_dob"):
-        base = make_controller(name.removesuffix("_dob"), machine, config, kwargs)
-        try:
-            return DisturbanceObserver(base, period_s=config.servo_period_s, **(observer or {}))
+                if drive is None:
+                    drive = identify_drives(spec, machine, config, (axis,))[axis]
+                ctl = HysteresisCompensation(ctl, drive)
+            elif wrapper == "dob":
+                ctl = DisturbanceObserver(ctl, period_s=config.servo_period_s,
+                                          **(observer or {}))
+            elif wrapper == "ilc":
+                ctl = IterativeLearning(ctl, reference_period_s,
+                                        servo_period_s=config.servo_period_s,
+                                        **(learning or {}))
+            else:  # r1 needs the cut's predicted forces: experiments.cutting puts it on
+                raise MicrolatheError(f"controller {spec.name}: the {wrapper} wrapper is "
+                                      "built by the cut (microlathe machine)")
         except ValueError as err:
-            raise MicrolatheError(f"{name}: {err}") from None
-    if name.endswith(("_ilc", "+ilc")):
-        if reference_period_s is None:
-            raise MicrolatheError(f"--controller {name} learns over the periods of a periodic "
-                                  "reference: use it with --trajectory sine or circle")
-        base = make_controller(name.removesuffix("_ilc").removesuffix("+ilc"), machine, config,
-                               kwargs)
-        try:
-            return IterativeLearning(base, reference_period_s,
-                                     servo_period_s=config.servo_period_s, **(learning or {}))
-        except ValueError as err:
-            raise MicrolatheError(f"{name}: {err}") from None
+            raise MicrolatheError(f"{spec.name}: {err}") from None
+    return ctl
+
+
+def _make_base(spec: ControllerSpec, machine: Machine, config: RunConfig, kwargs) -> object:
+    """The innermost controller of ``spec``, from its family's keyword arguments."""
     kw = dict(kwargs or {})
     kw.setdefault("period_s", config.servo_period_s)
     kw.setdefault("output_limit", full_stroke_command(machine, config))
-    if is_user_controller(name):
-        return _build_user(name, kw)
-    try:
-        if name == "pi":
-            return PI(**kw)
-        if name == "rm":
-            return ReferenceModel(**kw)
-        if name == "rm_adaptive":
-            return AdaptiveReferenceModel(**kw)
-        if name == "pi_adaptive":
-            fixed = sorted({"kp", "ki"} & set(kw))
-            if fixed:
-                raise MicrolatheError(f"pi_adaptive designs kp and ki from its estimates: "
-                                      f"{', '.join('pi.' + k for k in fixed)} does not apply")
-            return AdaptivePI(**kw)
-    except ValueError as err:
-        raise MicrolatheError(f"{name}: {err}") from None
-    if name == "none":
+    if spec.user:
+        return _build_user(spec, kw)
+    if spec.base == "none":
         return OpenLoop(command=0.0)
-    raise MicrolatheError(f"unknown controller '{name}' (choose from {', '.join(CONTROLLERS)})")
+    if spec.base == "pi_adaptive":
+        fixed = sorted({"kp", "ki"} & set(kw))
+        if fixed:
+            raise MicrolatheError(f"pi_adaptive designs kp and ki from its estimates: "
+                                  f"{', '.join('pi.' + k for k in fixed)} does not apply")
+    module, _, cls = controller_spec.BASES[spec.base].factory.partition(":")
+    klass = getattr(importlib.import_module(module), cls)
+    try:
+        return klass(**kw)
+    except ValueError as err:
+        raise MicrolatheError(f"{spec.name}: {err}") from None
 
 
-def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
-                   duration_s: float | None = None,
+def run_trajectory(trajectory: str, controller, *, axis: str = "x",
+                   duration_s: float | None = None, drives=None,
                    settings: Settings | Mapping[str, object] | None = None,
                    machine: Machine | None = None, model_path=None,
                    config_overrides: Mapping[str, object] | None = None,
@@ -176,7 +194,8 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
 
     Args:
         trajectory: "linear", "sine", "step" or "circle" (the circle servoes both axes).
-        controller: "pi", "rm", "none", "pi_ilc", "rm_ilc" or a user's "module:Name".
+        controller: a name ("pi", "rm", "rm_dob", ..., or a user's "module:Name") or its
+            :class:`~microlathe_sim.controller_spec.ControllerSpec`.
         axis: the servoed axis of a single-axis trajectory.
         duration_s: simulated seconds; default the trajectory's own.
         settings: the run's :class:`~microlathe_sim.settings.Settings` (parsed once at the
@@ -187,21 +206,25 @@ def run_trajectory(trajectory: str, controller: str, *, axis: str = "x",
             settings' own.
         axis_kwargs: per-axis controller keyword arguments, over those from ``settings`` (e.g.
             gains designed from each axis's identified model).
+        drives: the identified drive models of a hysteresis-compensated controller (from
+            :func:`identify_drives`; identified on ``machine`` when not given).
     """
     p = _prepare(trajectory, controller, axis=axis, duration_s=duration_s, settings=settings,
                  machine=machine, model_path=model_path, config_overrides=config_overrides,
-                 axis_kwargs=axis_kwargs)
+                 axis_kwargs=axis_kwargs, drives=drives)
     return p.finish(p.loop.run(p.controllers, references=p.references))
 
 
-def _prepare(trajectory: str, controller: str, *, axis: str = "x", duration_s=None,
+def _prepare(trajectory: str, controller, *, axis: str = "x", duration_s=None,
              settings=None, machine=None, model_path=None, config_overrides=None,
-             axis_kwargs=None) -> _Prepared:
-    """:func:`run_trajectory` up to its run: the loop, controllers and references."""
+             axis_kwargs=None, drives=None) -> _Prepared:
+    """:func:`run_trajectory` up to its run: the loop, controllers and references
+    (``drives``: the identified drive models of a hysteresis-compensated controller, see
+    :func:`identify_drives`; identified here when not given)."""
     if trajectory not in TRAJECTORIES:
         raise MicrolatheError(f"unknown trajectory '{trajectory}' "
                               f"(choose from {', '.join(TRAJECTORIES)})")
-    check_controller_name(controller, "controller")
+    spec = check_controller_name(controller, "controller")
     if axis not in AXES:
         raise MicrolatheError(f"unknown axis '{axis}' (axes: {', '.join(AXES)})")
     traj = TRAJECTORIES[trajectory]
@@ -210,21 +233,23 @@ def _prepare(trajectory: str, controller: str, *, axis: str = "x", duration_s=No
     config = settings.run_config(
         machine, duration_s if duration_s is not None else traj.default_duration_s)
     axes = AXES if traj.two_axis else (axis,)
-    ctl_kwargs = settings.controller_kwargs(controller)
+    if drives is None:
+        drives = identify_drives(spec, machine, config, axes)
+    ctl_kwargs = settings.controller_kwargs(spec)
     controllers = {}
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         for a in axes:
             kw = dict(ctl_kwargs)
             kw.update((axis_kwargs or {}).get(a, {}))
-            controllers[a] = make_controller(controller, machine, config, kw,
+            controllers[a] = make_controller(spec, machine, config, kw,
                                              learning=settings.controller_kwargs("ilc"),
                                              reference_period_s=traj.period_s,
                                              observer=settings.controller_kwargs("dob"),
-                                             axis=a)
+                                             axis=a, drive=drives.get(a))
     caught = sorted({str(x.message) for x in w})
     refs = traj.references(axis)
-    return _Prepared(trajectory, controller, axes, machine, ServoLoop(machine, config),
+    return _Prepared(trajectory, spec.name, axes, machine, ServoLoop(machine, config),
                      controllers, refs, caught)
 
 
@@ -358,7 +383,7 @@ class ProgramSetup:
     warnings: list[str]
 
 
-def program_setup(path, controller: str, *, scale: float = 1.0,
+def program_setup(path, controller, *, scale: float = 1.0,
                   settings: Settings | Mapping[str, object] | None = None,
                   machine: Machine | None = None,
                   model_path=None, config_overrides: Mapping[str, object] | None = None,
@@ -381,13 +406,15 @@ def program_setup(path, controller: str, *, scale: float = 1.0,
         motion = nc.plan(program, settings.run.servo_period_s, tail_s=tail_s + margin,
                          max_duration_s=max_duration_s + margin)
     config = settings.run_config(machine, motion.time_s[-1])
-    ctl_kwargs = settings.controller_kwargs(controller)
+    spec = controller_spec.parse(controller)
+    drives = identify_drives(spec, machine, config, AXES)
+    ctl_kwargs = settings.controller_kwargs(spec)
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
-        controllers = {a: make_controller(controller, machine, config, ctl_kwargs,
+        controllers = {a: make_controller(spec, machine, config, ctl_kwargs,
                                           learning=settings.controller_kwargs("ilc"),
                                           observer=settings.controller_kwargs("dob"),
-                                          axis=a)
+                                          axis=a, drive=drives.get(a))
                        for a in AXES}
     caught = sorted({str(x.message) for x in w}) + program.warnings
     return ProgramSetup(program, machine, motion, config, controllers, settings, caught)
@@ -401,7 +428,7 @@ def spindle_follower(motion, config, volts):
     return SpindleFollower(motion, config.servo_period_s, volts)
 
 
-def run_program(path, controller: str, *, scale: float = 1.0,
+def run_program(path, controller, *, scale: float = 1.0,
                 settings: Settings | Mapping[str, object] | None = None,
                 machine: Machine | None = None,
                 model_path=None, config_overrides: Mapping[str, object] | None = None,
@@ -431,7 +458,8 @@ def run_program(path, controller: str, *, scale: float = 1.0,
     m["contour_error_rms_um"] = float(np.sqrt(np.mean(ce ** 2)))
     m["program_duration_s"] = motion.duration_s
     m["pulses"] = {"x": int(np.abs(motion.pulses_x).sum()), "z": int(np.abs(motion.pulses_z).sum())}
-    ex = Experiment(trajectory=str(path), controller=controller, axes=AXES, result=result,
+    ex = Experiment(trajectory=str(path), controller=controller_spec.parse(controller).name,
+                    axes=AXES, result=result,
                     metrics=m, warnings=caught,
                     controller_repr={a: repr(c) for a, c in controllers.items()},
                     machine=machine)

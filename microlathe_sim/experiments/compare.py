@@ -6,13 +6,15 @@ linear, step, sine and circle, the sine and the circle for ``periods`` periods (
 is measured after it has happened), in parallel worker processes, a few runs to a worker call
 stepped together on one ``mujoco.batch.Batch``. Learning controllers need a periodic
 reference: they run the sine and the circle only.
-Each controller's worst case over issue 17's ranges: :mod:`microlathe_sim.study.robustness`.
+Each controller's worst case over the plant's ranges: :mod:`microlathe_sim.study.robustness`.
+The hysteresis-compensated controllers' drive curves are identified once, before the runs.
 """
 
 from __future__ import annotations
 
+from microlathe_sim import controller_spec
 from microlathe_sim.errors import MicrolatheError
-from microlathe_sim.experiments.closed_loop import CONTROLLERS, run_trajectories
+from microlathe_sim.experiments.closed_loop import CONTROLLERS, identify_drives, run_trajectories
 from microlathe_sim.experiments.parallel import Progress, TaskPool, default_workers
 from microlathe_sim.experiments.trajectories import TRAJECTORIES
 
@@ -32,20 +34,56 @@ FIGURES = {  # (test, metric key, where) shown in COMPARE.md, in this order
 
 
 def _tasks(many: list[tuple]) -> list:
-    """Runs ``(xml, trajectory, controller, duration_s, run_fields)`` stepped together
+    """Runs ``(xml, trajectory, controller, duration_s, run_fields, drives)`` stepped together
     (``run_trajectories``), each on its own machine; a run that failed raises its error, as it
     would alone. Returns each run's metrics and controller reprs."""
     from microlathe_sim.machine import Machine
 
     jobs = [{"trajectory": t, "controller": c, "duration_s": d, "config_overrides": f,
-             "machine": Machine.from_xml(xml)} for xml, t, c, d, f in many]
+             "machine": Machine.from_xml(xml), "drives": drives}
+            for xml, t, c, d, f, drives in many]
     return [(ex.metrics, ex.controller_repr)
             for ex in run_trajectories(jobs, raise_errors=True)]
 
 
-def applies(controller: str, trajectory: str) -> bool:
+def applies(controller, trajectory: str) -> bool:
     """Learning needs a periodic reference."""
-    return not controller.endswith("_ilc") or TRAJECTORIES[trajectory].period_s is not None
+    return (not controller_spec.parse(controller).learns
+            or TRAJECTORIES[trajectory].period_s is not None)
+
+
+def check_controllers(controllers) -> None:
+    """Refuse a controller :func:`compare` does not run (the built-ins, by their defaults)."""
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise MicrolatheError(f"--controllers: unknown controller '{c}' (choose from "
+                                  f"{', '.join(DEFAULT_CONTROLLERS)})")
+
+
+def simulated_seconds(controllers, periods: int) -> float:
+    """Simulated seconds of all the runs of :func:`compare` (for the up-front bound): per
+    controller the four tests it applies to, the periodic ones over ``periods`` periods."""
+    total = 0.0
+    for c in controllers:
+        for t in TESTS:
+            if applies(c, t):
+                traj = TRAJECTORIES[t]
+                total += traj.period_s * periods if traj.period_s else traj.default_duration_s
+    return total
+
+
+def _drives(machine, controllers, run_fields) -> dict:
+    """The drive models of the hysteresis-compensated controllers among ``controllers``,
+    identified once on ``machine`` with the runs' settings (they do not depend on the base)."""
+    from microlathe_sim.settings import Settings
+
+    specs = [controller_spec.parse(c) for c in controllers]
+    wanted = [s for s in specs if s.hysteresis_compensated]
+    if not wanted:
+        return {}
+    settings = Settings().with_run(**(run_fields or {}))
+    models = identify_drives(wanted[0], machine, settings.run_config(machine, 1.0), ("x", "z"))
+    return {s.name: models for s in wanted}
 
 
 def compare(machine, controllers=DEFAULT_CONTROLLERS, *, periods: int = 10,
@@ -53,15 +91,14 @@ def compare(machine, controllers=DEFAULT_CONTROLLERS, *, periods: int = 10,
             run_fields: dict | None = None) -> dict:
     """Run ``controllers`` on the four tests; return ``{"runs": {test: {controller: metrics}},
     "figures": {controller: {figure: value or None}}, ...}``."""
-    for c in controllers:
-        if c not in CONTROLLERS:
-            raise MicrolatheError(f"--controllers: unknown controller '{c}' (choose from "
-                                  f"{', '.join(DEFAULT_CONTROLLERS)})")
+    check_controllers(controllers)
     if not 1 <= periods <= 100:
         raise MicrolatheError(f"--periods must be between 1 and 100, got {periods}")
     durations = {t: (TRAJECTORIES[t].period_s * periods if TRAJECTORIES[t].period_s
                      else TRAJECTORIES[t].default_duration_s) for t in TESTS}
-    tasks = [(f"{t} {c}", (machine.xml, t, c, durations[t], dict(run_fields or {})))
+    drives = _drives(machine, controllers, run_fields)
+    tasks = [(f"{t} {c}", (machine.xml, t, c, durations[t], dict(run_fields or {}),
+                           drives.get(c, {})))
              for c in controllers for t in TESTS if applies(c, t)]
     bar = Progress(len(tasks), prefix="compare ", enabled=progress)
     with TaskPool(workers or default_workers()) as pool:

@@ -6,17 +6,17 @@ and the surface metrics into a :class:`CutResult`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from controllers import WithRejection
-from microlathe_sim import nc
+from microlathe_sim import controller_spec, nc
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.closed_loop import (
     Experiment,
-    is_user_controller,
     program_setup,
     spindle_follower,
 )
@@ -48,21 +48,21 @@ class CutResult:
     measured: object = None  # the SurfaceMetrics, with the profiles and sections
 
 
-def machine_program(path, controller: str = "rm", *, settings=None, machine=None,
+def machine_program(path, controller="rm", *, settings=None, machine=None,
                     scale: float = 1.0, da_um: float = 0.1, nose_um: float = 100.0,
                     tail_s: float = 0.05, model: CuttingModel | None = None,
                     max_duration_s: float = nc.MAX_DURATION_S,
                     lambda_c_mm: float | None = None, upr: int = 50,
                     sources: ErrorSources | None = None,
                     nc_options: dict | None = None) -> CutResult:
-    """Cut the part program ``path`` with ``controller`` (pi, rm, rm_r1 or none); measure the
+    """Cut the part program ``path`` with ``controller`` (a name of :data:`CONTROLLERS`, a
+    user's ``module:Name``, or a spec; ``rm_r1`` adds eq. 4's force rejection); measure the
     surface by ISO 21920 and ISO 12181 (``lambda_c_mm``: the roughness cut-off, default by ISO
     4288's table; ``upr``: the roundness filter). ``sources``: the error sources on (default
     none: kinematics, the servo's error and the cutting forces on the slides and spindle)."""
-    if controller not in CONTROLLERS and not is_user_controller(controller):
-        raise MicrolatheError(f"unknown controller '{controller}' (choose from "
-                              f"{', '.join(CONTROLLERS)}, or module:Name for your own class)")
-    base = "rm" if controller == "rm_r1" else controller
+    spec = controller_spec.parse(controller, "controller", cutting=True)
+    r1 = "r1" in spec.wrappers
+    base = dataclasses.replace(spec, name=spec.base, wrappers=()) if r1 else spec
     setup = program_setup(path, base, scale=scale, settings=settings, machine=machine,
                           tail_s=tail_s, max_duration_s=max_duration_s, nc_options=nc_options)
     program, machine, motion, config, controllers = (
@@ -77,14 +77,12 @@ def machine_program(path, controller: str = "rm", *, settings=None, machine=None
                       r0_um=probe.r_stock_um)
     if sources is not None and sources.spindle is not None and np.any(motion.spindle_rpm):
         # the bearing's defect frequencies follow the programmed spindle speed
-        import dataclasses
-
         sources = dataclasses.replace(sources, spindle=dataclasses.replace(
             sources.spindle, nominal_rpm=float(np.max(np.abs(motion.spindle_rpm)))))
     cutting = Cutting(machine, surface, nose_um=nose_um, model=model, sources=sources,
                       duration_s=float(motion.time_s[-1]))
     predicted = check_program(program, motion, cutting)
-    if controller == "rm_r1":
+    if r1:
         # R1 = G1/G for the z slide: each step is shortened by F/k (the feed PZT's compliance),
         # G1 = (1/k)/(D s) [um/N] while stepping; its static part alpha2/(k D) [command/N].
         # The x slide is held by friction far above the cutting forces: G1 = 0, no R1.
@@ -126,18 +124,52 @@ def machine_program(path, controller: str = "rm", *, settings=None, machine=None
         "nose_radius_um": nose_um, "grid_um": da_um, "program_duration_s": motion.duration_s,
         "sim_s": result.sim_s, "wall_s": result.wall_s, "rtf": result.rtf,
         "warnings": setup.warnings,
-        "controller": controller,
+        "controller": spec.name,
         "error_sources": cutting.sources.names,
         "toolpost_stiffness_n_per_um": _toolpost_stiffness(machine),
         "min_chip_um": cutting.min_chip_um,
     }
-    ex = Experiment(trajectory=str(path), controller=controller, axes=AXES, result=result,
+    ex = Experiment(trajectory=str(path), controller=spec.name, axes=AXES, result=result,
                     metrics=run_metrics(result, "program", AXES),
                     controller_repr={a: repr(c) for a, c in controllers.items()},
                     machine=machine)
     ex.program = program
     ex.motion = motion
     return CutResult(ex, surface, nominal, metrics, hist, cutting, measured=sm)
+
+
+COMPARED_CONTROLLERS = ("pi", "rm", "rm_r1")
+"""The controllers ``microlathe machine --compare`` cuts with (the paper's PI and RM, and RM
+with eq. 4's force rejection)."""
+
+
+def cut_plan(controller, sources: ErrorSources, *, compare: bool = False,
+             seed: int = 0) -> list[tuple[str, object, ErrorSources]]:
+    """The cuts of ``microlathe machine``, as (folder, controller, error sources): the one cut
+    asked for; with ``compare``, :data:`COMPARED_CONTROLLERS` with ``sources``, then
+    ``controller`` with every error source off, each alone and all on (``sources/<name>``).
+    The same cut asked twice is cut once (:func:`run_cuts`)."""
+    spec = controller_spec.parse(controller, "controller", cutting=True)
+    if not compare:
+        return [(spec.name, spec, sources)]
+    from microlathe_sim.machining import SOURCES
+
+    plan = [(c, controller_spec.parse(c, cutting=True), sources) for c in COMPARED_CONTROLLERS]
+    for name in ("none", *SOURCES, "all"):
+        plan.append((f"sources/{name}", spec, ErrorSources.parse(name, seed=seed)))
+    return plan
+
+
+def run_cuts(path, plan, *, done=None, **kwargs):
+    """Each cut of ``plan`` (:func:`cut_plan`) by :func:`machine_program` with ``kwargs``, as
+    a generator of (folder, CutResult), so that each cut's files can be written as soon as it
+    is done; a cut equal to an earlier one (same controller and sources) is not cut again."""
+    seen: dict = {}
+    for folder, controller, sources in plan:
+        key = (controller.name, tuple(sources.names))
+        if key not in seen:
+            seen[key] = machine_program(path, controller, sources=sources, **kwargs)
+        yield folder, seen[key]
 
 
 def _toolpost_stiffness(machine) -> float | None:

@@ -31,9 +31,6 @@ RUN_S = 0.25
 SETTLE_S = 0.05
 STEP_THRESHOLDS = 12
 
-_CACHE: dict = {}
-
-
 def measure_moves(machine, axis: str, config: RunConfig, ladder_um=LADDER_UM,
                   run_s: float = RUN_S,
                   settle_s: float = SETTLE_S) -> tuple[np.ndarray, np.ndarray]:
@@ -73,16 +70,13 @@ def fit_drive(d_um, moves_um, *, command_gain_um: float, fine_threshold_um: floa
 
 
 def identify_drive(machine, axis: str, config: RunConfig) -> StepFeedModel:
-    """Run the ladder on ``axis`` and fit its model (cached per machine, axis and run
-    settings, so that a two-axis run or a comparison identifies each axis once)."""
+    """Run the ladder on ``axis`` and fit its model. It costs a ladder of open-loop runs:
+    identify once per machine and settings (``experiments.closed_loop.identify_drives``) and
+    hand the model to every run that needs it."""
     cfg = config.resolve(machine)
-    key = (machine.xml, axis, dataclasses.replace(cfg, duration_s=RUN_S, trace_window_s=None))
-    if key in _CACHE:
-        return _CACHE[key]
     d, moves = measure_moves(machine, axis, cfg)
     model = fit_drive(d, moves, command_gain_um=cfg.command_gain_um,
                       fine_threshold_um=cfg.fine_threshold_um,
                       full_step_um=machine.design.pzt_stroke_m * 1e6)
     model.ladder = {"d_um": d.tolist(), "move_um": moves.tolist()}
-    _CACHE[key] = model
     return model

@@ -1,6 +1,7 @@
 """One palette and one naming for controllers and signals, shared by figures and recordings.
 
-Pure data and arithmetic (no imports from the package): each controller keeps its colour and its
+Pure data and arithmetic (from the package, only the controllers' registry): each controller
+keeps its colour and its
 short name everywhere, in the PNG figures, the rerun recordings and their legends. Signals have
 one style each: the reference dashed grey (in rerun, which draws no dashes, a thin grey line),
 the true position solid in the controller's colour, the encoder's reading thin and lighter.
@@ -11,18 +12,22 @@ from __future__ import annotations
 import math
 import zlib
 
-CONTROLLER_COLORS = {"pi": "#1f77b4", "rm": "#d62728", "rm_best": "#2ca02c",
-                     "rm_tustin": "#9467bd", "rm_r1": "#ff7f0e", "none": "#7f7f7f",
-                     "pi_ilc": "#17becf", "rm_ilc": "#e377c2", "rm_adaptive": "#8c564b",
-                     "pi_dob": "#393b79", "rm_dob": "#bcbd22", "pi_hc": "#6b6ecf",
-                     "rm_hc": "#e7969c", "pi_adaptive": "#c49c94"}
-"""Matplotlib's tab10 colours, one per controller (hex RGB)."""
+from microlathe_sim import controller_spec
 
-CONTROLLER_NAMES = {"pi": "PI", "rm": "RM eq. 12", "rm_best": "RM best wn",
-                    "rm_tustin": "RM Tustin", "rm_r1": "RM+R1", "none": "open loop",
-                    "pi_ilc": "PI+ILC", "rm_ilc": "RM+ILC", "rm_adaptive": "adaptive RM",
-                    "pi_dob": "PI+DOB", "rm_dob": "RM+DOB", "pi_hc": "PI+HC", "rm_hc": "RM+HC",
-                    "pi_adaptive": "adaptive PI"}
+SERIES_COLORS = {"rm_best": "#2ca02c", "rm_tustin": "#9467bd"}
+"""Colours of the series that are variants of a controller, not controllers (``reproduce``'s
+RM at its best wn and in Tustin's discretisation); a controller's own colour and label are
+its registry entry's (:mod:`microlathe_sim.controller_spec`)."""
+
+SERIES_NAMES = {"rm_best": "RM best wn", "rm_tustin": "RM Tustin"}
+"""Short names of those series for legends."""
+
+CONTROLLER_COLORS = {**{n: controller_spec.colour(n) for n in controller_spec.NAMES},
+                     **SERIES_COLORS}
+"""Every fixed colour, by controller or series name (hex RGB; matplotlib's tab10 and tab20)."""
+
+CONTROLLER_NAMES = {**{n: controller_spec.label(n) for n in controller_spec.NAMES},
+                    **SERIES_NAMES}
 """Short names for legends (the figures' panel titles say more)."""
 
 # further colours, for controllers without a fixed one (later controllers, your own)

@@ -166,9 +166,14 @@ def _run_locked(spec: StudySpec, out_dir: Path, *, workers, dask, resume, progre
 
 
 class StudyInterrupted(MicrolatheError):
-    """Ctrl-C: what finished is saved; --resume finishes the rest."""
+    """Ctrl-C: what finished is saved; --resume finishes the rest (exit code 130)."""
+
+    exit_code = 130
+    label = ""
 
 
 class StudyIncomplete(MicrolatheError):
     """The study ran but gave nothing usable (every sample failed) or stopped for want of Dask
     workers; results.csv and, when the study ended, summary.json are written (exit code 3)."""
+
+    exit_code = 3

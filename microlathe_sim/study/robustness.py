@@ -1,7 +1,7 @@
 """Each controller's worst case (``microlathe compare --robustness``), through the study engine.
 
-:func:`robustness` runs one study per controller (one parameter at a time over issue 17's
-ranges, ``ROBUSTNESS_RANGES``) and gives its worst case beside its nominal (the shipped
+:func:`robustness` runs one study per controller (one parameter at a time over the
+plant's ranges, ``ROBUSTNESS_RANGES``) and gives its worst case beside its nominal (the shipped
 machine, from :func:`~microlathe_sim.experiments.compare.compare`'s own run of the same test).
 """
 
@@ -23,7 +23,7 @@ ROBUSTNESS_RANGES = {
     "pzt.stiffness_n_per_m": (5e6, 2e7),  # 1e7 N/m nominal, x0.5-x2
     "encoder.noise_um": (0.0, 0.02),
 }
-"""Issue 17's ranges: guide friction, moving mass, PZT stiffness, encoder noise."""
+"""The plant's ranges: guide friction, moving mass, PZT stiffness, encoder noise."""
 ROBUSTNESS_LEVELS = 3
 """Levels per parameter besides the centre (OAT: 1 + 4 x 3 = 13 samples per controller)."""
 
@@ -37,11 +37,17 @@ def robustness_test(controller: str, periods: int) -> tuple[str, str, float]:
     return "linear", "tracking_max_abs_error_um", TRAJECTORIES["linear"].default_duration_s
 
 
+def simulated_seconds(controllers, periods: int) -> float:
+    """Simulated seconds of the robustness studies of ``controllers`` (13 samples each)."""
+    n = 1 + ROBUSTNESS_LEVELS * len(ROBUSTNESS_RANGES)
+    return sum(n * robustness_test(c, periods)[2] for c in controllers)
+
+
 def robustness_spec_text(controller: str, periods: int, settings: dict | None = None) -> str:
     """A study spec (TOML) that ``microlathe study`` runs as it is."""
     test, metric, duration = robustness_test(controller, periods)
     lines = [f"# Robustness of {controller} (microlathe compare --robustness): {metric} on the",
-             "# " + test + " test, one parameter at a time over issue 17's ranges.",
+             "# " + test + " test, one parameter at a time over the plant's ranges.",
              'method = "oat"', f"samples = {ROBUSTNESS_LEVELS}", "seed = 1",
              f'trajectory = "{test}"', f'controller = "{controller}"',
              f"duration_s = {duration!r}", f'metrics = ["{metric}"]', "[parameters]"]

@@ -11,6 +11,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from microlathe_sim import controller_spec
 from microlathe_sim.errors import MicrolatheError, decode_text
 from microlathe_sim.experiments.trajectories import TRAJECTORIES
 from microlathe_sim.settings import REGISTRY, USER_PREFIX, lookup
@@ -134,12 +135,12 @@ def parse_spec(text: str, where: str = "spec") -> StudySpec:
     if raw["trajectory"] not in TRAJECTORIES:
         fail("trajectory", f"must be one of {', '.join(TRAJECTORIES)}, "
                            f"got {raw['trajectory']!r}")
-    from microlathe_sim.experiments.closed_loop import CONTROLLERS, is_user_controller
-
     ctl = raw["controller"]
-    if not isinstance(ctl, str) or not (ctl in CONTROLLERS or is_user_controller(ctl)):
-        fail("controller", f"must be one of {', '.join(CONTROLLERS)} or module:Name (your own "
-                           f"class), got {ctl!r}")
+    try:
+        ctl_spec = controller_spec.parse(ctl)
+    except MicrolatheError:
+        fail("controller", f"must be one of {', '.join(controller_spec.trajectory_names())} or "
+                           f"module:Name (your own class), got {ctl!r}")
     dur = raw["duration_s"]
     if isinstance(dur, bool) or not isinstance(dur, int | float) or not dur > 0 \
             or not math.isfinite(dur):
@@ -215,7 +216,7 @@ def parse_spec(text: str, where: str = "spec") -> StudySpec:
         fail("settings", "must be a table")
     fixed = {}
     for name, value in settings.items():
-        user_arg = name.startswith(USER_PREFIX) and is_user_controller(ctl)
+        user_arg = name.startswith(USER_PREFIX) and ctl_spec.user is not None
         if name not in REGISTRY and not user_arg:
             fail(name, f"unknown parameter (known: {', '.join(sorted(REGISTRY))}, or "
                        f"{USER_PREFIX}KEY for a module:Name controller)")

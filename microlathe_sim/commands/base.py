@@ -1,0 +1,301 @@
+"""What every command shares: the :class:`Command` record, the :class:`Outcome` of a run, the
+common options and the checks made before any work."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.settings import Settings
+
+
+@dataclass
+class Outcome:
+    """What a command leaves besides its result: its exit code and the outputs it had to
+    write elsewhere (the disk filled, a folder vanished): ``main`` prints ``notes`` as its one
+    error line after the results, with exit code 2."""
+
+    command: str
+    exit_code: int = 0
+    rescued: dict[str, Path] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    def save(self, write, target, option: str, *, folder: bool):
+        """``write(target)``; if that fails although the output was checked before the run,
+        write it into a new folder under the system's temporary folder instead and note
+        where: nothing computed is lost."""
+        key = str(target)
+        if key in self.rescued:  # a folder that failed before: its later files go there too
+            return write(self.rescued[key])
+        try:
+            return write(Path(target))
+        except (OSError, RuntimeError) as err:
+            import tempfile
+
+            reason = getattr(err, "strerror", None) or str(err).splitlines()[0]
+            base = Path(tempfile.mkdtemp(prefix="microlathe-rescued-"))
+            self.rescued[key] = base if folder else base / Path(target).name
+            result = write(self.rescued[key])
+            self.notes.append(f"{option} {target} could not be written ({reason}); "
+                              f"saved in {self.rescued[key]} instead")
+            return result
+
+    def where(self, target) -> Path:
+        """Where ``target`` was written (itself, or its rescue folder)."""
+        return self.rescued.get(str(target), Path(target))
+
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand of ``microlathe``.
+
+    Attributes:
+        name: the subcommand (``microlathe NAME``).
+        help: its line in ``microlathe --help``.
+        description: its ``--help`` text.
+        arguments: adds its arguments to its parser.
+        run: ``run(args, outcome) -> result`` (a JSON-able dict); raises MicrolatheError.
+        prints: ``"table"``: ``main`` prints the result as a table (or ``--json``);
+            ``"own"``: the command prints its own report (``--json`` still prints the result).
+        outputs: the options naming outputs it writes, checked before the run: ``"rrd"``
+            (a file), ``"out"`` (a folder).
+        preload: the heavy modules it imports, loaded up front by ``cli.preload``.
+        preload_more: further modules for some arguments (``args -> names``).
+        epilog: ``--help``'s last paragraph (a callable: built only when asked).
+    """
+
+    name: str
+    help: str
+    description: str
+    arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable
+    prints: str = "table"
+    outputs: tuple[str, ...] = ()
+    preload: tuple[str, ...] = ()
+    preload_more: Callable | None = None
+    epilog: Callable[[], str] | None = None
+
+    def modules(self, args) -> list[str]:
+        """The modules to preload for ``args``."""
+        wanted = list(self.preload)
+        if self.preload_more is not None:
+            wanted += self.preload_more(args)
+        if getattr(args, "rrd", None):
+            wanted += ["rerun", "microlathe_sim.output.recording"]
+        if getattr(args, "json", False):
+            wanted.append("microlathe_sim.servo")  # its dumps prints the JSON
+        return list(dict.fromkeys(wanted))
+
+    def check_outputs(self, args) -> None:
+        """Every output of the command checked before it runs: nothing computed is lost."""
+        if "rrd" in self.outputs and getattr(args, "rrd", None):
+            writable_at(Path(args.rrd), "--rrd", folder=False)
+        if "out" in self.outputs and getattr(args, "out", None):
+            writable_at(Path(args.out), "--out", folder=True)
+
+
+SIMULATION = ("numpy", "mujoco", "controllers", "microlathe_sim.machine", "microlathe_sim.servo")
+FIGURES = ("matplotlib.pyplot",)
+
+MAX_STEPS = 1e9
+"""Physics steps one command may take (about 2 hours at this machine's speed)."""
+
+
+def positive_float(name: str):
+    """argparse type: a finite number > 0, or one error naming ``name``."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got '{text}'") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{name} must be positive, got '{text}'")
+        return value
+    return parse
+
+
+def controller_type(*, cutting: bool = False):
+    """argparse type of --controller: its :class:`~microlathe_sim.controller_spec.
+    ControllerSpec` (a built-in name or a user's module:Name), decoded once here."""
+    from microlathe_sim.controller_spec import ControllerSpec
+
+    def parse(text: str):
+        try:
+            return ControllerSpec.parse(text, cutting=cutting)
+        except MicrolatheError as err:
+            raise argparse.ArgumentTypeError(str(err).removeprefix("--controller: ")) from None
+
+    return parse
+
+
+def rrd_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rrd", metavar="PATH", default=None,
+                   help="write a rerun recording of the run (open it with 'microlathe view PATH')")
+    p.add_argument("--magnification", type=positive_float("--magnification"), default=None,
+                   metavar="K", help="slide displacement magnification in the recording's 3D "
+                                     "view (default: the largest excursion shows as about 3 "
+                                     "mm, x1 to x1000)")
+
+
+def limit_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--max-duration", type=positive_float("--max-duration"), default=600.0,
+                   metavar="S", help="refuse runs longer than S simulated seconds (default 600)")
+
+
+def nc_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tool-table", metavar="FILE", default=None,
+                   help="a tool table in LinuxCNC's tool.tbl format (default: the diamond alone, "
+                        "T1)")
+    p.add_argument("--subroutine-path", metavar="DIR", action="append", default=[],
+                   help="a folder searched for o<name> call subroutines kept as DIR/name.ngc "
+                        "(LinuxCNC's SUBROUTINE_PATH; repeatable, or DIR1:DIR2; the program's "
+                        "own folder is searched last)")
+
+
+def nc_options(args) -> dict:
+    """:func:`microlathe_sim.nc.load`'s options from --tool-table and --subroutine-path."""
+    dirs = [d for entry in args.subroutine_path for d in entry.split(":") if d]
+    for d in dirs:
+        if not Path(d).is_dir():
+            raise MicrolatheError(f"--subroutine-path {d}: not a folder")
+    return {"tool_table": args.tool_table, "subroutine_path": dirs}
+
+
+def common_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", metavar="PATH", default=None,
+                   help="MJCF of the machine (default: the shipped model/microlathe.xml)")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.add_argument("--no-hysteresis", action="store_true",
+                   help="switch the feed PZT hysteresis off")
+    p.add_argument("--timestep", type=positive_float("--timestep"), default=None, metavar="S",
+                   help="physics timestep in s (default: the model's own, or sim.preset's)")
+
+
+def machine_set_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a machine or drive parameter, e.g. guide.presliding_um=0, "
+                        "sim.friction=stribeck (repeatable; controller ones do not apply)")
+
+
+def bounded(duration_s: float, args, what: str, timestep_s: float | None = None,
+            timestep_option: str = "--timestep") -> None:
+    """Refuse, before anything is allocated, work beyond the documented limits, and a
+    ``--duration`` shorter than one servo period (nothing would be measured)."""
+    from microlathe_sim.servo import RunConfig
+
+    period = RunConfig().servo_period_s
+    if getattr(args, "duration", None) is not None and args.duration < period:
+        raise MicrolatheError(f"--duration must be at least one servo period ({period:g} s), "
+                              f"got {args.duration:g}")
+    if duration_s > args.max_duration:
+        raise MicrolatheError(f"{what} is {duration_s:g} s simulated, more than --max-duration "
+                              f"{args.max_duration:g} s; raise --max-duration to run it")
+    dt = timestep_s if timestep_s is not None else model_timestep(getattr(args, "model", None))
+    if duration_s / dt > MAX_STEPS:
+        raise MicrolatheError(f"{timestep_option} {dt:g} makes {duration_s / dt:.3g} physics "
+                              f"steps for {duration_s:g} s, more than {MAX_STEPS:.0e}")
+
+
+def model_timestep(path) -> float:
+    """The timestep the model file sets (its spec is read, not compiled)."""
+    import mujoco
+
+    from microlathe_sim.machine import default_model_path
+
+    try:
+        return float(mujoco.MjSpec.from_file(str(path or default_model_path())).option.timestep)
+    except ValueError:
+        return 5e-6  # unreadable: the load that follows names the file and line
+
+
+def trace_window(duration_s: float, start_s: float = 0.1) -> tuple[float, float]:
+    """The physics-rate window a recording's cycle view shows: 20 ms from ``start_s`` (from 0
+    when the run is shorter)."""
+    start = start_s if duration_s >= start_s + 0.02 else 0.0
+    return (start, min(start + 0.02, duration_s))
+
+
+def machine_settings(args, **run_fields) -> Settings:
+    """The settings of the open-loop commands: --set (machine and drive), --no-hysteresis,
+    --timestep."""
+    from microlathe_sim.machine import MachineParams
+
+    params = MachineParams(pzt_hysteresis=not args.no_hysteresis, timestep_s=args.timestep)
+    settings = Settings.parse(args.set, machine=params, **run_fields)
+    settings.refuse_controller_settings(f"{args.command} runs no controller")
+    return settings
+
+
+def record(args, outcome: Outcome, runs) -> Path | None:
+    """The --rrd recording of ``runs`` (RecordedRun), if asked for."""
+    if not getattr(args, "rrd", None):
+        return None
+    from microlathe_sim.output.recording import write_recording
+
+    path = outcome.save(lambda p: write_recording(p, runs, magnification=args.magnification),
+                        args.rrd, "--rrd", folder=False)
+    if str(args.rrd) not in outcome.rescued:  # else main's error line says where it went
+        print(f"wrote {path}", file=sys.stderr)
+    return path
+
+
+def recorded(machine, result, **kw) -> list:
+    """One run, as :func:`record` takes it."""
+    from microlathe_sim.output.recording import RecordedRun
+
+    return [RecordedRun("/run", machine, result, **kw)]  # controller "": open loop
+
+
+def print_table(out: dict) -> None:
+    """A result as a two-column table: ``axes`` flattened to ``x.name``, lists and dicts as
+    JSON, floats to 6 significant digits."""
+    import json
+
+    flat = {}
+    for key, value in out.items():
+        if key == "axes":
+            for axis, metrics in value.items():
+                for name, v in metrics.items():
+                    flat[f"{axis}.{name}"] = v
+        elif isinstance(value, dict | list):
+            if value:
+                flat[key] = json.dumps(value)
+        else:
+            flat[key] = value
+    width = max(len(k) for k in flat)
+    for key, value in flat.items():
+        text = f"{value:.6g}" if isinstance(value, float) else str(value)
+        print(f"{key:<{width}}  {text}")
+
+
+def positive_workers(args) -> None:
+    if args.workers is not None and args.workers < 1:
+        raise MicrolatheError(f"--workers must be at least 1, got {args.workers}")
+
+
+def writable_at(path: Path, option: str, *, folder: bool) -> None:
+    """Refuse, before any work, an output that cannot be written: a file where a folder is
+    meant or the reverse, a parent that is a file, a place where nothing can be created."""
+    import tempfile
+
+    if path.exists():
+        if folder and not path.is_dir():
+            raise MicrolatheError(f"{option} {path} exists and is not a folder")
+        if not folder and path.is_dir():
+            raise MicrolatheError(f"{option} {path} is a folder; give a file name")
+    base = path if folder and path.is_dir() else path.parent
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise MicrolatheError(f"{option} {path}: {base} is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=base):
+            pass
+    except OSError as err:
+        raise MicrolatheError(f"{option} {path}: cannot write in {base} "
+                              f"({err.strerror or err})") from None

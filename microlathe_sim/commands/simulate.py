@@ -1,0 +1,264 @@
+"""The commands that run one simulation: ``feed``, ``hold``, ``drive-curve``, ``run``, and
+``check`` (a part program planned, not run)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from microlathe_sim.commands.base import (
+    FIGURES,
+    SIMULATION,
+    Command,
+    bounded,
+    common_options,
+    controller_type,
+    limit_options,
+    machine_set_option,
+    machine_settings,
+    nc_arguments,
+    nc_options,
+    positive_float,
+    record,
+    recorded,
+    rrd_options,
+    trace_window,
+)
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.experiments.names import AXES, CONTROLLERS, TRAJECTORY_NAMES
+from microlathe_sim.settings import Settings, registry_help
+
+
+def _feed_arguments(p) -> None:
+    p.add_argument("--axis", choices=AXES, default="x", help="slide to drive (default x)")
+    p.add_argument("--duration", type=positive_float("--duration"), default=1.0,
+                   metavar="S", help="simulated seconds (default 1)")
+    p.add_argument("--reverse", action="store_true", help="feed in the negative direction")
+    p.add_argument("--stroke", type=positive_float("--stroke"), default=1.0, metavar="F",
+                   help="fraction of the full step (0 < F <= 1, default 1: full stroke)")
+    common_options(p)
+    machine_set_option(p)
+    rrd_options(p)
+    limit_options(p)
+
+
+def run_feed(args, outcome) -> dict:
+    from microlathe_sim.experiments.open_loop import feed
+
+    if args.stroke > 1.0:
+        raise MicrolatheError(f"--stroke must be at most 1 (full stroke), got {args.stroke:g}")
+    bounded(args.duration, args, "--duration", args.timestep)
+    settings = machine_settings(args, trace_window_s=trace_window(args.duration)
+                                if args.rrd else None)
+    machine = settings.load_machine(args.model)
+    out, result = feed(machine, settings.run_config(machine, args.duration), args.axis,
+                       stroke=args.stroke, reverse=args.reverse)
+    if args.rrd:
+        record(args, outcome, recorded(machine, result))
+    return out
+
+
+def _hold_arguments(p) -> None:
+    p.add_argument("--axis", choices=AXES, default="x", help="slide to watch (default x)")
+    p.add_argument("--duration", type=positive_float("--duration"), default=1.0,
+                   metavar="S", help="simulated seconds of holding (default 1)")
+    p.add_argument("--feed-first", type=int, default=10, metavar="CYCLES",
+                   help="full-stroke cycles on both axes before holding, which leave the feed "
+                        "PZTs loaded by their last push (default 10; 0 holds from rest)")
+    p.add_argument("--settle", type=float, default=0.01, metavar="S",
+                   help="seconds after the last push before the hold is measured: the slide "
+                        "rings down on its pre-sliding contacts (default 0.01; reported as "
+                        "settle_nm_*)")
+    common_options(p)
+    machine_set_option(p)
+    rrd_options(p)
+    limit_options(p)
+
+
+def run_hold(args, outcome) -> dict:
+    from microlathe_sim.experiments.open_loop import HoldPlan, hold
+
+    plan = HoldPlan.make(args.duration, args.feed_first, args.settle)
+    bounded(plan.total_s, args, "--duration plus --feed-first cycles", args.timestep)
+    settings = machine_settings(args, trace_window_s=trace_window(
+        plan.total_s, plan.lead * plan.period_s) if args.rrd else None)
+    machine = settings.load_machine(args.model)
+    out, result = hold(machine, settings.run_config(machine, plan.total_s), args.axis, plan)
+    if args.rrd:
+        record(args, outcome, recorded(machine, result))
+    return out
+
+
+def _drive_curve_arguments(p) -> None:
+    p.add_argument("--axis", choices=AXES, default="x", help="slide to drive (default x)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="write drive_curve.json and drive_curve.png there")
+    common_options(p)
+    machine_set_option(p)
+
+
+def run_drive_curve(args, outcome) -> dict:
+    from microlathe_sim.experiments.drive_curve import identify_drive
+
+    settings = machine_settings(args)
+    machine = settings.load_machine(args.model)
+    model = identify_drive(machine, args.axis, settings.run_config(machine, 1.0))
+    d, moves = model.ladder["d_um"], model.ladder["move_um"]
+    out = {"axis": args.axis, "commanded_move_um": d, "move_um": moves,
+           "model_move_um": [model.move_um(v) for v in d],
+           "compensated_gain": model.target_gain, "model": model.to_dict()}
+    if args.out:
+        from microlathe_sim.output.figures import drive_curve_figure
+
+        def write(folder: Path) -> list[Path]:
+            from microlathe_sim.servo import dumps
+
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / "drive_curve.json").write_text(dumps(out, indent=2))
+            return [folder / "drive_curve.json",
+                    drive_curve_figure(model, folder / "drive_curve.png", args.axis)]
+
+        out["files"] = [str(p) for p in outcome.save(write, Path(args.out), "--out",
+                                                      folder=True)]
+    return out
+
+
+def _run_arguments(p) -> None:
+    p.add_argument("--trajectory", choices=TRAJECTORY_NAMES, default=None,
+                   help="linear (100 um/s, reversal at 1.25 s), sine (20 um, 1 s), step "
+                        "(100 um), circle (20 um radius, both axes)")
+    p.add_argument("--program", metavar="FILE.ngc", default=None,
+                   help="an NC part program (RS274/NGC lathe subset) instead of a trajectory: "
+                        "both axes and the spindle follow it")
+    p.add_argument("--scale", type=positive_float("--scale"), default=1.0, metavar="S",
+                   help="scale the program's coordinates (not its feeds) by S (default 1)")
+    nc_arguments(p)
+    p.add_argument("--controller", required=True, type=controller_type(),
+                   metavar="{" + ",".join(CONTROLLERS) + "} or module:Name",
+                   help="pi (eq. 1 with dead zone), rm (reference model, eq. 12), none; "
+                        "pi_ilc and rm_ilc learn over the periods of the sine or the circle "
+                        "(ilc.* settings); module:Name is your own class (its arguments "
+                        "from --set ctl.KEY=VALUE; module:Name+ilc learns around it)")
+    p.add_argument("--duration", type=positive_float("--duration"), default=None, metavar="S",
+                   help="simulated seconds (default: the trajectory's own, e.g. 2.5 for linear)")
+    p.add_argument("--axis", choices=AXES, default="x",
+                   help="servoed axis of a single-axis trajectory (default x)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a controller, drive or machine parameter, e.g. pi.kp=0.4, "
+                        "rm.omega_n=280, rm.discretization=tustin (repeatable)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the encoder noise")
+    p.add_argument("--model", metavar="PATH", default=None,
+                   help="MJCF of the machine (default: the shipped model/microlathe.xml)")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    rrd_options(p)
+    limit_options(p)
+
+
+def run_run(args, outcome) -> dict:
+    from microlathe_sim.experiments.closed_loop import run_trajectory
+    from microlathe_sim.experiments.trajectories import TRAJECTORIES
+    from microlathe_sim.output.palette import error_from_s
+
+    if (args.trajectory is None) == (args.program is None):
+        raise MicrolatheError("give either --trajectory or --program")
+    if args.seed < 0:
+        raise MicrolatheError(f"--seed must be >= 0, got {args.seed}")
+    settings = Settings.parse(args.set, seed=args.seed)
+    settings.check_controller(args.controller)
+    if args.program:
+        return _run_program(args, outcome, settings)
+    duration = args.duration or TRAJECTORIES[args.trajectory].default_duration_s
+    bounded(duration, args, "--duration", settings.machine.timestep_s, "--set sim.timestep_s")
+    if args.scale != 1.0:
+        raise MicrolatheError(f"--scale {args.scale:g} applies to --program only; the built-in "
+                              f"trajectory {args.trajectory} has its own size")
+    if args.rrd:
+        settings = settings.with_run(trace_window_s=trace_window(duration))
+    ex = run_trajectory(args.trajectory, args.controller, axis=args.axis,
+                        duration_s=args.duration, settings=settings, model_path=args.model)
+    if args.rrd:
+        record(args, outcome, recorded(ex.machine, ex.result,
+                                       circle=args.trajectory == "circle",
+                                       controller=ex.controller,
+                                       error_from_s=error_from_s(args.trajectory)))
+    return _run_result(ex, settings, trajectory=args.trajectory)
+
+
+def _run_program(args, outcome, settings) -> dict:
+    from microlathe_sim.experiments import run_program
+
+    if args.duration is not None:
+        raise MicrolatheError("--duration applies to --trajectory; a program runs for its own "
+                              "duration (see --max-duration)")
+    ex = run_program(args.program, args.controller, scale=args.scale, settings=settings,
+                     model_path=args.model, max_duration_s=args.max_duration,
+                     nc_options=nc_options(args))
+    if args.rrd:
+        record(args, outcome, recorded(ex.machine, ex.result, program=ex.program,
+                                       controller=ex.controller, error_percentile=95.0))
+    return _run_result(ex, settings, program=args.program, scale=args.scale)
+
+
+def _run_result(ex, settings, **head) -> dict:
+    for message in ex.warnings:
+        print(f"microlathe run: warning: {message}", file=sys.stderr)
+    out = {**head, "controller": ex.controller}
+    out.update(ex.metrics)
+    out["settings"] = settings.values
+    out["controllers"] = ex.controller_repr
+    out["warnings"] = ex.warnings
+    return out
+
+
+def _check_arguments(p) -> None:
+    p.add_argument("program", metavar="FILE.ngc", help="the part program")
+    p.add_argument("--scale", type=positive_float("--scale"), default=1.0, metavar="S",
+                   help="scale the program's coordinates (default 1)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    nc_arguments(p)
+    p.add_argument("--max-duration", type=positive_float("--max-duration"), default=600.0,
+                   metavar="S", help="the longest planned program accepted, in simulated "
+                                     "seconds (default 600)")
+
+
+def run_check(args, outcome) -> dict:
+    from microlathe_sim.nc.check import check, render
+
+    result = check(args.program, scale=args.scale, max_duration_s=args.max_duration,
+                   **nc_options(args))
+    if not args.json:
+        print(render(result))
+    if result["problems"]:  # listed above (or in the JSON): exit code 2
+        outcome.exit_code = 2
+    return result
+
+
+FEED = Command(
+    "feed", "open-loop step feed of one axis",
+    "Run the open-loop clamp/push cycle at 200 Hz on one axis and report travel, velocity and "
+    "step size.", _feed_arguments, run_feed, outputs=("rrd",), preload=SIMULATION)
+HOLD = Command(
+    "hold", "hold under the preload with the drive idle",
+    "Clamp engaged, no drive: report the drift of the true position (end minus start).",
+    _hold_arguments, run_hold, outputs=("rrd",), preload=SIMULATION)
+CHECK = Command(
+    "check", "interpret and plan a part program without running it",
+    "Read a part program as the run would, plan its motion, and report its duration, extents, "
+    "warnings (grouped) and every problem found (not only the first). Exit code 2 when there "
+    "is a problem.", _check_arguments, run_check, prints="own",
+    preload=("microlathe_sim.nc.check",))
+DRIVE_CURVE = Command(
+    "drive-curve", "identify the drive's move per cycle (for pi_hc, rm_hc)",
+    "Hold a ladder of steady commands on one axis, open loop, read each one's mean move per "
+    "cycle off the encoder, and fit the per-cycle model that pi_hc and rm_hc invert (fine "
+    "gain, steps as a PI loading curve).", _drive_curve_arguments, run_drive_curve,
+    outputs=("out",), preload=(*SIMULATION, "microlathe_sim.experiments.drive_curve"),
+    preload_more=lambda args: [*FIGURES, "microlathe_sim.output.figures"] if args.out else [])
+RUN = Command(
+    "run", "closed loop: a controller on one of the paper's trajectories",
+    "Servo the simulated machine along one of the paper's four test trajectories with PI, RM "
+    "or no control, and report the following errors (on the true position; the encoder's "
+    "beside them).", _run_arguments, run_run, outputs=("rrd",),
+    preload=(*SIMULATION, "microlathe_sim.experiments.closed_loop",
+             "microlathe_sim.experiments.trajectories", "microlathe_sim.output.palette"),
+    epilog=lambda: "Parameters for --set, with their valid ranges: " + registry_help() + ".")

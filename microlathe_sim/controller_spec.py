@@ -1,0 +1,220 @@
+"""The controllers' names, decoded in one place: the registry and :class:`ControllerSpec`.
+
+A controller's name is a small language: a base (``pi``, ``rm``, ``rm_adaptive``, ...) or a
+user's class (``module:Name``), then wrappers around it (``_ilc``, ``_dob``, ``_hc``, ``_r1``
+after a base; ``+ilc`` after a user's class). :meth:`ControllerSpec.parse` reads it once, at
+the edge (the command line, a study spec, an experiment's argument); everything downstream
+asks the spec (its settings families, label, colour, whether it may cut, whether it learns).
+Pure data: importing this module loads neither scipy nor MuJoCo.
+
+To add a controller: a class in ``controllers/``, a :class:`Base` entry in :data:`BASES` (its
+factory, settings family, label, colour) and, if it has parameters, their names in the
+settings registry (``microlathe_sim/settings.py``). A wrapper: a :class:`Wrapper` entry in
+:data:`WRAPPERS` and its construction in ``experiments.closed_loop.build_controller``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from microlathe_sim.errors import MicrolatheError
+
+
+@dataclass(frozen=True)
+class Base:
+    """A built-in controller.
+
+    Attributes:
+        factory: ``module:Class`` of its class (imported when it is built).
+        family: the settings family its keyword arguments come from (``pi.*``, ``rm.*``), or
+            None (no settings).
+        label: its short name in legends and tables.
+        colour: its colour in figures and recordings (hex RGB, matplotlib's tab10 and tab20).
+        wrappers: the wrappers its offered names put around it (``pi_ilc``, ``rm_dob``, ...).
+    """
+
+    factory: str
+    family: str | None
+    label: str
+    colour: str
+    wrappers: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Wrapper:
+    """A controller around another one.
+
+    Attributes:
+        family: the settings family of its own arguments (``ilc.*``, ``dob.*``), or None.
+        label: what it adds to the base's label.
+        colours: the colour of each ``base_wrapper`` name it makes.
+        cuts: whether a cut (``microlathe machine``) may use it.
+        learns: it learns over the periods of a periodic reference (a trajectory with a
+            period; not a part program).
+    """
+
+    family: str | None
+    label: str
+    colours: dict
+    cuts: bool = True
+    learns: bool = False
+
+
+BASES: dict[str, Base] = {
+    "pi": Base("controllers.pi:PI", "pi", "PI", "#1f77b4", ("ilc", "dob", "hc")),
+    "rm": Base("controllers.reference_model:ReferenceModel", "rm", "RM eq. 12", "#d62728",
+               ("ilc", "dob", "hc", "r1")),
+    "none": Base("controllers.openloop:OpenLoop", None, "open loop", "#7f7f7f"),
+    "rm_adaptive": Base("controllers.adaptive:AdaptiveReferenceModel", "rm", "adaptive RM",
+                        "#8c564b"),
+    "pi_adaptive": Base("controllers.adaptive:AdaptivePI", "pi", "adaptive PI", "#c49c94"),
+}
+"""The built-in controllers, by name."""
+
+WRAPPERS: dict[str, Wrapper] = {
+    "ilc": Wrapper("ilc", "+ILC", {"pi": "#17becf", "rm": "#e377c2"}, cuts=False, learns=True),
+    "dob": Wrapper("dob", "+DOB", {"pi": "#393b79", "rm": "#bcbd22"}),
+    "hc": Wrapper(None, "+HC", {"pi": "#6b6ecf", "rm": "#e7969c"}),
+    "r1": Wrapper(None, "+R1", {"rm": "#ff7f0e"}),
+}
+"""The wrappers: iterative learning (``ilc``), a disturbance observer (``dob``), the drive's
+hysteresis compensation (``hc``: the drive's per-cycle curve identified on the machine first,
+``experiments.drive_curve``), the cutting-force rejection R1 of the paper's eq. 4 (``r1``, on a
+cut only: it needs the cut's predicted forces)."""
+
+OFFERED_ORDER = ("pi", "rm", "none", "pi_ilc", "rm_ilc", "rm_adaptive", "pi_dob", "rm_dob",
+                 "pi_hc", "rm_hc", "pi_adaptive", "rm_r1")
+
+
+def _offered() -> tuple[str, ...]:
+    names = [*BASES, *(f"{b}_{w}" for b, base in BASES.items() for w in base.wrappers)]
+    order = {n: i for i, n in enumerate(OFFERED_ORDER)}
+    return tuple(sorted(names, key=lambda n: order.get(n, len(order))))
+
+
+NAMES: tuple[str, ...] = _offered()
+"""Every built-in controller name, base and wrapped."""
+
+USER_SYNTAX = "module:Name"
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A decoded controller name.
+
+    Attributes:
+        name: the name as given (``rm_dob``, ``mypkg.ctl:Mine+ilc``).
+        base: the built-in base (a key of :data:`BASES`), or None for a user's class.
+        user: ``module:Name`` of a user's class, or None.
+        wrappers: the wrappers around the base, innermost first.
+    """
+
+    name: str
+    base: str | None
+    user: str | None = None
+    wrappers: tuple[str, ...] = ()
+
+    @classmethod
+    def parse(cls, name: str, option: str = "--controller", *,
+              cutting: bool = False) -> ControllerSpec:
+        """Decode ``name``; one error naming ``option`` and the choices if it is none of them.
+        ``cutting``: the name must be one a cut can run (no learning; ``rm_r1`` allowed)."""
+        spec = cls._decode(name)
+        choices = cutting_names() if cutting else trajectory_names()
+        if spec is None or (spec.user is None and name not in choices):
+            raise MicrolatheError(f"{option}: unknown controller '{name}' (choose from "
+                                  f"{', '.join(choices)}, or {USER_SYNTAX} for your own class)")
+        if cutting and not spec.cuts:
+            raise MicrolatheError(f"{option}: {name} learns over the periods of a periodic "
+                                  "reference; a cut has none")
+        return spec
+
+    @classmethod
+    def _decode(cls, name: str) -> ControllerSpec | None:
+        if not isinstance(name, str):
+            return None
+        if ":" in name:
+            user, plus, wrapper = name.partition("+")
+            module, _, klass = user.partition(":")
+            if not (module and klass.isidentifier()
+                    and all(p.isidentifier() for p in module.split("."))):
+                return None
+            if plus and wrapper != "ilc":
+                return None
+            return cls(name, None, user, ("ilc",) if plus else ())
+        if name in BASES:
+            return cls(name, name)
+        base, _, wrapper = name.rpartition("_")
+        if base in BASES and wrapper in BASES[base].wrappers:
+            return cls(name, base, None, (wrapper,))
+        return None
+
+    @property
+    def families(self) -> frozenset[str]:
+        """The settings families this controller uses (``pi``, ``rm``, ``ilc``, ``dob``,
+        ``ctl`` for a user's class)."""
+        out = {"ctl"} if self.user else ({BASES[self.base].family} - {None})
+        out |= {WRAPPERS[w].family for w in self.wrappers} - {None}
+        return frozenset(out)
+
+    @property
+    def base_family(self) -> str | None:
+        """The family of the innermost controller's own arguments."""
+        return "ctl" if self.user else BASES[self.base].family
+
+    @property
+    def learns(self) -> bool:
+        return any(WRAPPERS[w].learns for w in self.wrappers)
+
+    @property
+    def cuts(self) -> bool:
+        return all(WRAPPERS[w].cuts for w in self.wrappers)
+
+    @property
+    def hysteresis_compensated(self) -> bool:
+        return "hc" in self.wrappers
+
+    @property
+    def label(self) -> str:
+        return label(self.name)
+
+    @property
+    def colour(self) -> str | None:
+        return colour(self.name)
+
+
+def trajectory_names() -> tuple[str, ...]:
+    """The built-in names a trajectory or a program run offers (all but the cut's ``r1``)."""
+    return tuple(n for n in NAMES if not n.endswith("_r1"))
+
+
+def cutting_names() -> tuple[str, ...]:
+    """The built-in names a cut offers (no learning)."""
+    return tuple(n for n in NAMES
+                 if (s := ControllerSpec._decode(n)) is not None and s.cuts)
+
+
+def label(name: str) -> str:
+    """The short name of a built-in controller (its name itself otherwise)."""
+    spec = ControllerSpec._decode(name)
+    if spec is None or spec.user:
+        return name
+    return BASES[spec.base].label.removesuffix(" eq. 12" if spec.wrappers else "") + "".join(
+        WRAPPERS[w].label for w in spec.wrappers)
+
+
+def colour(name: str) -> str | None:
+    """The fixed colour of a built-in controller, or None."""
+    spec = ControllerSpec._decode(name)
+    if spec is None or spec.user:
+        return None
+    if not spec.wrappers:
+        return BASES[spec.base].colour
+    return WRAPPERS[spec.wrappers[-1]].colours.get(spec.base)
+
+
+def parse(name, option: str = "--controller", *, cutting: bool = False) -> ControllerSpec:
+    """:meth:`ControllerSpec.parse`; a spec given is returned as it is."""
+    if isinstance(name, ControllerSpec):
+        return name
+    return ControllerSpec.parse(name, option, cutting=cutting)
