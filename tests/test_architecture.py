@@ -19,7 +19,8 @@ PACKAGE = ROOT / "microlathe_sim"
 
 LAYERS = [
     ("errors", "lazy"),
-    ("machine", "nc", "controller_spec"),
+    ("parameters", "controller_spec"),
+    ("machine", "nc"),
     ("servo", "machining"),
     ("settings",),
     ("experiments",),

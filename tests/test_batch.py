@@ -88,9 +88,11 @@ def test_a_failing_run_is_reported_as_its_error_and_the_others_finish():
 
 
 def test_a_diverging_run_is_reported_and_the_others_finish():
-    """A PZT 1000 times stiffer diverges at the shipped timestep: MuJoCo resets that
-    simulation, the batch reports it as diverged, naming the timestep; the others finish."""
-    stiff = Machine.load(params=MachineParams(pzt_stiffness_n_per_m=1e10))
+    """A feed PZT damped at the top of its range (1e4 N s/m) diverges at the shipped timestep
+    (the explicit damping's limit c dt / m < 2 is about 14 for the 1.8 g stage): MuJoCo resets
+    that simulation, the batch reports it as diverged, naming the timestep; the others
+    finish."""
+    stiff = Machine.load(params=MachineParams(pzt_damping_n_s_per_m=1e4))
     ok = Machine.load()
     cfg = RunConfig(duration_s=0.05)
     loops = [ServoLoop(stiff, cfg), ServoLoop(ok, cfg)]

@@ -92,7 +92,8 @@ def test_overrides_are_applied_through_the_spec():
 
 @pytest.mark.parametrize("bad", [{"guide_friction": 0.0}, {"slide_mass_kg": -1.0},
                                  {"pzt_stiffness_n_per_m": float("nan")},
-                                 {"pzt_hysteresis_ratio": 0.7}])
+                                 {"pzt_hysteresis_ratio": 0.7},
+                                 {"pzt_hysteresis_ratio": 0.47}, {"timestep_s": 3e-5}])
 def test_unphysical_parameters_are_refused(bad):
     with pytest.raises(ModelError, match=next(iter(bad))):
         MachineParams(**bad)
@@ -107,7 +108,7 @@ def test_missing_and_broken_model_files(tmp_path):
         Machine.load(bad)
     assert "\n" not in str(info.value)
     with pytest.raises(ModelError, match="does not divide"):
-        Machine.load(params=MachineParams(timestep_s=3e-5))
+        Machine.load(params=MachineParams(timestep_s=2.4e-6))  # 1.25 ms / 2.4 us = 520.8
 
 
 class _Random:
@@ -178,3 +179,53 @@ def test_each_preset_compiles_the_stepping_it_documents(preset, dt, integrator, 
 def test_an_unknown_preset_is_refused():
     with pytest.raises(ModelError, match="preset must be one of default, reference"):
         MachineParams(preset="turbo")
+
+
+def test_the_python_api_and_the_registry_refuse_the_same_machine_values():
+    """One source of bounds: every machine setting of the registry (what --set and a study
+    check) and MachineParams (what Python builds) accept its range's ends and refuse a value
+    just beyond them, alike (the hysteresis ratio's upper end once differed: 0.45 and 0.5)."""
+    import math
+    import re
+
+    from microlathe_sim.settings import REGISTRY
+
+    checked = 0
+    for p in REGISTRY.values():
+        if p.target != "machine" or p.kind != "float":
+            continue
+        inside = [v for v in (p.lower, p.upper) if v is not None
+                  and not (v == p.lower and p.lower_open)]
+        outside = ([p.upper * (1 + 1e-9)] if p.upper is not None else []) + (
+            [p.lower - max(abs(p.lower), 1.0) * 1e-9] if p.lower is not None else [])
+        if p.lower is not None and p.lower_open:
+            outside.append(p.lower)
+        for v in inside:
+            MachineParams(**{p.field: v})
+            p.parse(str(v))
+        for v in outside:
+            with pytest.raises(ModelError, match=p.field):
+                MachineParams(**{p.field: v})
+            with pytest.raises(Exception, match=re.escape(p.name)):
+                p.parse(repr(v))
+        assert math.isfinite(p.upper)
+        checked += 1
+    assert checked >= 12
+
+
+def test_the_rated_spindle_speed_is_the_motors_no_load_speed():
+    """The one rated speed (what a programmed rpm is turned into volts by): the motor's
+    no-load speed at its nominal voltage, gain/damping x V, which the paper gives as 15,000
+    rpm; run at that voltage the spindle settles there (its time constant is tens of ms)."""
+    import mujoco
+
+    mach = Machine.load()
+    motor = mach.spindle_motor()
+    assert mach.spindle_rated_rpm == pytest.approx(
+        motor["no_load_speed_rad_s"] * 60 / (2 * np.pi), rel=1e-12)
+    assert mach.spindle_rated_rpm == pytest.approx(15000.0, rel=1e-4)  # the paper's figure
+    m, d = mach.model, mujoco.MjData(mach.model)
+    d.ctrl[mach.spindle_actuator] = float(mach.spindle_voltage_for(mach.spindle_rated_rpm))
+    mujoco.mj_step(m, d, int(round(10 * motor["time_constant_s"] / m.opt.timestep)))
+    rpm = d.qvel[mach.spindle_dof] * 60 / (2 * np.pi)
+    assert rpm == pytest.approx(mach.spindle_rated_rpm, rel=1e-3)  # e^-10 of the way left

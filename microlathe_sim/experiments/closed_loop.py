@@ -448,7 +448,7 @@ def run_program(path, controller, *, scale: float = 1.0,
     program, machine, motion, config, controllers = (
         setup.program, setup.machine, setup.motion, setup.config, setup.controllers)
     caught = setup.warnings
-    volts = motion.spindle_rpm / 15000.0 * machine.design.spindle_voltage_v
+    volts = machine.spindle_voltage_for(motion.spindle_rpm)
     result = ServoLoop(machine, config).run(
         controllers, references={"x": motion.x_ref_um, "z": motion.z_ref_um},
         spindle_voltage_v=volts, reference_warp=spindle_follower(motion, config, volts))

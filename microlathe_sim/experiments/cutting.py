@@ -49,7 +49,7 @@ class CutResult:
 
 
 def machine_program(path, controller="rm", *, settings=None, machine=None,
-                    scale: float = 1.0, da_um: float = 0.1, nose_um: float = 100.0,
+                    scale: float = 1.0, da_um: float = 0.1, nose_um: float | None = None,
                     tail_s: float = 0.05, model: CuttingModel | None = None,
                     max_duration_s: float = nc.MAX_DURATION_S,
                     lambda_c_mm: float | None = None, upr: int = 50,
@@ -59,7 +59,8 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
     user's ``module:Name``, or a spec; ``rm_r1`` adds eq. 4's force rejection); measure the
     surface by ISO 21920 and ISO 12181 (``lambda_c_mm``: the roughness cut-off, default by ISO
     4288's table; ``upr``: the roundness filter). ``sources``: the error sources on (default
-    none: kinematics, the servo's error and the cutting forces on the slides and spindle)."""
+    none: kinematics, the servo's error and the cutting forces on the slides and spindle).
+    ``nose_um``: the tool's nose radius; default the tool table's (:func:`nose_radius_um`)."""
     spec = controller_spec.parse(controller, "controller", cutting=True)
     r1 = "r1" in spec.wrappers
     base = dataclasses.replace(spec, name=spec.base, wrappers=()) if r1 else spec
@@ -67,6 +68,8 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
                           tail_s=tail_s, max_duration_s=max_duration_s, nc_options=nc_options)
     program, machine, motion, config, controllers = (
         setup.program, setup.machine, setup.motion, setup.config, setup.controllers)
+    if nose_um is None:
+        nose_um = nose_radius_um(program, (nc_options or {}).get("tool_table"), scale)
     probe = Cutting(machine, Surface(0.0, 1.0, 1, 1), nose_um=nose_um, model=model)
     a_min = probe.a0_tool_um + float(np.min(motion.z_um)) - nose_um - 5
     a_max = probe.a0_tool_um + float(np.max(motion.z_um)) + nose_um + 5
@@ -75,10 +78,13 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
         raise MicrolatheError(f"program {path} never reaches the workpiece")
     surface = Surface(a_lo, da_um, int(math.ceil((a_hi - a_lo) / da_um)) + 1,
                       r0_um=probe.r_stock_um)
-    if sources is not None and sources.spindle is not None and np.any(motion.spindle_rpm):
-        # the bearing's defect frequencies follow the programmed spindle speed
+    if sources is not None and sources.spindle is not None:
+        # the bearing's defect frequencies follow the programmed spindle speed (else the
+        # motor's rated speed)
+        rpm = (float(np.max(np.abs(motion.spindle_rpm))) if np.any(motion.spindle_rpm)
+               else machine.spindle_rated_rpm)
         sources = dataclasses.replace(sources, spindle=dataclasses.replace(
-            sources.spindle, nominal_rpm=float(np.max(np.abs(motion.spindle_rpm)))))
+            sources.spindle, nominal_rpm=rpm))
     cutting = Cutting(machine, surface, nose_um=nose_um, model=model, sources=sources,
                       duration_s=float(motion.time_s[-1]))
     predicted = check_program(program, motion, cutting)
@@ -90,7 +96,7 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
         k_um = machine.design.pzt_stiffness_n_per_m * 1e-6
         gain = rm.alpha2 / (k_um * config.servo_period_s)
         controllers["z"] = WithRejection(rm, gain, schedule=predicted["feed_force_n"])
-    volts = motion.spindle_rpm / 15000.0 * machine.design.spindle_voltage_v
+    volts = machine.spindle_voltage_for(motion.spindle_rpm)
     result = ServoLoop(machine, config).run(
         controllers, references={"x": motion.x_ref_um, "z": motion.z_ref_um},
         spindle_voltage_v=volts, process=cutting,
@@ -136,6 +142,22 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
     ex.program = program
     ex.motion = motion
     return CutResult(ex, surface, nominal, metrics, hist, cutting, measured=sm)
+
+
+def nose_radius_um(program, tool_table=None, scale: float = 1.0) -> float:
+    """The nose radius of the tool that cuts [um]: from ``tool_table`` (a tool.tbl path or a
+    dict of tools, scaled with the program as the interpreter scales it), the program's first
+    tool (its first T/M6, else the table's lowest number); without a table, or for a tool
+    without a radius, the machine's own diamond (``nc.tools.DIAMOND``)."""
+    from microlathe_sim.nc.tools import DIAMOND, load_table
+
+    if tool_table is None:
+        return DIAMOND.nose_radius_mm * 1e3
+    tools = dict(tool_table) if isinstance(tool_table, dict) else load_table(tool_table)
+    first = program.tool_changes[0].tool if program.tool_changes else min(tools)
+    tool = tools.get(first, DIAMOND)
+    radius_mm = tool.nose_radius_mm * scale if tool.nose_radius_mm > 0 else DIAMOND.nose_radius_mm
+    return radius_mm * 1e3
 
 
 COMPARED_CONTROLLERS = ("pi", "rm", "rm_r1")

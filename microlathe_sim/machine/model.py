@@ -17,7 +17,15 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from microlathe_sim.errors import ModelError
+from microlathe_sim.errors import MicrolatheError, ModelError
+from microlathe_sim.machine.friction import (  # noqa: F401 - re-exported
+    PRESLIDING_ELEMENTS,
+    FrictionSlots,
+    add_presliding,
+    element_stiffness,
+    exact_friction_rows,
+)
+from microlathe_sim.parameters import machine_param
 
 AXES = ("x", "z")
 """The two slides: ``x`` (lower, cross slide, world X) and ``z`` (upper, spindle axis, world Y)."""
@@ -84,41 +92,19 @@ class MachineParams:
         if self.preset not in PRESETS:
             raise ModelError(f"parameter preset must be one of {', '.join(PRESETS)}, "
                              f"got {self.preset!r}")
-        positive = (
-            "guide_friction", "guide_preload_n", "clamp_force_n", "pzt_stiffness_n_per_m",
-            "pzt_stroke_um", "slide_mass_kg", "encoder_resolution_um", "timestep_s",
-            "guide_stribeck_velocity_mm_s",
-        )
-        for name in positive:
-            value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value > 0):
-                raise ModelError(f"parameter {name} must be a positive number, got {value!r}")
-        for name in ("clamp_release_force_n", "pzt_damping_n_s_per_m", "pzt_hysteresis_ratio",
-                     "guide_presliding_um"):
-            value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value >= 0):
-                raise ModelError(f"parameter {name} must be a non-negative number, got {value!r}")
-        if self.pzt_hysteresis_ratio is not None and self.pzt_hysteresis_ratio >= 0.5:
-            raise ModelError(
-                "parameter pzt_hysteresis_ratio must be below 0.5, "
-                f"got {self.pzt_hysteresis_ratio!r}")
-
-        if self.guide_static_ratio is not None and not (
-                math.isfinite(self.guide_static_ratio) and 1.0 <= self.guide_static_ratio <= 5.0):
-            raise ModelError("parameter guide_static_ratio must be in [1, 5] (breakaway over "
-                             f"kinetic friction), got {self.guide_static_ratio!r}")
-        if self.guide_presliding_um is not None and self.guide_presliding_um > 20.0:
-            raise ModelError("parameter guide_presliding_um must be in [0, 20] um, "
-                             f"got {self.guide_presliding_um!r}")
+        for f in dataclasses.fields(self):
+            value, param = getattr(self, f.name), machine_param(f.name)
+            if value is None or param is None or param.kind != "float":
+                continue
+            # the registry's ranges, the command line's and a study's alike
+            try:
+                param.check_number(value, f"parameter {f.name}")
+            except MicrolatheError as err:
+                raise ModelError(str(err)) from None
 
     def replace(self, **changes) -> MachineParams:
         return dataclasses.replace(self, **changes)
 
-
-PRESLIDING_ELEMENTS = 2
-"""Maxwell-slip elements per contact: element i of N carries F/N and slips at i/N of the
-pre-sliding distance, so the contact's force-displacement curve stiffens back on reversal
-(memory) and reaches the breakaway force F at the pre-sliding distance."""
 
 PRESETS = {
     "default": {},
@@ -140,35 +126,6 @@ RIGID_INTEGRATOR = "implicitfast"
 implicit PZT damping keeps the light clamping stages stable up to 25 us (semi-implicit Euler,
 the pre-sliding machine's, diverges there), and the friction rows are corrected for it
 (:func:`exact_friction_rows`); model/README.md, "Timestep and solver"."""
-
-
-@dataclass(frozen=True)
-class FrictionSlots:
-    """Where one guide contact's friction lives in the compiled model.
-
-    A rigid contact is its slide joint's ``frictionloss``; a contact with pre-sliding is a set
-    of Maxwell-slip elements, each an elasto-plastic fixed tendon on the slide joint (MuJoCo's
-    ``springyield``: a spring of stiffness ``stiffness[i]`` whose anchor slips once it carries
-    ``stiffness[i] x springyield``), element i carrying ``shares[i]`` of the contact's force.
-    """
-
-    dofs: tuple[int, ...] = ()
-    tendons: tuple[int, ...] = ()
-    shares: tuple[float, ...] = (1.0,)
-    stiffness: tuple[float, ...] = ()
-
-    def write(self, model: mujoco.MjModel, force_n: float) -> None:
-        """Set the contact's total friction force [N] (the clamp PZT's engage/release)."""
-        for i, s in zip(self.dofs, self.shares, strict=False):
-            model.dof_frictionloss[i] = s * force_n
-        for i, s, k in zip(self.tendons, self.shares, self.stiffness, strict=False):
-            model.tendon_springyield[i] = s * force_n / k
-
-    def read(self, model: mujoco.MjModel) -> float:
-        """The contact's total friction force as MuJoCo will integrate it [N]."""
-        return float(sum(model.dof_frictionloss[i] for i in self.dofs)
-                     + sum(model.tendon_springyield[i] * model.tendon_stiffness[i]
-                           for i in self.tendons))
 
 
 @dataclass(frozen=True)
@@ -388,7 +345,9 @@ class Machine:
         if values["guide_presliding_m"] > 0:
             for axis in AXES:
                 for role in ("main", "clamp"):
-                    _add_presliding(spec, axis, role, values["guide_presliding_m"], where)
+                    name = f"{axis}_{role}"
+                    add_presliding(spec, _need(spec.joint(name), f"joint {name}", where),
+                                   values["guide_presliding_m"])
         try:
             model = spec.compile()
         except ValueError as err:
@@ -463,6 +422,18 @@ class Machine:
         inertia_world = r @ np.diag(m.body_inertia[body]) @ r.T
         return float(axis @ inertia_world @ axis + m.dof_armature[self.spindle_dof])
 
+    @property
+    def spindle_rated_rpm(self) -> float:
+        """The spindle's rated speed: the motor's no-load speed at its nominal voltage
+        (gain / back-EMF damping x ``spindle_voltage_v``; the paper's 15,000 rpm) [rpm]."""
+        gain = float(self.model.actuator_gainprm[self.spindle_actuator, 0])
+        damping = -float(self.model.actuator_biasprm[self.spindle_actuator, 2])
+        return gain / damping * self.design.spindle_voltage_v * 60.0 / (2.0 * math.pi)
+
+    def spindle_voltage_for(self, rpm):
+        """The motor voltage whose no-load speed is ``rpm`` (a number or an array) [V]."""
+        return np.asarray(rpm) / self.spindle_rated_rpm * self.design.spindle_voltage_v
+
     def spindle_motor(self) -> dict[str, float]:
         """Motor constants read back from the actuator: gain Kt/R, back-EMF term Kt Ke/R."""
         gain = float(self.model.actuator_gainprm[self.spindle_actuator, 0])
@@ -473,82 +444,6 @@ class Machine:
             "no_load_speed_rad_s": gain / damping * self.design.spindle_voltage_v,
             "time_constant_s": self.spindle_inertia_kg_m2() / damping,
         }
-
-
-def exact_friction_rows(model: mujoco.MjModel, dofs) -> np.ndarray:
-    """Set the friction time constant of the joint friction rows of ``dofs`` so that a
-    sticking row stops its dof in one step.
-
-    MuJoCo solves the friction rows against the bare mass matrix M, then the implicit
-    integrators (and Euler, for joint damping) integrate the velocity with M + dt D, D the
-    damping they treat implicitly (here the feed PZT's, which MuJoCo keeps on the diagonal of
-    each slide and clamping stage: it drops entries between kinematic trees). A friction row
-    of dof i (Jacobian J = e_i) that asks for the
-    acceleration -v/dt then delivers only r = J (M + dt D)^-1 J' / J M^-1 J' of it: each step
-    the engaged clamp left 29 % of the clamping stage's velocity (dt = 10 us) and the step
-    came out 0.4-0.6 % long. A friction row's reference acceleration is -b v with
-    b = 2/(d_max tc); tc = 2 dt r asks for 1/r times more, which the implicit update brings
-    back to -v/dt. MuJoCo's floor tc >= 2 dt (refsafe) must be off for this; the model
-    disables it. Returns the time constants set [s].
-    """
-    dofs = list(dofs)
-    dt = float(model.opt.timestep)
-    if not dofs:
-        return np.zeros(0)
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    mass = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, mass)
-    damping = np.zeros((model.nv, model.nv))
-    integrator = mujoco.mjtIntegrator(model.opt.integrator)
-    if integrator in (mujoco.mjtIntegrator.mjINT_IMPLICIT, mujoco.mjtIntegrator.mjINT_IMPLICITFAST):
-        mujoco.mj_step(model, data)  # fills qDeriv, MuJoCo's d qfrc_smooth / d qvel
-        for row in range(model.nv):  # sparse layout: D_rowadr, D_rownnz, D_colind
-            adr, nnz = model.D_rowadr[row], model.D_rownnz[row]
-            damping[row, model.D_colind[adr:adr + nnz]] = -data.qDeriv[adr:adr + nnz]
-    elif integrator == mujoco.mjtIntegrator.mjINT_EULER and not (
-            model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_EULERDAMP):
-        damping = np.diag(model.dof_damping)
-    inv_bare = np.linalg.inv(mass)
-    inv_implicit = np.linalg.inv(mass + dt * damping)
-    refsafe = not (model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_REFSAFE)
-    out = []
-    for i in dofs:
-        ratio = inv_implicit[i, i] / inv_bare[i, i]
-        tc = 2 * dt if refsafe else 2 * dt * ratio  # MuJoCo would clamp a shorter tc to 2 dt
-        model.dof_solref[i, 0] = tc
-        out.append(tc)
-    return np.array(out)
-
-
-def element_stiffness(force_n: float, presliding_m: float) -> list[float]:
-    """The Maxwell-slip elements' stiffnesses: element i of N carries F/N, slips at i delta / N,
-    so k_i = F / (i delta) [N/m]."""
-    n = PRESLIDING_ELEMENTS
-    return [(force_n / n) / (presliding_m * i / n) for i in range(1, n + 1)]
-
-
-def _add_presliding(spec, axis: str, role: str, presliding_m: float, where: str):
-    """Replace the rigid friction of joint ``{axis}_{role}`` by Maxwell-slip elements.
-
-    Each element is a fixed tendon on the slide joint with MuJoCo's elasto-plastic spring
-    (``stiffness`` k_i, ``springyield`` f_i / k_i): a massless spring in series with a Coulomb
-    slider of level f_i, its slip held in ``mjData.plastic``. No body, no degree of freedom,
-    no constraint row: the contact adds nothing to nv and nothing to the solver. The clamp's
-    engage/release writes each element's yield (:class:`FrictionSlots`), its stiffness stays
-    that of the engaged contact. The elements have no damping of their own (model/README.md,
-    "Friction at the nanometre scale").
-    """
-    name = f"{axis}_{role}"
-    joint = _need(spec.joint(name), f"joint {name}", where)
-    force = float(joint.frictionloss)
-    n = PRESLIDING_ELEMENTS
-    for i, k_i in enumerate(element_stiffness(force, presliding_m), start=1):
-        ten = spec.add_tendon(name=f"{name}_contact{i}")
-        ten.stiffness = [k_i, 0.0, 0.0]
-        ten.springyield = (force / n) / k_i
-        ten.wrap_joint(name, 1.0)
-    joint.frictionloss = 0.0
 
 
 def _need(obj, what: str, where: str):

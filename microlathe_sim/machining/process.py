@@ -7,6 +7,7 @@ chunks of physics steps (never inside one). It may import the machining modules 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
@@ -21,6 +22,7 @@ from microlathe_sim.machining.forces import (
 )
 from microlathe_sim.machining.sources import ErrorSources, SpindleErrorSignal
 from microlathe_sim.machining.surface import Surface
+from microlathe_sim.nc.tools import DIAMOND
 
 
 class Cutting:
@@ -32,14 +34,17 @@ class Cutting:
 
     chunks_per_phase = 2
 
-    def __init__(self, machine, surface: Surface, *, nose_um: float = 100.0,
+    def __init__(self, machine, surface: Surface, *, nose_um: float | None = None,
                  model: CuttingModel | None = None, sources: ErrorSources | None = None,
                  duration_s: float = 1.0) -> None:
         self.machine = machine
         self.surface = surface
-        self.nose_um = nose_um
+        self.nose_um = nose_um if nose_um is not None else DIAMOND.nose_radius_mm * 1e3
         self.model = model or CuttingModel()
         self.sources = sources or ErrorSources()
+        if self.sources.spindle is not None and self.sources.spindle.nominal_rpm is None:
+            self.sources = dataclasses.replace(self.sources, spindle=dataclasses.replace(
+                self.sources.spindle, nominal_rpm=machine.spindle_rated_rpm))
         self.spindle_error = (SpindleErrorSignal(self.sources.spindle, duration_s)
                               if self.sources.spindle else None)
         self.min_chip_um = self.sources.edge.min_chip_um if self.sources.edge else 0.0

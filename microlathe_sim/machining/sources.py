@@ -57,7 +57,9 @@ class SpindleErrorMotion:
         noise_um: RMS of band-limited radial noise (below ``noise_bandwidth_hz``).
         axial_synchronous_um: once-per-revolution axial error motion.
         axial_asynchronous_um: RMS of band-limited axial noise.
-        nominal_rpm: the speed the defect frequencies are computed at (they scale with it).
+        nominal_rpm: the speed the defect frequencies are computed at (they scale with it);
+            None: the machine's rated speed (a cut sets it: the programmed speed, else
+            ``Machine.spindle_rated_rpm``).
         bearing: its geometry.
         seed: the phases and the noise.
     """
@@ -69,7 +71,7 @@ class SpindleErrorMotion:
     noise_bandwidth_hz: float = 2000.0
     axial_synchronous_um: float = 0.1
     axial_asynchronous_um: float = 0.1
-    nominal_rpm: float = 15000.0
+    nominal_rpm: float | None = None
     bearing: BearingGeometry = field(default_factory=BearingGeometry)
     seed: int = 0
 
@@ -93,6 +95,9 @@ class SpindleErrorSignal:
         rng = np.random.default_rng(motion.seed)
         self.sync = [(k, a, rng.uniform(0, 2 * math.pi))
                      for k, a in sorted(motion.synchronous_um.items())]
+        if motion.nominal_rpm is None:
+            raise ValueError("SpindleErrorMotion.nominal_rpm is not set (the cut sets it from "
+                             "the programmed speed or the machine's rated speed)")
         f_r = motion.nominal_rpm / 60.0
         freqs = motion.bearing.frequencies_hz(f_r)
         self.asyn = [(freqs[name], a, rng.uniform(0, 2 * math.pi))

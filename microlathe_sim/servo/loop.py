@@ -26,6 +26,7 @@ from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.machine import AXES, Machine
 from microlathe_sim.machine.drive import IDLE_PLAN, PHASES, StepFeedDrive
 from microlathe_sim.machine.encoder import Encoder
+from microlathe_sim.machine.friction import StribeckFriction  # noqa: F401 - servo re-exports it
 from microlathe_sim.servo.result import AxisTrace, CycleTrace, RunResult
 
 
@@ -487,84 +488,6 @@ class ServoLoop:
         if not np.all(np.isfinite(r)):
             raise MicrolatheError(f"reference of axis {axis} is not finite")
         return r
-
-_SLIP_M = 1e-16
-"""An element's anchor that moved more than this in one step slipped [m] (positions are of
-order 1e-5 m: rounding moves them by about 1e-21 m)."""
-
-
-class StribeckFriction:
-    """The high-fidelity friction mode: each guide contact's friction from its slip velocity.
-
-    Before every physics step, F(v) = F_k (1 + (r - 1) exp(-(v / v_s)^2)) on every friction
-    slot, v the slot's own slip velocity: a rigid contact's joint velocity; for a pre-sliding
-    element, its slide's velocity while the element slips (its anchor in ``mjData.plastic``
-    moved in the last step) and 0 while it holds elastically, whatever its slide does (the
-    generalized Maxwell-slip rule: an element that slips goes on slipping on the curve until
-    its slide turns back, then sticks at the static level). A contact at rest holds up to
-    r F_k, one that has broken away slides at F_k once v >> v_s. F_k is the kinetic level
-    the cycle sets (the clamp's engage/release).
-    """
-
-    def __init__(self, machine: Machine) -> None:
-        m, design = machine.model, machine.design
-        self.ratio = design.guide_static_ratio
-        self.v_s = design.guide_stribeck_velocity_m_s
-        dofs, ten, ten_k, kinetic_dof, kinetic_ten = [], [], [], [], []
-        self._clamp_dof, self._clamp_ten, self._share_dof, self._share_ten = {}, {}, {}, {}
-        for a in AXES:
-            for role, slots in (("main", machine.axis[a].main_friction),
-                                ("clamp", machine.axis[a].clamp_friction)):
-                total = slots.read(m)  # a slot is a joint's friction or elements, not both
-                shares_dof = slots.shares if slots.dofs else ()
-                shares_ten = slots.shares if slots.tendons else ()
-                n_dof, n_ten = len(shares_dof), len(shares_ten)
-                if role == "clamp":
-                    self._clamp_dof[a] = np.arange(len(dofs), len(dofs) + n_dof)
-                    self._clamp_ten[a] = np.arange(len(ten), len(ten) + n_ten)
-                    self._share_dof[a] = np.array(shares_dof)
-                    self._share_ten[a] = np.array(shares_ten)
-                dofs += list(slots.dofs)
-                kinetic_dof += [s * total for s in shares_dof]
-                ten += list(slots.tendons)
-                ten_k += list(slots.stiffness)
-                kinetic_ten += [s * total for s in shares_ten]
-        self._dof_idx = np.array(dofs, dtype=int)
-        self._ten_idx = np.array(ten, dtype=int)
-        self._ten_k = np.array(ten_k, dtype=float)
-        self._plastic = np.array([m.tendon_plasticadr[i] for i in ten], dtype=int)
-        self._kinetic_dof = np.array(kinetic_dof, dtype=float)
-        self._kinetic_ten = np.array(kinetic_ten, dtype=float)
-        self._saved_dof = self._kinetic_dof.copy()
-        self._saved_ten = self._kinetic_ten.copy()
-        self._anchor: np.ndarray | None = None
-
-    def set_kinetic(self, axis: str, force_n: float) -> None:
-        """The clamp of ``axis`` engaged or released: its kinetic level [N]."""
-        self._kinetic_dof[self._clamp_dof[axis]] = self._share_dof[axis] * force_n
-        self._kinetic_ten[self._clamp_ten[axis]] = self._share_ten[axis] * force_n
-
-    def _law(self, kinetic: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return kinetic * (1.0 + (self.ratio - 1.0) * np.exp(-(v / self.v_s) ** 2))
-
-    def update(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
-        if self._dof_idx.size:
-            m.dof_frictionloss[self._dof_idx] = self._law(self._kinetic_dof,
-                                                          d.qvel[self._dof_idx])
-        if self._ten_idx.size:
-            anchor = d.plastic[self._plastic]
-            slipping = (np.zeros(anchor.shape, dtype=bool) if self._anchor is None
-                        else np.abs(anchor - self._anchor) > _SLIP_M)
-            self._anchor = anchor.copy()
-            v = np.where(slipping, d.ten_velocity[self._ten_idx], 0.0)
-            m.tendon_springyield[self._ten_idx] = self._law(self._kinetic_ten, v) / self._ten_k
-
-    def restore(self, m: mujoco.MjModel) -> None:
-        """The model's kinetic levels back (the run is over)."""
-        m.dof_frictionloss[self._dof_idx] = self._saved_dof
-        m.tendon_springyield[self._ten_idx] = self._saved_ten / self._ten_k
-        self._anchor = None
-
 
 class _Tracer:
     """Records the physics-rate window, stepping one step at a time inside it.
