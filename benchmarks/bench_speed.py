@@ -1,13 +1,15 @@
 """Benchmark: today's simulator against an earlier revision, side by side in the same run.
 
-Issue 25's speed targets, each measured on both trees, interleaved ``--repeat`` times (medians
+The speed targets, each measured on both trees, interleaved ``--repeat`` times (medians
 compared, so the machine's noise hits both alike):
 
 * ``servo``: one run of the default machine, both axes at full stroke (x forward, z reverse),
   spindle turning, ``--duration`` simulated seconds: the real-time factor (simulated over wall
   seconds) and the CPU seconds per simulated second, and in today's tree the same motion as a
   bare native replay (one ``mj_step(nstep=...)`` per cycle phase, the PZT numbers set in
-  between, no Python of the simulator's): the servo loop's share of the native speed.
+  between, no Python of the simulator's): the servo loop's share of the native speed; and
+  MuJoCo's own floor, a bare chain of as many slide joints stepped at the same timestep (no
+  geom, tendon or actuator): what no model of this size and timestep can beat.
 * ``help``: wall seconds of ``python -m microlathe_sim --help`` (a fresh interpreter).
 * ``reproduce`` (``--reproduce``): wall seconds of ``microlathe reproduce`` into a temporary
   folder (minutes on the earlier revision).
@@ -79,6 +81,19 @@ if len(sys.argv) > 2:  # the bare native replay of the same motion, one call per
                 ids[a].clamp_friction.write(m, on if p[a].clamp[j] else off)
             mujoco.mj_step(m, d, nstep=n)
     out["bare_replay_rtf"] = cycles * machine.cycle_period_s / (time.perf_counter() - w0)
+    # MuJoCo's own floor: a chain of as many slide joints as the machine has dofs, no geom, no
+    # tendon, no actuator, at the same timestep and integrator: what any model of this size costs
+    chain = "".join(f'<body><joint type="slide" axis="1 0 0"/><inertial pos="0 0 0" '
+                    f'mass="0.01" diaginertia="1e-6 1e-6 1e-6"/>' for _ in range(m.nv))
+    bare = mujoco.MjModel.from_xml_string(
+        f'<mujoco><option timestep="{m.opt.timestep!r}"/><worldbody>{chain}'
+        + "</body>" * m.nv + "</worldbody></mujoco>")
+    bare.opt.integrator = m.opt.integrator
+    bd = mujoco.MjData(bare)
+    steps = cycles * 4 * n
+    w0 = time.perf_counter()
+    mujoco.mj_step(bare, bd, nstep=steps)
+    out["floor_rtf"] = steps * m.opt.timestep / (time.perf_counter() - w0)
 print(json.dumps(out))
 """
 
@@ -150,6 +165,7 @@ def main() -> None:
         "servo_speedup": t["rtf"] / b["rtf"],
         "cpu_ratio": b["cpu_per_sim_s"] / t["cpu_per_sim_s"],
         "servo_over_bare_replay": t["rtf"] / t["bare_replay_rtf"],
+        "servo_over_floor": t["rtf"] / t["floor_rtf"],
     }
     if args.reproduce:
         summary["reproduce_speedup"] = b["reproduce_s"] / t["reproduce_s"]
@@ -176,7 +192,9 @@ def main() -> None:
     lines += ["", f"Servo speed-up {summary['servo_speedup']:.2f}x (CPU "
               f"{summary['cpu_ratio']:.2f}x); today's servo loop runs at "
               f"{summary['servo_over_bare_replay']:.3f} of its bare native replay (RTF "
-              f"{t['bare_replay_rtf']:.3f})."]
+              f"{t['bare_replay_rtf']:.3f}), and at {summary['servo_over_floor']:.3f} of "
+              f"MuJoCo's own floor at its timestep (a bare chain of {t['nv']:.0f} slide joints, "
+              f"no geom, tendon or actuator: RTF {t['floor_rtf']:.3f})."]
     print("\n".join(lines))
     if args.write:
         sys.path.insert(0, str(ROOT / "tools"))
