@@ -102,3 +102,37 @@ def _margins(ctf, gtf, period_s: float) -> tuple[float, float, float]:
         m = np.exp(np.log(mag[i]) + f * (np.log(mag[i + 1]) - np.log(mag[i])))
         gm = float(1.0 / m)
     return gm, pm, wc
+
+
+def ideal_error_um(reference_um, t_s, *, omega_n: float, order: int = 2) -> np.ndarray:
+    """The error r - y of the continuous desired response Hd (eqs. 7-9) to ``reference_um``
+    sampled at ``t_s`` (from rest): what an ideal reference-model loop would make. On a ramp
+    of speed v the second-order Hd lags by 1.4 v / wn once its transient has died out."""
+    from controllers.reference_model import desired_response
+
+    num, den = desired_response(order, omega_n)
+    t = np.asarray(t_s, dtype=float)
+    r = np.asarray(reference_um, dtype=float)
+    _, y, _ = signal.lsim((num, den), r, t)
+    return r - np.asarray(y)
+
+
+def sampled_loop_error_um(controller, reference_um, *, alpha1: float, alpha2: float,
+                          period_s: float) -> np.ndarray:
+    """The error r - y of ``controller`` (its own ``update``, saturation and all) around the
+    paper's ZOH-sampled eq. 10 plant, G(s) = 1 / (alpha1 s^2 + alpha2 s), from rest: the loop
+    of the paper's design with no friction, no drive and no latency. ``reference_um`` is the
+    reference at each sample; u(k) is computed from y(k) and held over the next period."""
+    a, b, c, _ = signal.tf2ss([1.0], [alpha1, alpha2, 0.0])
+    ad, bd, cd, _, _ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), period_s,
+                                            method="zoh")
+    x = np.zeros(ad.shape[0])
+    controller.reset()
+    r = np.asarray(reference_um, dtype=float)
+    err = np.empty_like(r)
+    for k, rk in enumerate(r):
+        y = float((cd @ x)[0])
+        err[k] = rk - y
+        u = float(controller.update(rk, y))
+        x = ad @ x + bd[:, 0] * u
+    return err

@@ -129,6 +129,21 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
     other["design"]["rm"]["omega_n_best"] = 280.0
     table = [line for line in render(other).splitlines() if line.startswith("| linear |")]
     assert table and all(len(line.strip("|").split("|")) == 8 for line in table)
+    # the reference rows: the ideal Hd2 lags the 100 um/s ramp by 1.4 v / wn (analytic; its
+    # transient has died by 0.1 s, wn t = 32), the ZOH eq. 10 loop of each controller is a
+    # number of its own, the report prints both and the reversal's dv x T swing (1 um)
+    ref = summary["reference_rows"]
+    for c in ("pi", "rm", "rm_tustin"):
+        row = ref["rows"]["linear"][c]
+        assert row["ideal_hd2_ramp_max_abs_error_um"] == pytest.approx(1.4 * 100 / 320,
+                                                                       rel=1e-3)
+        assert 0 < row["paper_loop_ramp_max_abs_error_um"] < 5
+        assert 0 < row["paper_loop_reversal_max_abs_error_um"] < 5
+    assert ref["reversal_bound_um"] == pytest.approx(1.0)
+    assert "| ideal Hd2, ramp max [um] | linear | 0.438 |" in report
+    for axis_metrics in (r["axes"]["x"] for r in summary["runs"] if r["trajectory"] == "linear"):
+        assert axis_metrics["tracking_max_abs_error_um"] == pytest.approx(max(
+            axis_metrics["ramp_max_abs_error_um"], axis_metrics["reversal_max_abs_error_um"]))
     # the report's explanation follows the pole it reads, not a fixed sentence
     for pole, words in ((1.2, "outside the unit circle"), (0.9, "does not explain it")):
         other = copy.deepcopy(summary)

@@ -21,7 +21,12 @@ from microlathe_sim import controller_spec, nc
 from microlathe_sim.controller_spec import ControllerSpec
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.names import CONTROLLERS  # noqa: F401 - compare and tests read it here
-from microlathe_sim.experiments.trajectories import TRAJECTORIES, radial_error_um
+from microlathe_sim.experiments.trajectories import (
+    START_S,
+    TRAJECTORIES,
+    radial_error_um,
+    ramp_and_reversal_masks,
+)
 from microlathe_sim.machine import AXES, Machine
 from microlathe_sim.nc.planner import SpindleFollower
 from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command
@@ -331,9 +336,29 @@ def axis_metrics(result: RunResult, axis: str, trajectory: str) -> dict[str, flo
         out["overshoot_um"] = float(max(0.0, np.sign(target) * (tr.true_um - target).max()))
         out["overshoot_pct"] = 100.0 * out["overshoot_um"] / abs(target) if target else 0.0
     # tracking error once the reference is under way (after the first 0.1 s)
-    settled = t >= min(0.1, t[-1])
+    settled = t >= min(START_S, t[-1])
     out["tracking_max_abs_error_um"] = float(np.max(np.abs(e[settled])))
     out["tracking_max_abs_error_time_s"] = float(t[settled][np.argmax(np.abs(e[settled]))])
+    traj = TRAJECTORIES.get(trajectory)
+    if traj is not None and traj.ramps:
+        out.update(ramp_metrics(traj, t, e, em, result.meta.get("encoder_count_um")))
+    return out
+
+
+def ramp_metrics(traj, t, error_um, measured_error_um, count_um=None) -> dict[str, float]:
+    """The paper's way of reading its figures: the largest error along the ramps (after 0.1 s,
+    +-0.1 s around each reversal left out) and at the reversals (inside those windows), on the
+    true position and the encoder's (also in encoder counts when ``count_um`` is known)."""
+    ramp, rev = ramp_and_reversal_masks(traj, t)
+    out = {}
+    for prefix, e in (("", np.asarray(error_um)), ("measured_", np.asarray(measured_error_um))):
+        if ramp.any():
+            out[f"{prefix}ramp_max_abs_error_um"] = float(np.max(np.abs(e[ramp])))
+        if rev.any():
+            out[f"{prefix}reversal_max_abs_error_um"] = float(np.max(np.abs(e[rev])))
+    if count_um:
+        for key in [k for k in out if k.startswith("measured_")]:
+            out[key.replace("_um", "_counts")] = out[key] / count_um
     return out
 
 

@@ -209,6 +209,8 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                 for traj in TRAJECTORY_ORDER], bar))
     experiments = {(traj, c): done[f"{traj} {c}"] for traj in TRAJECTORY_ORDER
                    for c in CONTROLLER_LABELS}
+    kwargs_x = {"pi": pi_kw["x"], "rm": rm320["x"], "rm_best": rmb["x"], "rm_tustin": rmt["x"]}
+    references = reference_rows(machine, ident["x"], kwargs_x, d, run_fields)
     runs = []
     for (traj, c), ex in experiments.items():
         entry = {"trajectory": traj, "controller": c, "label": CONTROLLER_LABELS[c],
@@ -249,6 +251,7 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                                      for a in AXES}}},
         },
         "runs": runs,
+        "reference_rows": references,
         "paper": PAPER,
         "machine": {"command_gain_um": cfg.command_gain_um,
                     "command_latency_s": cfg.command_latency_s,
@@ -268,6 +271,55 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
         "wall_s": time.perf_counter() - t0,
     }
     return summary, {"identification": ident, "experiments": experiments}
+
+
+def reference_rows(machine: Machine, ident: dict, kwargs: dict, durations: dict,
+                   run_fields: dict | None = None) -> dict:
+    """What loops without the machine would make on the linear and sine tests, x axis, per
+    controller: the ideal continuous Hd2 at the controller's wn (PI: the paper's 320), and the
+    same controller (its gains, discretisation and saturation) around the identified eq. 10
+    model sampled with a ZOH: no friction, no drive, no latency. Each as the ramp and reversal
+    metrics of ``closed_loop.ramp_metrics``; plus the reversal's least error dv x T of any loop
+    that only reacts."""
+    import numpy as np
+
+    from controllers import PI
+    from controllers.analysis import ideal_error_um, sampled_loop_error_um
+    from microlathe_sim.experiments.closed_loop import ramp_metrics
+    from microlathe_sim.experiments.trajectories import (
+        LINEAR_SPEED_UM_S,
+        TRAJECTORIES,
+        reversal_bound_um,
+    )
+    from microlathe_sim.servo import full_stroke_command
+
+    cfg = RunConfig(**(run_fields or {}))
+    period = cfg.servo_period_s
+    limit = full_stroke_command(machine, cfg)
+    out: dict = {"reversal_bound_um": reversal_bound_um(2 * LINEAR_SPEED_UM_S, period),
+                 "plant": {"alpha1": ident["alpha1"], "alpha2": ident["alpha2"],
+                           "axis": "x", "source": "identified"},
+                 "rows": {}}
+    for traj in ("linear", "sine"):
+        t = np.arange(0.0, durations[traj] + 1e-9, period)
+        ref = TRAJECTORIES[traj].references("x")["x"](t)
+        for c, kw in kwargs.items():
+            wn = kw.get("omega_n", PAPER_OMEGA_N)
+            ctl = (PI(period_s=period, output_limit=limit, **kw) if c == "pi" else
+                   ReferenceModel(period_s=period, output_limit=limit, warn=False, **kw))
+            e_loop = sampled_loop_error_um(ctl, ref, alpha1=ident["alpha1"],
+                                           alpha2=ident["alpha2"], period_s=period)
+            e_ideal = ideal_error_um(ref, t, omega_n=wn)
+            loop = ramp_metrics(TRAJECTORIES[traj], t, e_loop, e_loop)
+            ideal = ramp_metrics(TRAJECTORIES[traj], t, e_ideal, e_ideal)
+            out["rows"].setdefault(traj, {})[c] = {
+                "omega_n": wn,
+                "ideal_hd2_ramp_max_abs_error_um": ideal["ramp_max_abs_error_um"],
+                "paper_loop_ramp_max_abs_error_um": loop["ramp_max_abs_error_um"],
+                **({"paper_loop_reversal_max_abs_error_um": loop["reversal_max_abs_error_um"]}
+                   if "reversal_max_abs_error_um" in loop else {}),
+            }
+    return out
 
 
 def find_run(summary: dict, trajectory: str, controller: str) -> dict:

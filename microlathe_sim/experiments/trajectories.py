@@ -26,6 +26,8 @@ class Trajectory:
     two_axis: bool = False
     description: str = ""
     period_s: float | None = None  # a periodic reference's period (learning control's trial)
+    reversals_s: tuple[float, ...] = ()  # where a ramp turns back (its velocity jumps)
+    ramps: bool = False  # a moving reference: the ramp and reversal metrics apply
 
 
 LINEAR_SPEED_UM_S = 100.0
@@ -63,14 +65,45 @@ CIRCLE_CENTRE_UM = {"x": 0.0, "z": CIRCLE_RADIUS_UM}
 
 TRAJECTORIES = {
     "linear": Trajectory("linear", 2 * LINEAR_REVERSAL_S, lambda axis: {axis: linear},
-                         description="100 um/s, reversal at 1.25 s"),
+                         description="100 um/s, reversal at 1.25 s",
+                         reversals_s=(LINEAR_REVERSAL_S,), ramps=True),
     "sine": Trajectory("sine", 2.0, lambda axis: {axis: sine},
-                       description="20 um amplitude, 1 s period", period_s=SINE_PERIOD_S),
+                       description="20 um amplitude, 1 s period", period_s=SINE_PERIOD_S,
+                       ramps=True),
     "step": Trajectory("step", 1.5, lambda axis: {axis: step}, description="100 um step"),
     "circle": Trajectory("circle", CIRCLE_PERIOD_S, lambda axis: {"x": circle_x, "z": circle_z},
                          two_axis=True, description="20 um radius, 2 s per turn, x-z plane",
-                         period_s=CIRCLE_PERIOD_S),
+                         period_s=CIRCLE_PERIOD_S, ramps=True),
 }
+
+
+START_S = 0.1
+"""The tracking metrics start here: the reference is under way (the paper's figures start
+moving at once; the loop's first samples are its start-up)."""
+
+REVERSAL_WINDOW_S = 0.1
+"""Half-width of the window around a reversal that the ramp metric leaves out and the reversal
+metric takes."""
+
+
+def ramp_and_reversal_masks(traj: Trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Masks of the samples the ramp metric takes (after :data:`START_S`, outside
+    +-:data:`REVERSAL_WINDOW_S` of each reversal) and the reversal metric takes (inside)."""
+    t = np.asarray(t, dtype=float)
+    near = np.zeros(t.shape, dtype=bool)
+    for tr in traj.reversals_s:
+        near |= np.abs(t - tr) <= REVERSAL_WINDOW_S + 1e-12
+    after = t >= START_S - 1e-12
+    return after & ~near, after & near
+
+
+def reversal_bound_um(dv_um_s: float, period_s: float) -> float:
+    """The swing of the error at a reversal of any loop that only reacts, sampled every
+    ``period_s``: the reference's velocity jumps by ``dv_um_s`` and the slide goes on at its
+    old velocity for at least one period, so the error changes by dv x T before any
+    correction can act [um] (from the ramp's lag e0 to e0 - dv x T: the largest |error| at the
+    reversal is at least |e0 - dv x T|, not dv x T itself)."""
+    return abs(dv_um_s) * period_s
 
 
 def radial_error_um(x_um: np.ndarray, z_um: np.ndarray) -> np.ndarray:

@@ -38,6 +38,10 @@ def results_rows(summary) -> list[tuple[str, str, str, str, list[float]]]:
 
     row("linear", "max following error after 0.1 s [um]", "0.9", "< 0.5",
         lambda c: _x(summary, "linear", c, "tracking_max_abs_error_um"))
+    row("linear", "max error along the ramps (+-0.1 s of the reversal out) [um]", "0.9",
+        "< 0.5", lambda c: _x(summary, "linear", c, "ramp_max_abs_error_um"))
+    row("linear", "max error at the reversal (+-0.1 s) [um]", "", "",
+        lambda c: _x(summary, "linear", c, "reversal_max_abs_error_um"))
     row("linear", "max following error, whole run [um]", "", "",
         lambda c: _x(summary, "linear", c, "max_abs_error_um"))
     row("linear", "RMS following error [um]", "", "",
@@ -244,6 +248,39 @@ def compare_section(summary, compared) -> list[str]:
     return lines
 
 
+def reference_section(summary, shown, heads) -> list[str]:
+    """The loops without the machine that put the results in scale (x axis)."""
+    ref = summary.get("reference_rows")
+    if not ref:
+        return []
+    rows = ref["rows"]
+    lines = ["\n## What loops without the machine would make (x axis)\n",
+             "The paper read its figures along the ramps. Two loops without friction, drive or "
+             "latency put the numbers above in scale: the ideal continuous Hd2 at each "
+             "controller's wn (PI: the paper's 320), whose lag on a ramp of speed v is "
+             "1.4 v / wn, and the same controller around the identified eq. 10 model sampled "
+             f"with a ZOH (alpha1 {ref['plant']['alpha1']:.4g}, alpha2 "
+             f"{ref['plant']['alpha2']:.4g}). At the linear test's reversal the reference's "
+             f"velocity jumps by 200 um/s: in the servo period after it, before any correction "
+             f"can act, the error of a loop that only reacts swings by dv x T = "
+             f"{f3(ref['reversal_bound_um'])} um (from its lag along the ramp to that lag "
+             "minus dv x T, so the largest |error| there can be below dv x T).\n",
+             "| loop | test | " + " | ".join(heads[c] for c in shown) + " |",
+             "|---|---|" + "---|" * len(shown)]
+    for traj, label_key in (("linear", "linear"), ("sine", "sine")):
+        r = rows.get(traj, {})
+        for name, key in (("ideal Hd2, ramp max [um]", "ideal_hd2_ramp_max_abs_error_um"),
+                          ("eq. 10 ZOH loop, ramp max [um]", "paper_loop_ramp_max_abs_error_um"),
+                          ("eq. 10 ZOH loop, reversal max [um]",
+                           "paper_loop_reversal_max_abs_error_um")):
+            vals = [r.get(c, {}).get(key) for c in shown]
+            if all(v is None for v in vals):
+                continue
+            cells = " | ".join("" if v is None else f3(v) for v in vals)
+            lines.append(f"| {name} | {label_key} | {cells} |")
+    return lines
+
+
 def render(summary, compared=()) -> str:
     """REPORT.md of a reproduce run; ``compared``: (folder, summary) of earlier runs."""
     lines = []
@@ -297,6 +334,7 @@ def render(summary, compared=()) -> str:
     if "rm_best" not in shown:
         lines.append(f"\nThe scan's best wn is the paper's {best:g}: RM at the best wn is the "
                      "same run, shown once.")
+    lines += reference_section(summary, shown, heads)
     lines.append("\n## Friction and fine positioning\n")
     fr = summary.get("friction")
     if fr:

@@ -444,7 +444,8 @@ class ServoLoop:
                          servo_period_s=cfg.servo_period_s,
                          trace=self._tracer.result() if self._tracer else None,
                          meta={"controllers": sorted(self.controllers),
-                               "command_limit": full_stroke_command(self.machine, cfg)})
+                               "command_limit": full_stroke_command(self.machine, cfg),
+                               "encoder_count_um": self.machine.design.encoder_resolution_m * 1e6})
 
     # ------------------------------------------------------------------------------------------
     def run(self, controllers: Mapping[str, Controller],

@@ -1,0 +1,72 @@
+"""The paper's way of reading its figures: ramp and reversal apart, and the reference rows
+(an ideal Hd2 loop, the paper's own ZOH eq. 10 loop) that put the simulator's numbers in scale."""
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from controllers import PI
+from controllers.analysis import ideal_error_um, sampled_loop_error_um, sampled_plant
+from microlathe_sim.experiments.closed_loop import ramp_metrics
+from microlathe_sim.experiments.trajectories import (
+    LINEAR_REVERSAL_S,
+    LINEAR_SPEED_UM_S,
+    REVERSAL_WINDOW_S,
+    TRAJECTORIES,
+    reversal_bound_um,
+)
+
+T = np.arange(0, 2.5 + 1e-9, 0.005)
+
+
+def test_the_ramp_and_the_reversal_are_measured_apart():
+    """A synthetic error: 0.2 um along the ramps, a 3 um spike 30 ms after the reversal, a
+    5 um start-up transient before 0.1 s (left out of both): the metrics read 0.2 and 3."""
+    e = np.full(T.shape, 0.2)
+    e[T < 0.1 - 1e-9] = 5.0
+    spike = np.argmin(np.abs(T - (LINEAR_REVERSAL_S + 0.03)))
+    e[spike] = -3.0
+    edge = np.argmin(np.abs(T - (LINEAR_REVERSAL_S + REVERSAL_WINDOW_S + 0.01)))
+    e[edge] = 0.7  # just outside the window: it belongs to the ramp
+    m = ramp_metrics(TRAJECTORIES["linear"], T, e, e / 2, count_um=0.0625)
+    assert m["ramp_max_abs_error_um"] == pytest.approx(0.7)
+    assert m["reversal_max_abs_error_um"] == pytest.approx(3.0)
+    assert m["measured_reversal_max_abs_error_um"] == pytest.approx(1.5)
+    assert m["measured_reversal_max_abs_error_counts"] == pytest.approx(1.5 / 0.0625)
+    sine = ramp_metrics(TRAJECTORIES["sine"], T, e, e)  # no reversal window: all after 0.1 s
+    assert sine["ramp_max_abs_error_um"] == pytest.approx(3.0)
+    assert "reversal_max_abs_error_um" not in sine
+
+
+def test_the_reversal_bound_is_the_velocity_jump_over_one_period():
+    # the linear test reverses 100 um/s into -100 um/s: dv = 200 um/s, T = 5 ms -> 1 um
+    assert reversal_bound_um(2 * LINEAR_SPEED_UM_S, 0.005) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("omega_n", [200.0, 320.0])
+def test_the_ideal_second_order_loop_lags_a_ramp_by_1_4_v_over_wn(omega_n):
+    """Hd2 = wn^2 / (s^2 + 1.4 wn s + wn^2): its velocity error constant gives the lag
+    1.4 v / wn (0.4375 um at 100 um/s and wn 320) once the transient has died (a few 1/wn)."""
+    t = np.linspace(0.0, 1.0, 2001)
+    e = ideal_error_um(LINEAR_SPEED_UM_S * t, t, omega_n=omega_n)
+    late = t > 0.2
+    assert e[late] == pytest.approx(1.4 * LINEAR_SPEED_UM_S / omega_n, rel=1e-4)
+
+
+def test_the_paper_loop_row_is_the_closed_loop_transfer_function_simulated():
+    """PI (linear: no limit, no dead zone) around the ZOH eq. 10 plant, simulated sample by
+    sample, equals scipy's dlsim of the closed-loop error transfer E/R = Dc Dg / (Dc Dg + Nc Ng)
+    (polynomials in z^-1; the plant has a sample of delay, so u(k) from y(k) is causal)."""
+    a1, a2, dt = 6.67e-6, 0.0033, 0.005
+    pi = PI(kp=0.235, ki=35.6, period_s=dt)
+    r = np.where(T <= LINEAR_REVERSAL_S, LINEAR_SPEED_UM_S * T,
+                 LINEAR_SPEED_UM_S * (2 * LINEAR_REVERSAL_S - T))
+    got = sampled_loop_error_um(pi, r, alpha1=a1, alpha2=a2, period_s=dt)
+    (nc, dc), (ng, dg) = pi.tf(), sampled_plant(alpha1=a1, alpha2=a2, period_s=dt)
+    num = np.convolve(dc, dg)
+    den = np.polyadd(np.convolve(dc, dg)[::-1], np.convolve(nc, ng)[::-1])[::-1]
+    n = max(len(num), len(den))
+    num, den = np.pad(num, (0, n - len(num))), np.pad(den, (0, n - len(den)))
+    _, want = signal.dlsim((num, den, dt), r)
+    assert got == pytest.approx(np.ravel(want), abs=1e-9 * np.max(np.abs(r)))
+    assert np.max(np.abs(got[T > 1.4])) < np.max(np.abs(got))  # it settles after the reversal
