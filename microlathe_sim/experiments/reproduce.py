@@ -1,10 +1,12 @@
 """``microlathe reproduce``: the paper's experiment redone on the simulated machine.
 
 1. Identification (as the paper did): each axis, open loop, is driven by a PRBS on the command
-   (maximum-length, order 7, each bit held 2 servo periods, amplitude +/- 0.8: a move of
-   1.36 um a cycle with the calibrated gain 1.70 um, inside the drive's step range) for 2 s;
-   eq. 10's alpha1, alpha2 are fitted by least squares to the encoder readings
-   (``controllers.identification.fit_eq10``).
+   (maximum-length, order 7, each bit held 2 servo periods, amplitude +/- 0.8: a move of 0.8
+   times the model's calibrated ``drive_command_gain_um`` a cycle, inside the drive's step
+   range) for 2 s; eq. 10's alpha1, alpha2 are fitted by least squares to the encoder readings
+   (``controllers.identification.fit_eq10``). The agreement with the paper's alpha1 and alpha2
+   is calibrated, not predicted: the stroke to the paper's feed, the gain to alpha2 and the
+   latency to alpha1 (``CALIBRATED``; model/README.md), which the summary and REPORT.md say.
 2. Design from the identified models: PI by the symmetric optimum (``controllers.pi``); RM with
    the paper's discretisation (eq. 12) at the paper's wn = 320 and at the best wn of a scan
    (score: mean of the tracking max-abs errors of the linear and sine tests on x); also RM
@@ -37,6 +39,13 @@ PAPER = {
              "rm_oscillates_more": True},
     "circle": {"rm_fits_better": True},
 }
+CALIBRATED = {
+    "pzt_stroke_m": "the full step's feed to the paper's 0.4 mm/s at 200 Hz",
+    "drive_command_gain_um": "identified alpha2 to the paper's 0.0033",
+    "drive_command_latency_s": "identified alpha1 to the paper's 6.67e-6 (x axis)",
+}
+"""The machine's values calibrated to the paper's own numbers (model/README.md gives the
+procedure): what they were fitted to."""
 TRAJECTORY_ORDER = ("linear", "sine", "step", "circle")
 CONTROLLER_LABELS = {
     "pi": "PI (symmetric optimum)",
@@ -230,6 +239,7 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
         identification[a]["paper_alpha2"] = PAPER_ALPHA2
         identification[a]["alpha1_vs_paper"] = i["alpha1"] / PAPER_ALPHA1 - 1
         identification[a]["alpha2_vs_paper"] = i["alpha2"] / PAPER_ALPHA2 - 1
+        identification[a]["calibrated"] = True  # the agreement is fitted (CALIBRATED)
     cfg = RunConfig(**run_fields).resolve(machine)
     des = machine.design
     stribeck = cfg.friction == "stribeck"
@@ -252,6 +262,9 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
         },
         "runs": runs,
         "reference_rows": references,
+        "calibration": {"calibrated": True,
+                        "values": {k: getattr(des, k) for k in CALIBRATED},
+                        "fitted_to": CALIBRATED},
         "paper": PAPER,
         "machine": {"command_gain_um": cfg.command_gain_um,
                     "command_latency_s": cfg.command_latency_s,

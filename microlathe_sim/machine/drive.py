@@ -18,10 +18,10 @@ phase   step mode                   fine mode                  idle
 ======  ==========================  =========================  =========================
 
 Command mapping (the servo's ``u`` is the paper's eq. 10 input): the commanded move of a cycle is
-``d = u * command_gain_um`` micrometres, saturated at the full-step swing ``pzt_stroke`` (2.06 um:
-0.4 mm/s at 200 Hz). The gain is the model's ``drive_command_gain_um`` (1.70 um per unit of
-``u``), calibrated so that identification on the machine gives the paper's alpha2; see
-model/README.md.
+``d = u * command_gain_um`` micrometres, saturated at the full-step swing ``pzt_stroke`` (the
+model's ``pzt_stroke_m``, calibrated so that the full step feeds the paper's 0.4 mm/s at 200 Hz).
+The gain is the model's ``drive_command_gain_um`` (micrometres per unit of ``u``), calibrated so
+that identification on the machine gives the paper's alpha2; see model/README.md.
 Moves with ``|d|`` below ``fine_threshold_um`` are made by the feed PZT alone, clamp engaged
 (fine mode), as long as the PZT stays inside its range; otherwise the drive steps, which also
 re-centres the PZT. Friction gives fine positioning a dead band: the PZT must first change its

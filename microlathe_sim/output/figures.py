@@ -224,7 +224,8 @@ def identification_figure(summary, ident: dict, path: Path) -> Path:
         ax_u.step(t, u, where="post", color="0.3", lw=0.8)
         ax_u.set_ylabel(f"{axis}: command u")
         ax_u.set_title(f"{axis} axis: alpha1 = {a1:.3g}, alpha2 = {a2:.4g} (paper 6.67e-6, "
-                       f"0.0033), one-step fit {100 * rec['fit_ratio']:.1f} %", fontsize=10)
+                       f"0.0033; the drive calibrated to them), one-step fit "
+                       f"{100 * rec['fit_ratio']:.1f} %", fontsize=10)
         ax_y.plot(t, y, color="k", lw=1.0, label="measured (encoder)")
         ax_y.plot(t, sim, color="#d62728", lw=1.0, label="identified model, free run")
         ax_y.set_ylabel(f"{axis} position [um]")

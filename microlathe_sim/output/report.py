@@ -292,7 +292,8 @@ def render(summary, compared=()) -> str:
                  "Castillo-Castaneda and Okazaki, Meccanica 44 (2009) 457-464. All errors are "
                  "taken on the true slide position; `summary.json` holds every number, and the "
                  "encoder's view beside each.\n")
-    lines.append("## Identified plant (eq. 10, G = 1/(alpha1 s^2 + alpha2 s), output in um)\n")
+    lines.append("## Identified plant (eq. 10, G = 1/(alpha1 s^2 + alpha2 s), output in um; "
+                 "calibrated)\n")
     lines.append("| axis | alpha1 | alpha2 | paper alpha1 | paper alpha2 | alpha1 vs paper | "
                  "alpha2 vs paper | fit |")
     lines.append("|---|---|---|---|---|---|---|---|")
@@ -303,6 +304,13 @@ def render(summary, compared=()) -> str:
     sig = next(iter(summary["identification"].values()))["signal"]
     lines.append(f"\nSignal: {sig} on the command, open loop; least squares on the ZOH-sampled "
                  "eq. 10 (`controllers/identification.py`).\n")
+    cal = summary.get("calibration")
+    if cal:
+        lines.append("**Matched by calibration, not predicted**: the machine's "
+                     + "; ".join(f"`{k}` = {v:.4g} ({cal['fitted_to'][k]})"
+                                 for k, v in cal["values"].items())
+                     + " (model/README.md gives the procedure). The agreement of alpha1 and "
+                       "alpha2 with the paper is what these values were fitted for.\n")
     lines.append("## Controllers designed from the identified models\n")
     d = summary["design"]
     for a, g in d["pi"].items():
