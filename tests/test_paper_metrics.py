@@ -70,3 +70,22 @@ def test_the_paper_loop_row_is_the_closed_loop_transfer_function_simulated():
     _, want = signal.dlsim((num, den, dt), r)
     assert got == pytest.approx(np.ravel(want), abs=1e-9 * np.max(np.abs(r)))
     assert np.max(np.abs(got[T > 1.4])) < np.max(np.abs(got))  # it settles after the reversal
+
+
+def test_seed_variants_differ_and_the_spread_holds_each_run():
+    """Three seeds: the nominal models and settings, then two variants whose alphas move by at
+    most 1 % (each its own draw) with their own noise seeds; the spread of any numbers over
+    them is their [min, max] and their median the middle one."""
+    from microlathe_sim.experiments.reproduce import SEED_ALPHA_SPREAD, _spread, seed_variant
+
+    ident = {"x": {"alpha1": 6.4e-6, "alpha2": 0.0033}, "z": {"alpha1": 6.9e-6, "alpha2": 0.004}}
+    variants = [seed_variant(ident, k, {}) for k in range(3)]
+    assert variants[0] == (ident, {})
+    seeds = {v[1]["seed"] for v in variants[1:]}
+    assert seeds == {1, 2} and all(v[1]["encoder_noise_um"] > 0 for v in variants[1:])
+    a1 = [v[0]["x"]["alpha1"] for v in variants]
+    assert len(set(a1)) == 3
+    assert all(abs(a / a1[0] - 1) <= SEED_ALPHA_SPREAD for a in a1)
+    med, rng = _spread([{"axes": {"x": {"e": v}}, "n": v} for v in (3.0, 1.0, 2.0)])
+    assert med["axes"]["x"]["e"] == 2.0 and rng["axes"]["x"]["e"] == [1.0, 3.0]
+    assert rng["n"] == [1.0, 3.0]

@@ -44,7 +44,8 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
     # the coarse preset (5 us): the files and the report's agreement with the summary do not
     # depend on the timestep
     proc = microlathe("reproduce", "--quick", "--out", str(out_dir), "--workers", "2", "--json",
-                      "--rrd", str(out_dir / "reproduce.rrd"), "--set", "sim.preset=coarse")
+                      "--rrd", str(out_dir / "reproduce.rrd"), "--set", "sim.preset=coarse",
+                      "--seeds", "2")
     printed = strict_loads(proc.stdout)
     summary = strict_loads((out_dir / "summary.json").read_text())
     for name in ["REPORT.md", "summary.json", "identification.png", "scan.png", "linear.png",
@@ -81,7 +82,7 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
     for line in report.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if len(cells) == 4 + len(ctrls) and cells[0] in ("linear", "sine", "step", "circle"):
-            rows[(cells[0], cells[1])] = cells[4:]
+            rows[(cells[0], cells[1])] = [c.split(" [")[0] for c in cells[4:]]  # the median
     expect = {
         ("linear", "max following error after 0.1 s [um]"): ("linear", "tracking_max_abs_error_um"),
         ("linear", "RMS following error [um]"): ("linear", "rms_error_um"),
@@ -141,9 +142,22 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
         assert 0 < row["paper_loop_reversal_max_abs_error_um"] < 5
     assert ref["reversal_bound_um"] == pytest.approx(1.0)
     assert "| ideal Hd2, ramp max [um] | linear | 0.438 |" in report
-    for axis_metrics in (r["axes"]["x"] for r in summary["runs"] if r["trajectory"] == "linear"):
-        assert axis_metrics["tracking_max_abs_error_um"] == pytest.approx(max(
-            axis_metrics["ramp_max_abs_error_um"], axis_metrics["reversal_max_abs_error_um"]))
+    for run in (r for r in summary["runs"] if r["trajectory"] == "linear"):
+        m = run["nominal_axes"]["x"]
+        assert m["tracking_max_abs_error_um"] == pytest.approx(max(
+            m["ramp_max_abs_error_um"], m["reversal_max_abs_error_um"]))
+    # --seeds 2: the nominal run and one variant, each in the spread; the cell prints both
+    assert summary["seeds"]["count"] == 2
+    v0, v1 = summary["seeds"]["variants"]
+    assert v0["encoder_noise_um"] == 0 and v1["encoder_noise_um"] > 0
+    assert v0["alpha1"]["x"] != v1["alpha1"]["x"]
+    for run in summary["runs"]:
+        lo, hi = run["spread"]["axes"]["x"]["rms_error_um"]
+        vals = [s["axes"]["x"]["rms_error_um"] for s in run["per_seed"]]
+        assert len(vals) == 2 and lo == min(vals) and hi == max(vals)
+        assert run["nominal_axes"]["x"]["rms_error_um"] == vals[0]
+    assert re.search(r"\| linear \| RMS following error \[um\] \|  \|  \| [0-9.]+ \[[0-9.]+, "
+                     r"[0-9.]+\] \|", report)
     # the report's explanation follows the pole it reads, not a fixed sentence
     for pole, words in ((1.2, "outside the unit circle"), (0.9, "does not explain it")):
         other = copy.deepcopy(summary)

@@ -44,6 +44,10 @@ def _reproduce_arguments(p) -> None:
                    help="parallel worker processes (default: all cores)")
     p.add_argument("--quick", action="store_true",
                    help="shortened durations and scan (a smoke test, not the experiment)")
+    p.add_argument("--seeds", type=int, default=None, metavar="N",
+                   help="closed-loop runs per test and controller: the nominal one and N-1 "
+                        "variants (alpha +-1 %% in the design, 10 nm encoder noise); tables "
+                        "give the median [min, max] (default 3; 1 with --quick)")
     p.add_argument("--model", metavar="PATH", default=None,
                    help="MJCF of the machine (default: the shipped model/microlathe.xml)")
     p.add_argument("--no-progress", action="store_true", help="no progress display")
@@ -64,7 +68,7 @@ def run_reproduce(args, outcome) -> dict:
     machine = settings.load_machine(args.model)
     summary, data = reproduce(machine=machine, workers=args.workers, quick=args.quick,
                               progress=not args.no_progress, trace=bool(args.rrd),
-                              run_fields=_run_fields(settings))
+                              run_fields=_run_fields(settings), seeds=args.seeds)
     summary["settings"] = dict(settings.values)
     summary["wall_s"] = time.perf_counter() - t0
     paths = outcome.save(lambda d: write_reproduce_outputs(summary, data, d, compared=compared),

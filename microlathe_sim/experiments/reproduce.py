@@ -47,6 +47,13 @@ CALIBRATED = {
 """The machine's values calibrated to the paper's own numbers (model/README.md gives the
 procedure): what they were fitted to."""
 TRAJECTORY_ORDER = ("linear", "sine", "step", "circle")
+DEFAULT_SEEDS = 3
+"""Closed-loop runs per test and controller: the nominal one and ``seeds - 1`` variants."""
+SEED_NOISE_UM = 0.01
+"""Encoder noise of the variant runs [um] (10 nm, inside ``compare --robustness``'s 0-20 nm)."""
+SEED_ALPHA_SPREAD = 0.01
+"""The variants design from alpha1 and alpha2 each moved by a uniform +-1 %: the spread an
+identification's last digits carry (RM at wn 320 is chaotic in them)."""
 CONTROLLER_LABELS = {
     "pi": "PI (symmetric optimum)",
     "rm": "RM eq. 12, wn = 320",
@@ -157,19 +164,66 @@ def _stability(ident: dict, omega_n: float, discretization: str) -> float:
                  .max_pole_magnitude)
 
 
+def seed_variant(ident: dict, seed: int, run_fields: dict) -> tuple[dict, dict]:
+    """The identified models and run settings of variant ``seed``: seed 0 is the nominal run
+    (the models as identified, the run's own settings); each further seed designs from alpha1
+    and alpha2 moved by a uniform +-:data:`SEED_ALPHA_SPREAD` (its own draw per axis) and
+    reads encoders with :data:`SEED_NOISE_UM` of noise (or the run's own noise, if set) under
+    its own noise seed."""
+    if seed == 0:
+        return ident, dict(run_fields)
+    import numpy as np
+
+    rng = np.random.default_rng([seed, 27])
+    moved = {}
+    for a, i in ident.items():
+        f1, f2 = 1 + rng.uniform(-SEED_ALPHA_SPREAD, SEED_ALPHA_SPREAD, 2)
+        moved[a] = {**i, "alpha1": i["alpha1"] * f1, "alpha2": i["alpha2"] * f2}
+    fields = {**run_fields, "seed": seed}
+    fields.setdefault("encoder_noise_um", SEED_NOISE_UM)
+    if not fields["encoder_noise_um"]:
+        fields["encoder_noise_um"] = SEED_NOISE_UM
+    return moved, fields
+
+
+def _spread(metrics: list[dict]) -> tuple[dict, dict]:
+    """The median of each number over the seeds' metrics, and its [min, max]."""
+    import numpy as np
+
+    med, rng = {}, {}
+    for key, v0 in metrics[0].items():
+        if isinstance(v0, dict):
+            med[key], rng[key] = _spread([m[key] for m in metrics])
+        elif isinstance(v0, int | float) and not isinstance(v0, bool):
+            vals = [float(m[key]) for m in metrics]
+            med[key] = float(np.median(vals))
+            rng[key] = [min(vals), max(vals)]
+        else:
+            med[key] = v0
+    return med, rng
+
+
 def reproduce(*, machine: Machine | None = None, workers: int | None = None, quick: bool = False,
-              progress: bool = True, trace: bool = False,
-              run_fields: dict | None = None) -> tuple[dict, dict]:
+              progress: bool = True, trace: bool = False, run_fields: dict | None = None,
+              seeds: int | None = None) -> tuple[dict, dict]:
     """Run the whole experiment; return ``(summary, data)``: the JSON-able summary and the
     arrays (identification records and Experiments) that figures and recordings need.
-    ``run_fields``: run settings for every simulation (e.g. ``friction="stribeck"``)."""
+    ``run_fields``: run settings for every simulation (e.g. ``friction="stribeck"``).
+    ``seeds``: closed-loop runs per test and controller (:func:`seed_variant`; default
+    :data:`DEFAULT_SEEDS`, 1 with ``quick``); each run's ``axes`` are the medians over them,
+    ``spread`` their [min, max], ``nominal_axes`` the nominal run's."""
     run_fields = dict(run_fields or {})
+    seeds = seeds if seeds is not None else (1 if quick else DEFAULT_SEEDS)
+    if not 1 <= seeds <= 50:
+        from microlathe_sim.errors import MicrolatheError
+
+        raise MicrolatheError(f"--seeds must be between 1 and 50, got {seeds}")
     t0 = time.perf_counter()
     machine = machine or Machine.load()
     xml = machine.xml
     plan = Plan.quick() if quick else Plan.full()
     workers = workers or default_workers()
-    n_runs = len(TRAJECTORY_ORDER) * len(CONTROLLER_LABELS)
+    n_runs = len(TRAJECTORY_ORDER) * len(CONTROLLER_LABELS) * seeds
     bar = Progress(len(AXES) + 1 + 2 * len(plan.scan_omega_n) + n_runs, prefix="reproduce ",
                    enabled=progress)
     with TaskPool(workers) as pool:
@@ -183,6 +237,22 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
         rm320 = {a: _rm_kwargs(ident[a], PAPER_OMEGA_N, "paper") for a in AXES}
         rmt = {a: _rm_kwargs(ident[a], PAPER_OMEGA_N, "tustin") for a in AXES}
         d = plan.durations_s
+        variants = [seed_variant(ident, k, run_fields) for k in range(seeds)]
+
+        def designs(c: str, k: int, wn: float = PAPER_OMEGA_N) -> dict:
+            idk = variants[k][0]
+            if c == "pi":
+                return {a: _pi_kwargs(idk[a], plan.pi_dead_zone_um) for a in AXES}
+            return {a: _rm_kwargs(idk[a], wn, "tustin" if c == "rm_tustin" else "paper")
+                    for a in AXES}
+
+        def run_tasks(c: str, wn: float = PAPER_OMEGA_N) -> list:
+            base = "pi" if c == "pi" else "rm"
+            return [(f"{traj} {c}" + (f" seed {k}" if k else ""),
+                     (xml, traj, base, designs(c, k, wn), d[traj], trace and k == 0,
+                      variants[k][1]))
+                    for traj in TRAJECTORY_ORDER for k in range(seeds)]
+
         # stage 2: the scan and every run that does not depend on it
         tasks = []
         for wn in plan.scan_omega_n:
@@ -191,11 +261,8 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                                                   run_fields)))
             tasks.append((f"scan {wn:g} sine", (xml, "sine", "rm", kw, min(d["sine"], 1.0),
                                                 False, run_fields)))
-        for traj in TRAJECTORY_ORDER:
-            tasks.append((f"{traj} pi", (xml, traj, "pi", pi_kw, d[traj], trace, run_fields)))
-            tasks.append((f"{traj} rm", (xml, traj, "rm", rm320, d[traj], trace, run_fields)))
-            tasks.append((f"{traj} rm_tustin", (xml, traj, "rm", rmt, d[traj], trace,
-                                                run_fields)))
+        for c in ("pi", "rm", "rm_tustin"):
+            tasks += run_tasks(c)
         done = pool.run_batched(task_runs, tasks, bar)
         scan = []
         for wn in plan.scan_omega_n:
@@ -209,26 +276,33 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
         best = min(scan, key=lambda r: r["score_um"])["omega_n"]
         rmb = {a: _rm_kwargs(ident[a], best, "paper") for a in AXES}
         if best == PAPER_OMEGA_N:  # the same controller: reuse its runs
-            for traj in TRAJECTORY_ORDER:
-                done[f"{traj} rm_best"] = done[f"{traj} rm"]
-                bar.step(f"{traj} rm_best (= rm)")
+            for key in [k for k in done if k.split(" ")[1:2] == ["rm"]]:
+                done[key.replace(" rm", " rm_best", 1)] = done[key]
+                bar.step(f"{key.replace(' rm', ' rm_best', 1)} (= rm)")
         else:
-            done.update(pool.run_batched(task_runs, [
-                (f"{traj} rm_best", (xml, traj, "rm", rmb, d[traj], trace, run_fields))
-                for traj in TRAJECTORY_ORDER], bar))
+            done.update(pool.run_batched(task_runs, run_tasks("rm_best", best), bar))
     experiments = {(traj, c): done[f"{traj} {c}"] for traj in TRAJECTORY_ORDER
                    for c in CONTROLLER_LABELS}
     kwargs_x = {"pi": pi_kw["x"], "rm": rm320["x"], "rm_best": rmb["x"], "rm_tustin": rmt["x"]}
     references = reference_rows(machine, ident["x"], kwargs_x, d, run_fields)
     runs = []
     for (traj, c), ex in experiments.items():
+        metrics = [done[f"{traj} {c}" + (f" seed {k}" if k else "")].metrics
+                   for k in range(seeds)]
+        keys = ("radial_error_max_um", "radial_error_rms_um", "measured_radial_error_max_um",
+                "measured_radial_error_rms_um")
+        per_seed = [{"axes": m["axes"], **{k: m[k] for k in keys if k in m}} for m in metrics]
+        med, rng = _spread(per_seed)
         entry = {"trajectory": traj, "controller": c, "label": CONTROLLER_LABELS[c],
-                 "duration_s": ex.result.sim_s, "axes": ex.metrics["axes"],
-                 "warnings": ex.warnings}
-        for key in ("radial_error_max_um", "radial_error_rms_um",
-                    "measured_radial_error_max_um", "measured_radial_error_rms_um"):
-            if key in ex.metrics:
-                entry[key] = ex.metrics[key]
+                 "duration_s": ex.result.sim_s, "axes": med["axes"],
+                 "warnings": ex.warnings, "seeds": seeds,
+                 "nominal_axes": ex.metrics["axes"]}
+        for key in keys:
+            if key in med:
+                entry[key] = med[key]
+        if seeds > 1:
+            entry["spread"] = rng
+            entry["per_seed"] = per_seed
         entry["wall_s"] = ex.metrics["wall_s"]
         runs.append(entry)
     identification = {}
@@ -279,6 +353,13 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                      "main_friction_n": des.main_friction_n,
                      "rigid_dead_band_um": des.dead_band_m * 1e6},
         "fine_positioning": fine,
+        "seeds": {"count": seeds, "noise_um": SEED_NOISE_UM if seeds > 1 else None,
+                  "alpha_spread": SEED_ALPHA_SPREAD if seeds > 1 else None,
+                  "variants": [{"seed": k,
+                                "alpha1": {a: v[0][a]["alpha1"] for a in AXES},
+                                "alpha2": {a: v[0][a]["alpha2"] for a in AXES},
+                                "encoder_noise_um": v[1].get("encoder_noise_um", 0.0)}
+                               for k, v in enumerate(variants)]},
         "quick": quick,
         "workers": workers,
         "wall_s": time.perf_counter() - t0,

@@ -29,38 +29,52 @@ def _x(summary, traj, ctrl, key):
 CTRLS = ("pi", "rm", "rm_best", "rm_tustin")
 
 
-def results_rows(summary) -> list[tuple[str, str, str, str, list[float]]]:
-    """(test, metric, paper PI, paper RM, [values for CTRLS]) of the main table."""
+def _spread(summary, traj, ctrl, key, radial: bool = False):
+    """The [min, max] of a number over the seeds, or None (one seed)."""
+    spread = _run(summary, traj, ctrl).get("spread")
+    if not spread:
+        return None
+    return spread.get(key) if radial else spread["axes"]["x"].get(key)
+
+
+def results_rows(summary) -> list[tuple[str, str, str, str, list]]:
+    """(test, metric, paper PI, paper RM, [(median, [min, max] or None) for CTRLS]) of the
+    main table."""
     rows = []
 
-    def row(test, metric, paper_pi, paper_rm, getter):
-        rows.append((test, metric, paper_pi, paper_rm, [getter(c) for c in CTRLS]))
+    def row(test, metric, paper_pi, paper_rm, traj, key, radial=False):
+        def get(c):
+            v = _run(summary, traj, c)[key] if radial else _x(summary, traj, c, key)
+            return v, _spread(summary, traj, c, key, radial)
+        rows.append((test, metric, paper_pi, paper_rm, [get(c) for c in CTRLS]))
 
-    row("linear", "max following error after 0.1 s [um]", "0.9", "< 0.5",
-        lambda c: _x(summary, "linear", c, "tracking_max_abs_error_um"))
+    row("linear", "max following error after 0.1 s [um]", "0.9", "< 0.5", "linear",
+        "tracking_max_abs_error_um")
     row("linear", "max error along the ramps (+-0.1 s of the reversal out) [um]", "0.9",
-        "< 0.5", lambda c: _x(summary, "linear", c, "ramp_max_abs_error_um"))
-    row("linear", "max error at the reversal (+-0.1 s) [um]", "", "",
-        lambda c: _x(summary, "linear", c, "reversal_max_abs_error_um"))
-    row("linear", "max following error, whole run [um]", "", "",
-        lambda c: _x(summary, "linear", c, "max_abs_error_um"))
-    row("linear", "RMS following error [um]", "", "",
-        lambda c: _x(summary, "linear", c, "rms_error_um"))
-    row("sine", "max following error after 0.1 s [um]", "(oscillates more)", "< 0.5",
-        lambda c: _x(summary, "sine", c, "tracking_max_abs_error_um"))
-    row("sine", "RMS following error [um]", "", "",
-        lambda c: _x(summary, "sine", c, "rms_error_um"))
-    row("step", "steady-state error, mean of last 0.5 s [um]", "about 0.3", "< 0.1",
-        lambda c: _x(summary, "step", c, "steady_state_error_um"))
-    row("step", "peak-to-peak oscillation, last 0.5 s [um]", "less", "more",
-        lambda c: _x(summary, "step", c, "oscillation_pp_um"))
-    row("step", "overshoot [um]", "", "",
-        lambda c: _x(summary, "step", c, "overshoot_um"))
-    row("circle", "max radial error [um]", "worse", "fits better",
-        lambda c: _run(summary, "circle", c)["radial_error_max_um"])
-    row("circle", "RMS radial error [um]", "", "",
-        lambda c: _run(summary, "circle", c)["radial_error_rms_um"])
+        "< 0.5", "linear", "ramp_max_abs_error_um")
+    row("linear", "max error at the reversal (+-0.1 s) [um]", "", "", "linear",
+        "reversal_max_abs_error_um")
+    row("linear", "max following error, whole run [um]", "", "", "linear", "max_abs_error_um")
+    row("linear", "RMS following error [um]", "", "", "linear", "rms_error_um")
+    row("sine", "max following error after 0.1 s [um]", "(oscillates more)", "< 0.5", "sine",
+        "tracking_max_abs_error_um")
+    row("sine", "RMS following error [um]", "", "", "sine", "rms_error_um")
+    row("step", "steady-state error, mean of last 0.5 s [um]", "about 0.3", "< 0.1", "step",
+        "steady_state_error_um")
+    row("step", "peak-to-peak oscillation, last 0.5 s [um]", "less", "more", "step",
+        "oscillation_pp_um")
+    row("step", "overshoot [um]", "", "", "step", "overshoot_um")
+    row("circle", "max radial error [um]", "worse", "fits better", "circle",
+        "radial_error_max_um", radial=True)
+    row("circle", "RMS radial error [um]", "", "", "circle", "radial_error_rms_um", radial=True)
     return rows
+
+
+def spread_cell(value, rng) -> str:
+    """``median [min, max]`` over the seeds, or the value alone."""
+    if rng is None:
+        return f3(value)
+    return f"{f3(value)} [{f3(rng[0])}, {f3(rng[1])}]"
 
 
 def _verdict(ok: bool) -> str:
@@ -85,7 +99,7 @@ def _wins_and_losses(summary) -> str:
     """Every table metric where PI beats RM (eq. 12, wn 320) and where RM beats PI."""
     pi_wins, rm_wins = [], []
     for test, metric, _p, _r, values in results_rows(summary):
-        pi, rm = abs(values[0]), abs(values[1])  # every row: smaller is better
+        pi, rm = abs(values[0][0]), abs(values[1][0])  # every row: smaller is better
         if f3(pi) == f3(rm):
             continue
         if pi < rm:
@@ -328,6 +342,13 @@ def render(summary, compared=()) -> str:
                      f"{f3(s['sine_tracking_max_abs_error_um'])} | "
                      f"{f3(s['max_pole_magnitude'])} |")
     lines.append("\n## Results beside the paper (x axis; circle: both axes)\n")
+    sd = summary.get("seeds", {})
+    if sd.get("count", 1) > 1:
+        lines.append(f"Each cell: the median over {sd['count']} runs [min, max]: the nominal "
+                     f"one and {sd['count'] - 1} variants, each designed from alpha1 and alpha2 "
+                     f"moved by a uniform +-{100 * sd['alpha_spread']:g} % and read through "
+                     f"{1000 * sd['noise_um']:g} nm of encoder noise (its own seed). The "
+                     "discussion judges the medians.\n")
     best = rm["omega_n_best"]
     shown = distinct_controllers(summary)  # rm_best is rm's own run when best wn is 320
     heads = {"pi": "PI", "rm": "RM eq. 12, wn 320" + (" (also the best)" if "rm_best" not in
@@ -337,7 +358,8 @@ def render(summary, compared=()) -> str:
                  + " | ".join(heads[c] for c in shown) + " |")
     lines.append("|---|---|---|---|" + "---|" * len(shown))
     for test, metric, ppi, prm, vals in results_rows(summary):
-        cells = " | ".join(f3(v) for c, v in zip(CTRLS, vals, strict=True) if c in shown)
+        cells = " | ".join(spread_cell(*v) for c, v in zip(CTRLS, vals, strict=True)
+                           if c in shown)
         lines.append(f"| {test} | {metric} | {ppi} | {prm} | {cells} |")
     if "rm_best" not in shown:
         lines.append(f"\nThe scan's best wn is the paper's {best:g}: RM at the best wn is the "
