@@ -179,6 +179,9 @@ REGISTRY: dict[str, Param] = {p.name: p for p in [
        doc="commanded move per unit of u [um]"),
     _P("drive.fine_threshold_um", "run", "fine_threshold_um", lower_open=False, upper=6.5,
        doc="moves below this use the feed PZT alone [um] (at most the PZT's range)"),
+    _P("spindle.speed_loop", "run", "spindle_speed_loop", kind="bool", lower=None,
+       doc="a program's spindle held at its programmed speed by a PI on the measured speed "
+           "(true) or driven by its voltages alone (false)"),
     _P("spindle.voltage_v", "run", "spindle_voltage_v", lower_open=False, upper=6.0,
        doc="spindle motor voltage [V]"),
     _P("pi.kp", "pi", "kp", lower_open=False, upper=100.0,

@@ -114,6 +114,7 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
     ce = nc.contour_error_um(program, result.axes["x"].true_um, result.axes["z"].true_um)
     rpm = result.spindle_speed_rpm
     eng = np.interp(result.time_s, hist["time_s"], (hist["chip_area_um2"] > 0).astype(float))
+    f_rev = _feed_per_rev_um(result, eng)
     metrics = {
         **sm.summary(),
         "max_cutting_force_n": float(np.max(resultant)),
@@ -125,6 +126,11 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
                                    if np.any(eng > 0.5) else 0.0),
         "contour_error_max_um": float(np.max(ce)),
         "contour_error_rms_um": float(np.sqrt(np.mean(ce ** 2))),
+        "feed_per_rev_um": f_rev,
+        # the nose's cusps alone: peak to valley f^2 / (8 r), and Ra = 4 Rt / (9 sqrt 3) of
+        # that parabolic profile (a circle's arc at f << r: y = x^2 / 2r over one feed)
+        "kinematic_rt_um": f_rev ** 2 / (8 * nose_um),
+        "kinematic_ra_um": 4 * f_rev ** 2 / (8 * nose_um) / (9 * np.sqrt(3)),
         "evaluated_axial_um": [sm.evaluated_from_um, sm.evaluated_to_um],
         "slide_friction_n": machine.design.main_friction_n,
         "nose_radius_um": nose_um, "grid_um": da_um, "program_duration_s": motion.duration_s,
@@ -142,6 +148,20 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
     ex.program = program
     ex.motion = motion
     return CutResult(ex, surface, nominal, metrics, hist, cutting, measured=sm)
+
+
+def _feed_per_rev_um(result, engaged) -> float:
+    """The feed per revolution the cut made [um]: the z slide's travel over the spindle's
+    turns while the tool cut (median of the servo periods), from the true motion."""
+    z = result.axes["z"].true_um
+    turns = result.qpos[:, result_spindle_qpos(result)] / (2 * np.pi)
+    dz, dturn = np.abs(np.diff(z)), np.abs(np.diff(turns))
+    cut = (engaged[1:] > 0.5) & (dturn > 1e-9)
+    return float(np.median(dz[cut] / dturn[cut])) if cut.any() else 0.0
+
+
+def result_spindle_qpos(result) -> int:
+    return int(result.meta["spindle_qpos"])
 
 
 def nose_radius_um(program, tool_table=None, scale: float = 1.0) -> float:

@@ -144,7 +144,10 @@ ROWS = [("Ra [um]", "ra_um", "1.5 *"), ("Rq [um]", "rq_um", ""), ("Rz [um]", "rz
         ("roundness RONt, median section [um]", "roundness_um", "2.5"),
         ("roundness RONt, worst section [um]", "roundness_max_um", ""),
         ("eccentricity (LSCI) [um]", "eccentricity_um", ""),
-        ("diameter error [um]", "diameter_error_um", "")]
+        ("diameter error [um]", "diameter_error_um", ""),
+        ("feed per revolution, made [um]", "feed_per_rev_um", ""),
+        ("kinematic Rt = f^2 / (8 r) [um]", "kinematic_rt_um", ""),
+        ("kinematic Ra of those cusps [um]", "kinematic_ra_um", "")]
 FORCE_ROWS = [("max cutting force [N]", "max_cutting_force_n", ""),
               ("spindle droop while cutting [rpm]", "spindle_droop_rpm", ""),
               ("contour error, max [um]", "contour_error_max_um", "")]
@@ -206,6 +209,16 @@ def compare_report(metrics: dict, program: str, *, sources: dict | None = None,
                                   ToolEdge(), spindle_amplitude_um)
     on = "+".join(first.get("error_sources") or []) or "none"
     lines += [f"## Controllers (error sources: {on})\n", *_table(metrics, ROWS + FORCE_ROWS), ""]
+    if "pi" in metrics:
+        pi = metrics["pi"]
+        lines.append(
+            f"- The paper's {PAPER_ROUGHNESS_UM:g} um of roughness and {PAPER_ROUNDNESS_UM:g} um "
+            "of roundness were cut under PI: beside them, PI's cut here gives Ra "
+            f"{pi['ra_um']:.4f} um, Rz {pi['rz_um']:.4f} um and RONt {pi['roundness_um']:.4f} um "
+            f"({_times(pi['rz_um'], PAPER_ROUGHNESS_UM, 'roughness')} in Rz). The paper does "
+            "not give its cutting conditions (feed per revolution, depth of cut, spindle "
+            "speed, tool nose radius, the brass's grade, the instrument and its filter), so "
+            "this cut's are this program's own.")
     f = max(metrics[c]["max_cutting_force_n"] for c in ctrls)
     hold_n = first["slide_friction_n"]
     lines.append(

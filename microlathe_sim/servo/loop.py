@@ -28,6 +28,7 @@ from microlathe_sim.machine.drive import IDLE_PLAN, PHASES, StepFeedDrive
 from microlathe_sim.machine.encoder import Encoder
 from microlathe_sim.machine.friction import StribeckFriction  # noqa: F401 - servo re-exports it
 from microlathe_sim.servo.result import AxisTrace, CycleTrace, RunResult
+from microlathe_sim.servo.spindle import SpindleSpeedLoop
 
 
 class Controller(Protocol):
@@ -84,6 +85,10 @@ class RunConfig:
             step each guide contact's friction is set from its slip velocity v,
             F(v) = F_k (1 + (r - 1) exp(-(v / v_s)^2)), r = ``guide_static_ratio``, v_s the
             Stribeck velocity, so breakaway takes r times the kinetic force).
+        spindle_speed_loop: a program's spindle voltages are the feed-forward of a PI on the
+            measured speed that holds the programmed speed under the cutting torque
+            (:class:`~microlathe_sim.servo.spindle.SpindleSpeedLoop`); off: the voltages
+            alone, the motor slowing under load.
     """
 
     duration_s: float = 1.0
@@ -97,6 +102,7 @@ class RunConfig:
     trace_window_s: tuple[float, float] | None = None
     command_latency_s: float | None = None
     friction: str = "native"
+    spindle_speed_loop: bool = True
 
     def __post_init__(self) -> None:
         checks = {
@@ -207,6 +213,10 @@ class ServoLoop:
         # a warp rewrites the voltages as it goes: on a copy, not the caller's array
         self._volts = (spindle_voltage_v.copy() if reference_warp is not None and
                        spindle_voltage_v is not None else spindle_voltage_v)
+        self._spindle_loop = (SpindleSpeedLoop(mach, cfg.servo_period_s)
+                              if cfg.spindle_speed_loop and spindle_voltage_v is not None
+                              else None)
+        self._applied_v = np.zeros(n) if spindle_voltage_v is not None else None
         rng = np.random.default_rng(cfg.seed)
         res_um = mach.design.encoder_resolution_m * 1e6
         self._encoders = {a: Encoder(resolution_um=res_um, noise_um=cfg.encoder_noise_um,
@@ -334,7 +344,10 @@ class ServoLoop:
         k, n = self.k, self.n_ticks + 1
         rec, drives = self._rec, self._drives
         if self._volts is not None:
-            self.data.ctrl[self.machine.spindle_actuator] = self._volts[k]
+            v = (self._spindle_loop.voltage(float(self._volts[k]), float(self._speed[k]))
+                 if self._spindle_loop is not None else float(self._volts[k]))
+            self._applied_v[k] = v
+            self.data.ctrl[self.machine.spindle_actuator] = v
         for a in AXES:
             rec[a]["command"][k] = commands[a]
         self.k += 1
@@ -445,7 +458,10 @@ class ServoLoop:
                          trace=self._tracer.result() if self._tracer else None,
                          meta={"controllers": sorted(self.controllers),
                                "command_limit": full_stroke_command(self.machine, cfg),
-                               "encoder_count_um": self.machine.design.encoder_resolution_m * 1e6})
+                               "encoder_count_um": self.machine.design.encoder_resolution_m * 1e6,
+                               "spindle_qpos": self.machine.spindle_qpos,
+                               **({"spindle_voltage_v": self._applied_v[:n]}
+                                  if self._applied_v is not None else {})})
 
     # ------------------------------------------------------------------------------------------
     def run(self, controllers: Mapping[str, Controller],
