@@ -2,6 +2,17 @@
 
 Every controller has ``reset()`` and ``update(reference_um, measured_um) -> command`` and exposes
 its discrete transfer function in z^-1 for analysis (``tf()`` returns ``(num, den)``).
+
+Holds ``pi`` (PI with dead zone, eq. 1, and its symmetric-optimum design), ``reference_model``
+(RM, eqs. 5-12, in every discretisation), ``rejection`` (the perturbation-rejection path R1 of
+eq. 4), ``openloop`` (a fixed command, or a played-back one), ``identification`` (least squares
+of eq. 10), ``analysis`` (closed-loop poles and margins against the sampled eq. 10),
+``discrete`` (transfer functions in z^-1, discretisation, the direct-form filter),
+``learning`` (iterative learning around any controller), ``adaptive`` (eq. 10 identified
+online by RLS; the adaptive RM and PI), ``observer`` (a disturbance observer) and
+``hysteresis`` (Prandtl-Ishlinskii models, their inverse, the step-feed drive's per-cycle
+model and its compensation). It imports numpy and scipy only, never the simulator
+(``microlathe_sim``), MuJoCo or rerun: any layer of the simulator may import it.
 """
 
 from controllers.analysis import ClosedLoop, closed_loop, sampled_plant

@@ -2,7 +2,9 @@
 
 Holds ``forces`` (the specific-energy cutting force model with the size effect, the tool
 nose), ``surface`` (the workpiece surface on a grid, cut by the nose; the programmed surface),
-``metrology`` (roughness, roundness, diameter error) and ``process`` (:class:`Cutting`, the servo
+``metrology`` (roughness, roundness, diameter error), ``sources`` (the switchable error
+sources: spindle error motion, the tool post's compliance, the edge's minimum chip) and
+``process`` (:class:`Cutting`, the servo
 loop's process strategy that applies the forces in MuJoCo between chunks of steps, and the checks
 of a program before it cuts). It sits beside the servo loop, above the machine: it may import
 ``microlathe_sim.errors``, mujoco and numpy (the machine and program it works on are passed

@@ -1,7 +1,8 @@
 """Outputs: what a person reads or opens, made from the results of experiments.
 
 Holds ``palette`` (controller colours shared by figures and recordings), ``figures`` (the
-reproduce figures, after the paper's Figs. 6-9), ``report`` (REPORT.md), ``machining`` (a cut's
+reproduce figures, after the paper's Figs. 6-9), ``report`` (REPORT.md), ``compare``
+(COMPARE.md, compare.json and compare.png of ``microlathe compare``), ``machining`` (a cut's
 figures, machining.json and MACHINING.md) and ``recording`` (rerun recordings and their
 blueprints), and :func:`write_reproduce_outputs`. It sits above the experiments: it may import
 ``microlathe_sim.experiments``, ``servo``, ``machine`` and ``errors``, never the study engine

@@ -29,7 +29,8 @@ Spec (the minimal form of the issue works as written)::
 
 Holds ``spec`` (the TOML spec), ``sampling`` (the sample matrix), ``worker`` (one sample),
 ``store`` (results.csv and indices.csv), ``runners`` (local pool, Dask), ``analysis`` (the
-indices), ``plots`` and ``engine`` (:func:`run_study`). It sits above the experiments: it may
+indices), ``plots``, ``engine`` (:func:`run_study`) and ``robustness`` (each controller's worst case,
+one study per controller, for ``microlathe compare --robustness``). It sits above the experiments: it may
 import ``microlathe_sim.experiments``, ``settings``, ``machine`` and ``errors``, never the
 outputs or the command line.
 """

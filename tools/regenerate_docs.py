@@ -1,0 +1,519 @@
+"""Regenerate the measured results of the documentation: ``docs/results/``, and the quotes of
+them in README.md and ``docs/*.md``.
+
+Every figure the documentation gives comes from a file under ``docs/results/``, and every such
+file is either written by the command that measures it or rendered here from the data that
+command wrote (its JSON or CSV, committed beside it). This script runs the commands, copies
+their data into ``docs/results/``, renders the Markdown, then rewrites every quote (the text
+between ``<!-- TAG:begin -->`` and ``<!-- TAG:end -->`` markers of README.md and ``docs/*.md``
+that ``QUOTES`` lists) from the results. ``tests/test_docs.py`` renders every results file
+again from its committed data and every quote from its results file, and fails on any
+difference: a number changed by hand in either place, or data regenerated without its text.
+
+    python tools/regenerate_docs.py                  # everything (about 10 minutes on 2 cores)
+    python tools/regenerate_docs.py --only drive     # one result (repeatable), then the quotes
+    python tools/regenerate_docs.py --render         # no command run: re-render and re-quote
+    python tools/regenerate_docs.py --list           # the results and the commands they run
+
+The results (``RESULTS``): ``reproduce`` (the paper's experiment on the default machine beside
+rigid contacts and breakaway friction), ``compare`` (every controller on the four tests),
+``robustness`` (the same with each controller's worst case, ``compare --robustness``: about an
+hour on 2 cores, so only when named), ``machining`` (``machine --compare`` of the finishing
+pass), ``drive`` (``feed`` and ``hold``), ``drive_curve`` (the hysteresis experiment),
+``analysis`` (the linear analysis of RM's discretisations: no simulation), ``studies`` (the
+specs of ``STUDIES``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(ROOT))
+
+from readme_blocks import write_block  # noqa: E402
+
+RESULTS_DIR = ROOT / "docs" / "results"
+RUNS = ROOT / "runs" / "docs"  # the commands' own output folders (not committed)
+STUDIES = ("wn_discretization", "friction_preload_pi", "friction_preload_rm")
+REPRODUCE_RUNS = ("runs/rigid", "runs/stribeck", "runs/reproduce")  # as README.md gives them
+MADE_BY = re.compile(r"^Made by `microlathe reproduce`.*$", re.M)  # REPORT.md's dated line
+
+
+# --- running the commands ----------------------------------------------------------------
+
+def microlathe(*args: str, json_out: Path | None = None) -> None:
+    """Run ``microlathe ARGS`` from the checkout (``python -m microlathe_sim``)."""
+    cmd = [sys.executable, "-m", "microlathe_sim", *args]
+    print("$ microlathe", " ".join(args), flush=True)
+    if json_out is None:
+        subprocess.run(cmd, check=True, cwd=ROOT)
+        return
+    out = subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.PIPE, text=True).stdout
+    json_out.parent.mkdir(parents=True, exist_ok=True)
+    json_out.write_text(json.dumps(json.loads(out), indent=2) + "\n")
+
+
+def run_reproduce() -> None:
+    rigid, stribeck, default = REPRODUCE_RUNS
+    microlathe("reproduce", "--set", "guide.presliding_um=0", "--out", rigid, "--no-progress")
+    microlathe("reproduce", "--set", "sim.friction=stribeck", "--out", stribeck, "--no-progress")
+    microlathe("reproduce", "--compare", rigid, "--compare", stribeck, "--out", default,
+               "--no-progress")
+    copy_reproduce(ROOT / "runs")
+
+
+def copy_reproduce(runs: Path) -> None:
+    """The default run's REPORT.md, summary.json and figures, and the two compared runs'
+    summaries, into docs/results/reproduce/."""
+    dest = RESULTS_DIR / "reproduce"
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in ("REPORT.md", "summary.json", *json.loads(
+            (runs / "reproduce" / "summary.json").read_text())["figures"]):
+        shutil.copy2(runs / "reproduce" / f, dest / f)
+    for name in ("rigid", "stribeck"):
+        (dest / name).mkdir(exist_ok=True)
+        shutil.copy2(runs / name / "summary.json", dest / name / "summary.json")
+
+
+def run_compare() -> None:
+    microlathe("compare", "--out", "docs/results/compare", "--no-progress")
+
+
+def run_robustness() -> None:
+    microlathe("compare", "--robustness", "--max-duration", "1200", "--out",
+               "docs/results/compare", "--no-progress")
+
+
+def run_machining() -> None:
+    out = RUNS / "machining"
+    microlathe("machine", "--program", "examples/finishing_pass.ngc", "--compare", "--out",
+               str(out.relative_to(ROOT)), "--json",
+               json_out=RESULTS_DIR / "machining" / "machining.json")
+    shutil.copy2(out / "MACHINING.md", RESULTS_DIR / "machining" / "MACHINING.md")
+
+
+DRIVE_RUNS = {
+    "feed_x": ("feed", "--axis", "x", "--duration", "1"),
+    "feed_z": ("feed", "--axis", "z", "--duration", "1"),
+    "reverse_x": ("feed", "--axis", "x", "--duration", "1", "--reverse"),
+    "reverse_z": ("feed", "--axis", "z", "--duration", "1", "--reverse"),
+    "hold_x": ("hold", "--axis", "x"),
+}
+
+
+def run_drive() -> None:
+    tmp = RUNS / "drive"
+    data = {}
+    for name, args in DRIVE_RUNS.items():
+        microlathe(*args, "--json", json_out=tmp / f"{name}.json")
+        data[name] = {"command": "microlathe " + " ".join(args) + " --json",
+                      "result": json.loads((tmp / f"{name}.json").read_text())}
+    (RESULTS_DIR / "drive.json").write_text(json.dumps(data, indent=2) + "\n")
+
+
+def run_drive_curve() -> None:
+    microlathe("drive-curve", "--axis", "x", "--out", "docs/results/drive_curve", "--json",
+               json_out=RUNS / "drive_curve.json")
+
+
+def run_studies() -> None:
+    for name in STUDIES:
+        out = RUNS / "study" / name
+        if out.exists():
+            shutil.rmtree(out)
+        microlathe("study", f"studies/{name}.toml", "--out", str(out.relative_to(ROOT)),
+                   "--no-progress", "--json", json_out=out / "summary.stdout.json")
+        copy_study(out, name)
+
+
+def copy_study(out: Path, name: str) -> None:
+    dest = RESULTS_DIR / "studies" / name
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in ("spec.toml", "results.csv", "indices.csv", "summary.json", "grid.png",
+              "indices.png"):
+        if (out / f).exists():
+            shutil.copy2(out / f, dest / f)
+
+
+# --- rendering the results from their committed data ---------------------------------------
+
+def _load(path: Path):
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def _without_date(text: str) -> str:
+    return MADE_BY.sub("Made by `microlathe reproduce` (date and wall time left out)", text)
+
+
+def render_reproduce() -> dict[Path, str]:
+    """REPORT.md as ``microlathe reproduce`` renders it from the committed summaries (the dated
+    line, which holds the run's wall time, is compared without them)."""
+    from microlathe_sim.output import report
+
+    d = RESULTS_DIR / "reproduce"
+    compared = [(f"runs/{n}", _load(d / n / "summary.json")) for n in ("rigid", "stribeck")]
+    return {d / "REPORT.md": report.render(_load(d / "summary.json"), compared)}
+
+
+def render_compare() -> dict[Path, str]:
+    from microlathe_sim.output import compare
+
+    d = RESULTS_DIR / "compare"
+    return {d / "COMPARE.md": compare.render(_load(d / "compare.json"))}
+
+
+def render_machining() -> dict[Path, str]:
+    from microlathe_sim.output import machining
+
+    d = RESULTS_DIR / "machining"
+    r = _load(d / "machining.json")
+    return {d / "MACHINING.md": machining.compare_report(
+        r["controllers"], r["program"], sources=r["error_sources"], controller=r["controller"])}
+
+
+def render_drive() -> dict[Path, str]:
+    data = _load(RESULTS_DIR / "drive.json")
+    r = {k: v["result"] for k, v in data.items()}
+    x, z, h = r["feed_x"], r["feed_z"], r["hold_x"]
+    lines = [
+        "# The drive, open loop: feed and hold",
+        "",
+        "Rendered by `python tools/regenerate_docs.py --only drive` from `drive.json`, the "
+        "`--json` output of the commands below on the shipped machine.",
+        "",
+        "| what | command | result |",
+        "|---|---|---|",
+        f"| full-stroke feed, x | `{data['feed_x']['command']}` | `velocity_mm_s` "
+        f"{x['velocity_mm_s']:.4f}, `step_um_mean` {x['step_um_mean']:.4f}, `step_um_std` "
+        f"{x['step_um_std']:.4f}, `cycles` {x['cycles']} |",
+        f"| full-stroke feed, z | `{data['feed_z']['command']}` | `velocity_mm_s` "
+        f"{z['velocity_mm_s']:.4f}, `step_um_mean` {z['step_um_mean']:.4f} |",
+        f"| reverse | `... --reverse` | `velocity_mm_s` {r['reverse_x']['velocity_mm_s']:.4f} "
+        f"(x), {r['reverse_z']['velocity_mm_s']:.4f} (z) |",
+        f"| holding, 1 s after 10 cycles | `{data['hold_x']['command']}` | `drift_nm` "
+        f"{h['drift_nm_x']:.3g} (x), {h['drift_nm_z']:.3g} (z); `settle_nm_x` "
+        f"{h['settle_nm_x']:.3g} (the ring-down in the {1e3 * h['settle_s']:g} ms before the "
+        "hold) |",
+        "",
+        "The swing is calibrated so that the mean of x and z feeds at 0.4 mm/s "
+        "(`model/README.md`, \"Calibration\"). The travel over 1 s is a little less than 200 "
+        "full steps: the first command's cycle starts after the command latency, so the last "
+        "push is not finished when the run ends.",
+    ]
+    return {RESULTS_DIR / "drive.md": "\n".join(lines) + "\n"}
+
+
+def render_drive_curve() -> dict[Path, str]:
+    d = _load(RESULTS_DIR / "drive_curve" / "drive_curve.json")
+    m = d["model"]
+    lines = [
+        "# The drive's mean move per cycle (the hysteresis-compensation experiment)",
+        "",
+        "Rendered by `python tools/regenerate_docs.py --only drive_curve` from "
+        "`drive_curve/drive_curve.json`, written by `microlathe drive-curve --axis "
+        f"{d['axis']} --out docs/results/drive_curve` (with `drive_curve.png`). A ladder of "
+        "steady open-loop commands, each held for a while; the move per cycle is the slope of "
+        "the encoder's reading. `model_move_um` is the fitted per-cycle model "
+        "(`controllers/hysteresis.py`, `StepFeedModel`) that `pi_hc` and `rm_hc` invert.",
+        "",
+        "| commanded move d [um] | measured move per cycle [um] | model [um] |",
+        "|---|---|---|",
+    ]
+    for c, mv, mm in zip(d["commanded_move_um"], d["move_um"], d["model_move_um"], strict=True):
+        lines.append(f"| {c:.3f} | {0.0 if abs(mv) < 5e-7 else mv:.3f} | {mm:.3f} |")
+    lines += ["", "| model | value |", "|---|---|"]
+    for k, v in m.items():
+        if isinstance(v, list):
+            v = ", ".join(f"{x:.3g}" for x in v)
+        elif isinstance(v, float):
+            v = f"{v:.4g}"
+        lines.append(f"| `{k}` | {v} |")
+    if "compensated_gain" in d:
+        lines.append(f"| `compensated_gain` | {d['compensated_gain']:.4g} |")
+    lines += ["", "![drive_curve.png](drive_curve/drive_curve.png)"]
+    return {RESULTS_DIR / "drive_curve.md": "\n".join(lines) + "\n"}
+
+
+def render_analysis() -> dict[Path, str]:
+    """The linear analysis of RM (no simulation: ``controllers.closed_loop`` on eq. 10 with the
+    paper's alpha1, alpha2)."""
+    import warnings
+
+    from controllers import ReferenceModel, closed_loop
+
+    def rm(**kw):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return ReferenceModel(**kw)
+
+    lines = [
+        "# The linear analysis of the reference-model controller",
+        "",
+        "Rendered by `python tools/regenerate_docs.py --only analysis` (no simulation: "
+        "`controllers.closed_loop` of each RM in the loop around the ZOH-sampled eq. 10 with "
+        "the paper's alpha1 = 6.67e-6 and alpha2 = 0.0033, servo period 5 ms); "
+        "`tests/test_docs.py` computes it again.",
+        "",
+        "| RM, order 2, wn = 320 | largest closed-loop pole | stable | gain margin | "
+        "phase margin [deg] |",
+        "|---|---|---|---|---|",
+    ]
+    for method in ("paper", "forward", "backward", "tustin", "zoh", "matched"):
+        cl = closed_loop(rm(discretization=method))
+        gm = f"{cl.gain_margin:.3g}" if cl.stable else "(unstable)"
+        pm = f"{cl.phase_margin_deg:.1f}" if cl.stable else ""
+        lines.append(f"| `{method}` | {cl.max_pole_magnitude:.3f} | "
+                     f"{'yes' if cl.stable else 'no'} | {gm} | {pm} |")
+    lines += ["", "Eq. 12 (`paper`) against wn:", "", "| wn | largest closed-loop pole |",
+              "|---|---|"]
+    for wn in (200, 240, 280, 290, 295, 300, 320, 350, 380):
+        lines.append(f"| {wn} | {closed_loop(rm(omega_n=float(wn))).max_pole_magnitude:.3f} |")
+    return {RESULTS_DIR / "analysis.md": "\n".join(lines) + "\n"}
+
+
+def _num(v: str) -> float | None:
+    try:
+        return float(v)
+    except ValueError:
+        return None
+
+
+def _cell(v) -> str:
+    if v is None or v == "":
+        return "n/a"
+    x = _num(v) if isinstance(v, str) else v
+    if x is None:
+        return str(v)
+    return "0.000" if abs(x) < 5e-4 else f"{x:.3f}"
+
+
+def render_study(name: str) -> dict[Path, str]:
+    """A study's table: for a two-parameter grid every sample, one row per level of the first
+    parameter and a column per level of the second; else the indices."""
+    import tomllib
+
+    d = RESULTS_DIR / "studies" / name
+    spec = tomllib.loads((d / "spec.toml").read_text())
+    rows = list(csv.DictReader((d / "results.csv").open()))
+    summary = _load(d / "summary.json")
+    params, metrics = list(spec["parameters"]), list(spec["metrics"])
+    lines = [f"# Study `{name}`", "",
+             f"Written by `microlathe study studies/{name}.toml` (its `spec.toml`, "
+             "`results.csv`, `indices.csv` and `summary.json` are in [`{name}/`]({name}/)); the "
+             f"table is rendered from them by `python tools/regenerate_docs.py --only studies`. "
+             f"Method `{spec['method']}`, {spec['trajectory']} trajectory, controller "
+             f"`{spec['controller']}`, {spec['duration_s']:g} s a run; "
+             f"{summary['samples_ok']} of {summary['samples_total']} samples ok.", ""]
+    if spec["method"] == "grid" and len(params) == 2:
+        first, second = params
+        a_levels = sorted({float(r[first]) for r in rows})
+        b_levels = list(dict.fromkeys(r[second] for r in rows))
+        b_levels = [b for b in spec["parameters"][second] if b in b_levels] or b_levels
+        cell = {(float(r[first]), r[second]): r for r in rows}
+        lines.append("Each cell: " + " / ".join(f"`{m}`" for m in metrics) + ".")
+        lines += ["", f"| `{first}` | " + " | ".join(f"`{b}`" for b in b_levels) + " |",
+                  "|---|" + "---|" * len(b_levels)]
+        for a in a_levels:
+            cells = []
+            for b in b_levels:
+                r = cell.get((a, b))
+                cells.append("missing" if r is None else " / ".join(
+                    _cell(r[m]) if r["status"] == "ok" else "failed" for m in metrics))
+            lines.append(f"| {a:g} | " + " | ".join(cells) + " |")
+        if (d / "grid.png").exists():
+            lines += ["", f"![grid.png]({name}/grid.png)"]
+    else:
+        idx = list(csv.DictReader((d / "indices.csv").open()))
+        cols = [c for c in idx[0] if c not in ("parameter", "metric", "levels")]
+        lines += ["| parameter | metric | " + " | ".join(cols) + " |",
+                  "|---|---|" + "---|" * len(cols)]
+        for r in idx:
+            lines.append(f"| `{r['parameter']}` | `{r['metric']}` | "
+                         + " | ".join(_cell(r[c]) for c in cols) + " |")
+        if (d / "indices.png").exists():
+            lines += ["", f"![indices.png]({name}/indices.png)"]
+    return {RESULTS_DIR / "studies" / f"{name}.md": "\n".join(lines) + "\n"}
+
+
+def render_studies() -> dict[Path, str]:
+    out = {}
+    for name in STUDIES:
+        if (RESULTS_DIR / "studies" / name / "results.csv").exists():
+            out.update(render_study(name))
+    return out
+
+
+@dataclass(frozen=True)
+class Result:
+    run: Callable[[], None] | None  # runs the commands and copies their data (None: nothing)
+    render: Callable[[], dict[Path, str]]  # the Markdown files, from the committed data
+    commands: str
+
+
+RESULTS: dict[str, Result] = {
+    "reproduce": Result(run_reproduce, render_reproduce,
+                        "microlathe reproduce, three times (rigid, stribeck, default)"),
+    "compare": Result(run_compare, render_compare, "microlathe compare"),
+    "robustness": Result(run_robustness, render_compare,
+                         "microlathe compare --robustness --max-duration 1200"),
+    "machining": Result(run_machining, render_machining,
+                        "microlathe machine --program examples/finishing_pass.ngc --compare"),
+    "drive": Result(run_drive, render_drive, "microlathe feed (4 runs), microlathe hold"),
+    "drive_curve": Result(run_drive_curve, render_drive_curve, "microlathe drive-curve"),
+    "analysis": Result(None, render_analysis, "(no command: controllers.closed_loop)"),
+    "studies": Result(run_studies, render_studies,
+                      "microlathe study studies/{" + ",".join(STUDIES) + "}.toml"),
+}
+DEFAULT = [n for n in RESULTS if n != "robustness"]
+
+
+def rendered(text: str, path: Path) -> str:
+    """A results file as the check compares it (REPORT.md without its date)."""
+    return _without_date(text) if path.name == "REPORT.md" else text
+
+
+# --- the quotes of the results in README.md and docs/*.md -----------------------------------
+
+def md_sections(text: str, level: int = 2) -> dict[str, str]:
+    """A Markdown file's sections of ``level`` by heading, each body stripped."""
+    out = {}
+    mark = "#" * level + " "
+    for part in re.split(rf"(?m)^{mark}", text)[1:]:
+        heading, _, body = part.partition("\n")
+        body = re.split(rf"(?m)^#{{1,{level}}} ", body)[0]
+        out[heading.strip()] = body.strip()
+    return out
+
+
+def section(path: Path, heading: str, bullets: tuple[str, ...] = ()) -> list[str]:
+    """The body of the section of ``path`` whose heading starts with ``heading`` (``""``: the
+    whole file but its title), or only its bullets that start with ``bullets``."""
+    text = path.read_text(encoding="utf-8")
+    if heading:
+        found = [b for h, b in md_sections(text).items() if h.startswith(heading)]
+        if len(found) != 1:
+            raise SystemExit(f"{path}: {len(found)} sections '{heading}'")
+        body = found[0]
+    else:
+        body = text.split("\n", 1)[1].strip()
+    body = body.split("\n![", 1)[0].rstrip()  # a figure is linked, not inlined into a quote
+    if bullets:
+        items = [line for line in body.splitlines()
+                 if any(line.startswith(f"- {b}") for b in bullets)]
+        if len(items) != len(bullets):
+            raise SystemExit(f"{path}, '{heading}': bullets {bullets} not all found")
+        return items
+    return body.splitlines()
+
+
+@dataclass(frozen=True)
+class Quote:
+    """A block of ``page`` (tag ``tag``) that copies ``parts`` of ``source``: (heading,
+    bullets) pairs, see :func:`section`."""
+
+    page: str
+    tag: str
+    source: str
+    parts: tuple[tuple[str, tuple[str, ...]], ...]
+
+    def lines(self) -> list[str]:
+        src = ROOT / self.source
+        rel = Path(os.path.relpath(ROOT / self.source, (ROOT / self.page).parent))
+        out = [""]
+        for heading, bullets in self.parts:
+            if heading:
+                out += [f"**{heading}** ([{rel.name}]({rel.as_posix()})):", ""]
+            out += [*section(src, heading, bullets), ""]
+        return out
+
+    def writer(self) -> str:
+        return f"python tools/regenerate_docs.py from {self.source}"
+
+
+REPORT = "docs/results/reproduce/REPORT.md"
+QUOTES = [
+    Quote("README.md", "reproduce", REPORT,
+          (("Identified plant", ()), ("Results beside the paper", ()))),
+    Quote("README.md", "findings", REPORT,
+          (("Discussion", ("**Linear", "**Sine", "**Step", "**Circle")),)),
+    Quote("docs/reproduce.md", "reproduce_discussion", REPORT, (("Discussion", ()),)),
+    Quote("docs/reproduce.md", "reproduce_others", REPORT, (("This run beside others", ()),)),
+    Quote("docs/reproduce.md", "reproduce_friction", REPORT,
+          (("Friction and fine positioning", ()),)),
+    Quote("docs/controllers.md", "compare", "docs/results/compare/COMPARE.md", (("", ()),)),
+    Quote("docs/controllers.md", "analysis", "docs/results/analysis.md", (("", ()),)),
+    Quote("docs/machine.md", "drive", "docs/results/drive.md", (("", ()),)),
+    Quote("docs/machine.md", "drive_curve", "docs/results/drive_curve.md", (("", ()),)),
+    Quote("docs/machining.md", "machining", "docs/results/machining/MACHINING.md",
+          (("", ()),)),
+    Quote("docs/studies.md", "wn_discretization", "docs/results/studies/wn_discretization.md",
+          (("", ()),)),
+]
+
+
+def block_text(page: Path, tag: str) -> list[str] | None:
+    """The lines of a generated block (without its markers and writer line), None if absent."""
+    text = page.read_text(encoding="utf-8")
+    m = re.search(rf"<!-- {re.escape(tag)}:begin -->\n<!-- written by [^\n]*-->\n(.*?)\n?"
+                  rf"<!-- {re.escape(tag)}:end -->", text, flags=re.S)
+    return None if m is None else m.group(1).split("\n")
+
+
+def write_quotes() -> None:
+    for q in QUOTES:
+        page = ROOT / q.page
+        if not page.exists() or f"<!-- {q.tag}:begin -->" not in page.read_text():
+            print(f"{q.page}: no {q.tag} block, skipped")
+            continue
+        if not (ROOT / q.source).exists():
+            print(f"{q.source}: missing, {q.page}'s {q.tag} block left as it is")
+            continue
+        write_block(page, q.tag, q.lines(), q.writer())
+
+
+def write_rendered(names) -> None:
+    for name in names:
+        for path, text in RESULTS[name].render().items():
+            if path.name == "REPORT.md" or path.name in ("COMPARE.md", "MACHINING.md"):
+                if not path.exists():
+                    path.write_text(text)
+                continue  # written by the command itself; the check compares them
+            path.write_text(text)
+            print(f"wrote {path.relative_to(ROOT)}")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--only", action="append", choices=list(RESULTS), metavar="NAME",
+                   help="regenerate only NAME (repeatable): " + ", ".join(RESULTS))
+    p.add_argument("--render", action="store_true",
+                   help="run no command: render the results from their data, rewrite quotes")
+    p.add_argument("--list", action="store_true", help="list the results and their commands")
+    args = p.parse_args()
+    if args.list:
+        for name, r in RESULTS.items():
+            print(f"{name:12s} {r.commands}")
+        return
+    names = args.only or DEFAULT
+    if not args.render:
+        for name in names:
+            if RESULTS[name].run is not None:
+                RESULTS[name].run()
+    write_rendered(names if args.only else list(RESULTS))
+    write_quotes()
+
+
+if __name__ == "__main__":
+    main()
