@@ -38,8 +38,11 @@ def pages(root: Path = ROOT) -> list[Path]:
 
 def results_problems() -> list[str]:
     """Each results file against what its committed data renders."""
-    problems = []
+    problems, seen = [], set()
     for name, result in rd.RESULTS.items():
+        if result.render in seen:  # robustness is compare's file, with one more section
+            continue
+        seen.add(result.render)
         for path, text in result.render().items():
             rel = path.relative_to(rd.ROOT)
             if not path.exists():
@@ -48,7 +51,7 @@ def results_problems() -> list[str]:
             have = rd.rendered(path.read_text(encoding="utf-8"), path).splitlines()
             want = rd.rendered(text, path).splitlines()
             if have != want:
-                i = next((i for i, (a, b) in enumerate(zip(have, want)) if a != b),
+                i = next((i for i, (a, b) in enumerate(zip(have, want, strict=False)) if a != b),
                          min(len(have), len(want)))
                 problems.append(
                     f"{rel}:{i + 1}: differs from what its data renders "
@@ -68,7 +71,7 @@ def quote_problems() -> list[str]:
             continue
         want = q.lines()
         if have != want:
-            i = next((i for i, (a, b) in enumerate(zip(have, want)) if a != b),
+            i = next((i for i, (a, b) in enumerate(zip(have, want, strict=False)) if a != b),
                      min(len(have), len(want)))
             problems.append(
                 f"{q.page}, block '{q.tag}', line {i + 1}: differs from {q.source} "

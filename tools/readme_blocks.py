@@ -1,8 +1,10 @@
-"""The generated blocks of the README files: text between ``<!-- TAG:begin -->`` and
-``<!-- TAG:end -->`` that a command of this repository writes, never a hand.
+"""The generated blocks of README.md, model/README.md and docs/*.md: text between
+``<!-- TAG:begin -->`` and ``<!-- TAG:end -->`` that a command of this repository writes, never
+a hand.
 
-Used by ``tools/friction_convergence.py``, ``tools/readme_results.py`` and
-``benchmarks/bench_speed.py`` (their ``--write``)."""
+Used by ``tools/regenerate_docs.py`` (the quotes of ``docs/results/``; also through
+``tools/readme_results.py``), ``tools/friction_convergence.py --write`` and
+``benchmarks/bench_speed.py --write``."""
 
 from __future__ import annotations
 

@@ -427,13 +427,14 @@ class Quote:
     tag: str
     source: str
     parts: tuple[tuple[str, tuple[str, ...]], ...]
+    label: bool = True  # each part headed by its section's name and a link to the source
 
     def lines(self) -> list[str]:
         src = ROOT / self.source
         rel = Path(os.path.relpath(ROOT / self.source, (ROOT / self.page).parent))
         out = [""]
         for heading, bullets in self.parts:
-            if heading:
+            if heading and self.label:
                 out += [f"**{heading}** ([{rel.name}]({rel.as_posix()})):", ""]
             out += [*section(src, heading, bullets), ""]
         return out
@@ -448,10 +449,13 @@ QUOTES = [
           (("Identified plant", ()), ("Results beside the paper", ()))),
     Quote("README.md", "findings", REPORT,
           (("Discussion", ("**Linear", "**Sine", "**Step", "**Circle")),)),
-    Quote("docs/reproduce.md", "reproduce_discussion", REPORT, (("Discussion", ()),)),
-    Quote("docs/reproduce.md", "reproduce_others", REPORT, (("This run beside others", ()),)),
+    Quote("docs/reproduce.md", "reproduce_design", REPORT,
+          (("Controllers designed from the identified models", ()),), False),
+    Quote("docs/reproduce.md", "reproduce_discussion", REPORT, (("Discussion", ()),), False),
+    Quote("docs/reproduce.md", "reproduce_others", REPORT, (("This run beside others", ()),),
+          False),
     Quote("docs/reproduce.md", "reproduce_friction", REPORT,
-          (("Friction and fine positioning", ()),)),
+          (("Friction and fine positioning", ()),), False),
     Quote("docs/controllers.md", "compare", "docs/results/compare/COMPARE.md", (("", ()),)),
     Quote("docs/controllers.md", "analysis", "docs/results/analysis.md", (("", ()),)),
     Quote("docs/machine.md", "drive", "docs/results/drive.md", (("", ()),)),

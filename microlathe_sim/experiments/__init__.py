@@ -5,10 +5,11 @@ part program with a controller, and the metrics of a run), ``cutting`` (a part p
 the cutting process in the loop), ``drive_curve`` (the drive's per-cycle move identified by a
 ladder of steady commands, for ``pi_hc`` and ``rm_hc``), ``compare`` (every controller on the
 four tests, the periodic ones over many periods), ``reproduce`` (the paper's experiment:
-identification, design, the four tests), ``parallel`` (worker processes and a progress display) and ``names``
-(the controller, trajectory and axis names, pure data for the command line's parser). It may
-import ``microlathe_sim.settings``, ``servo``, ``machine``, ``machining``, ``nc``, ``errors`` and
-``controllers``; never the outputs, the study engine or the command line.
+identification, design, the four tests), ``parallel`` (worker processes and a progress
+display) and ``names`` (the controller, trajectory and axis names, pure data for the command
+line's parser). It may import ``microlathe_sim.settings``, ``servo``, ``machine``,
+``machining``, ``nc``, ``errors`` and ``controllers``; never the outputs, the study engine or
+the command line.
 
 The names below load on first use (PEP 562), so that ``microlathe_sim.experiments.names`` is
 read without MuJoCo and scipy (``microlathe --help`` starts at once).

@@ -8,7 +8,7 @@ one closed-loop run; samples run on a local process pool (default) or a Dask clu
 compiled models. Each finished sample is appended at once to ``DIR/results.csv``; ``--resume``
 finishes an interrupted study without repeating or losing samples.
 
-Spec (the minimal form of the issue works as written)::
+Spec (a minimal one)::
 
     method = "morris"        # morris | sobol | oat | grid
     samples = 4              # morris: trajectories r; sobol: base N (power of 2);
@@ -29,10 +29,10 @@ Spec (the minimal form of the issue works as written)::
 
 Holds ``spec`` (the TOML spec), ``sampling`` (the sample matrix), ``worker`` (one sample),
 ``store`` (results.csv and indices.csv), ``runners`` (local pool, Dask), ``analysis`` (the
-indices), ``plots``, ``engine`` (:func:`run_study`) and ``robustness`` (each controller's worst case,
-one study per controller, for ``microlathe compare --robustness``). It sits above the experiments: it may
-import ``microlathe_sim.experiments``, ``settings``, ``machine`` and ``errors``, never the
-outputs or the command line.
+indices), ``plots``, ``engine`` (:func:`run_study`) and ``robustness`` (each controller's
+worst case, one study per controller, for ``microlathe compare --robustness``). It sits above
+the experiments: it may import ``microlathe_sim.experiments``, ``settings``, ``machine`` and
+``errors``, never the outputs or the command line.
 """
 
 from microlathe_sim.study.analysis import analyse, format_table
