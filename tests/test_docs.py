@@ -43,7 +43,13 @@ def results_problems() -> list[str]:
         if result.render in seen:  # robustness is compare's file, with one more section
             continue
         seen.add(result.render)
-        for path, text in result.render().items():
+        try:
+            files = result.render()
+        except FileNotFoundError as err:
+            problems.append(f"{name}: its data {err.filename} is missing "
+                            f"(python tools/regenerate_docs.py --only {name})")
+            continue
+        for path, text in files.items():
             rel = path.relative_to(rd.ROOT)
             if not path.exists():
                 problems.append(f"{rel}: missing (python tools/regenerate_docs.py --only {name})")
@@ -102,35 +108,48 @@ def test_every_block_of_the_pages_is_known():
             assert (rel, tag) in known, f"{rel}: block '{tag}' is written by no tool"
 
 
-def _change_a_number(path: Path) -> str:
-    """Change the last digit of the first decimal number of ``path`` (as a hand would)."""
-    text = path.read_text()
-    m = re.search(r"\d\.\d{3}", text)
-    assert m, path
-    digit = m.group()[-1]
-    path.write_text(text[:m.end() - 1] + str((int(digit) + 1) % 10) + text[m.end():])
-    return m.group()
+CHANGES = {  # a file of the documentation, and the value in it to change (None: its first number)
+    "docs/results/reproduce/REPORT.md": None,
+    "docs/results/reproduce/summary.json": ("identification", "x", "alpha1"),
+    "docs/results/reproduce/rigid/summary.json": ("identification", "z", "alpha2"),
+    "docs/results/compare/compare.json": ("figures", "pi", "linear max after 0.1 s [um]"),
+    "docs/results/compare/COMPARE.md": None,
+    "docs/results/machining/MACHINING.md": None,
+    "docs/results/drive.json": ("feed_x", "result", "velocity_mm_s"),
+    "docs/results/drive.md": None,
+    "docs/results/drive_curve/drive_curve.json": ("model", "fine_gain"),
+    "docs/results/analysis.md": None,
+    "docs/results/studies/wn_discretization/results.csv": None,
+    "README.md": "reproduce",  # a number inside the README's quote of REPORT.md
+    "docs/controllers.md": "compare",
+}
 
 
-@pytest.mark.parametrize("target", ["docs/results/reproduce/REPORT.md", "docs/results/drive.md",
-                                    "docs/results/drive.json",
-                                    "docs/results/compare/compare.json",
-                                    "docs/results/machining/MACHINING.md", "README.md"])
+@pytest.mark.parametrize("target", list(CHANGES))
 def test_the_check_fails_on_one_changed_number(tmp_path, monkeypatch, target):
     """The check itself: a copy of the documentation with one number changed fails it."""
+    import json
+
     shutil.copy2(README, tmp_path / "README.md")
     shutil.copytree(ROOT / "docs", tmp_path / "docs")
     monkeypatch.setattr(rd, "ROOT", tmp_path)
     monkeypatch.setattr(rd, "RESULTS_DIR", tmp_path / "docs" / "results")
     assert not results_problems() and not quote_problems(), "the copy should pass as it is"
-    if target == "README.md":  # a number inside a quote of the README
-        text = (tmp_path / target).read_text()
-        begin = text.index("<!-- reproduce:begin -->")
-        m = re.compile(r"\d\.\d{3}").search(text, begin)
-        (tmp_path / target).write_text(text[:m.end() - 1] + str((int(m.group()[-1]) + 1) % 10)
-                                       + text[m.end():])
-    else:
-        _change_a_number(tmp_path / target)
+    path, change = tmp_path / target, CHANGES[target]
+    text = path.read_text()
+    if isinstance(change, tuple):  # a value of the data, 1 % off
+        data = json.loads(text)
+        *keys, last = change
+        d = data
+        for k in keys:
+            d = d[k]
+        d[last] *= 1.01
+        path.write_text(json.dumps(data, indent=2))
+    else:  # the last digit of the first number with three decimals (in the block ``change``)
+        start = text.index(f"<!-- {change}:begin -->") if change else 0
+        m = re.compile(r"\d\.\d{3}").search(text, start)
+        path.write_text(text[:m.end() - 1] + str((int(m.group()[-1]) + 1) % 10)
+                        + text[m.end():])
     assert results_problems() or quote_problems(), f"a changed number in {target} passed"
 
 

@@ -489,7 +489,13 @@ def write_quotes() -> None:
 
 def write_rendered(names) -> None:
     for name in names:
-        for path, text in RESULTS[name].render().items():
+        try:
+            files = RESULTS[name].render()
+        except FileNotFoundError as err:
+            print(f"{name}: no data ({err.filename}); run python tools/regenerate_docs.py "
+                  f"--only {name}")
+            continue
+        for path, text in files.items():
             if path.name == "REPORT.md" or path.name in ("COMPARE.md", "MACHINING.md"):
                 if not path.exists():
                     path.write_text(text)
