@@ -311,7 +311,7 @@ def render_study(name: str) -> dict[Path, str]:
     params, metrics = list(spec["parameters"]), list(spec["metrics"])
     lines = [f"# Study `{name}`", "",
              f"Written by `microlathe study studies/{name}.toml` (its `spec.toml`, "
-             "`results.csv`, `indices.csv` and `summary.json` are in [`{name}/`]({name}/)); the "
+             f"`results.csv`, `indices.csv` and `summary.json` are in [`{name}/`]({name}/)); the "
              f"table is rendered from them by `python tools/regenerate_docs.py --only studies`. "
              f"Method `{spec['method']}`, {spec['trajectory']} trajectory, controller "
              f"`{spec['controller']}`, {spec['duration_s']:g} s a run; "
@@ -436,8 +436,21 @@ class Quote:
         for heading, bullets in self.parts:
             if heading and self.label:
                 out += [f"**{heading}** ([{rel.name}]({rel.as_posix()})):", ""]
-            out += [*section(src, heading, bullets), ""]
+            out += [self._relink(line) for line in section(src, heading, bullets)] + [""]
         return out
+
+    def _relink(self, line: str) -> str:
+        """A relative link of the source, made relative to the page that quotes it."""
+        src_dir, page_dir = (ROOT / self.source).parent, (ROOT / self.page).parent
+
+        def fix(m):
+            target = m.group(1)
+            if re.match(r"[a-z]+://|#", target):
+                return m.group(0)
+            return "](" + os.path.relpath(src_dir / target, page_dir).replace(os.sep, "/") \
+                + ("/" if target.endswith("/") else "") + ")"
+
+        return re.sub(r"\]\(([^)\s]+)\)", fix, line)
 
     def writer(self) -> str:
         return f"python tools/regenerate_docs.py from {self.source}"
