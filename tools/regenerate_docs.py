@@ -10,15 +10,16 @@ that ``QUOTES`` lists) from the results. ``tests/test_docs.py`` renders every re
 again from its committed data and every quote from its results file, and fails on any
 difference: a number changed by hand in either place, or data regenerated without its text.
 
-    python tools/regenerate_docs.py                  # everything (about 10 minutes on 2 cores)
+    python tools/regenerate_docs.py                  # everything (an hour or so on 2 cores)
     python tools/regenerate_docs.py --only drive     # one result (repeatable), then the quotes
     python tools/regenerate_docs.py --render         # no command run: re-render and re-quote
     python tools/regenerate_docs.py --list           # the results and the commands they run
 
 The results (``RESULTS``): ``reproduce`` (the paper's experiment on the default machine beside
-rigid contacts and breakaway friction), ``compare`` (every controller on the four tests),
-``robustness`` (the same with each controller's worst case, ``compare --robustness``: about an
-hour on 2 cores, so only when named), ``machining`` (``machine --compare`` of the finishing
+rigid contacts and breakaway friction), ``robustness`` (every controller on the four tests and
+each one's worst case, ``compare --robustness``: the better part of the hour), ``compare`` (the
+same without the worst cases: minutes, but COMPARE.md then loses its robustness section, so
+only when named), ``machining`` (``machine --compare`` of the finishing
 pass), ``drive`` (``feed`` and ``hold``), ``drive_curve`` (the hysteresis experiment),
 ``analysis`` (the linear analysis of RM's discretisations: no simulation), ``studies`` (the
 specs of ``STUDIES``).
@@ -92,8 +93,17 @@ def run_compare() -> None:
 
 
 def run_robustness() -> None:
+    out = RUNS / "compare"
     microlathe("compare", "--robustness", "--max-duration", "1200", "--out",
-               "docs/results/compare", "--no-progress")
+               str(out.relative_to(ROOT)), "--no-progress")
+    dest = RESULTS_DIR / "compare"
+    for f in ("COMPARE.md", "compare.json", "compare.png"):
+        shutil.copy2(out / f, dest / f)
+    for study in sorted((out / "robustness").iterdir()):  # the studies COMPARE.md names
+        (dest / "robustness" / study.name).mkdir(parents=True, exist_ok=True)
+        for f in ("results.csv", "indices.csv", "spec.toml", "summary.json"):
+            if (study / f).exists():
+                shutil.copy2(study / f, dest / "robustness" / study.name / f)
 
 
 def run_machining() -> None:
@@ -376,7 +386,7 @@ RESULTS: dict[str, Result] = {
     "studies": Result(run_studies, render_studies,
                       "microlathe study studies/{" + ",".join(STUDIES) + "}.toml"),
 }
-DEFAULT = [n for n in RESULTS if n != "robustness"]
+DEFAULT = [n for n in RESULTS if n != "compare"]  # robustness is compare and more
 
 
 def rendered(text: str, path: Path) -> str:
