@@ -1,8 +1,15 @@
 """NC part programs: the lathe subset of RS274/NGC read into segments, then planned in time.
 
-Holds ``parser`` (lexer, modal state, words and arcs into a :class:`Program` of segments and
-spindle events) and ``planner`` (the program timed and sampled at the servo period as a 0.1 um
-pulse train, :class:`Motion`; the contour error of a tool path). It is pure numerics: it may
+Holds ``language`` (comments, # parameters, expressions, O-word control flow: a stream of
+blocks), ``parser`` (``parse``/``load``: a program's text to a :class:`Program`),
+``interpreter`` (the blocks executed, one method a step of LinuxCNC's order of execution),
+``modal`` (the typed modal state, its snapshot for error recovery), ``moves`` (a block's words,
+straight moves, arcs, feeds), ``g7x`` (the canned cycles G70-G72 and G76 over the state),
+``cycles`` (their pure geometry), ``compensation`` (G41/G42), ``tools`` (tool.tbl), ``path``
+(``Segment``), ``program`` (what a program becomes: :class:`Program`, its spindle events and
+tool changes, and :class:`MachineLimits`), ``planner`` (the program timed and sampled at the
+servo period as a 0.1 um pulse train, :class:`Motion`; the contour error of a tool path) and
+``check`` (``microlathe check``: interpret and plan, no simulation). It is pure numerics: it may
 import only ``microlathe_sim.errors`` and numpy, never the machine, the servo or the outputs.
 """
 
@@ -12,6 +19,7 @@ from microlathe_sim.nc.parser import (
     PULSE_UM,
     SPINDLE_MAX_RPM,
     TRAVEL_UM,
+    MachineLimits,
     Program,
     ProgramError,
     Segment,
@@ -25,5 +33,6 @@ from microlathe_sim.nc.parser import (
 from microlathe_sim.nc.planner import MAX_DURATION_S, Motion, contour_error_um, plan
 
 __all__ = ["FEED_LIMIT_UM_S", "LATHE_ZERO_MM", "MAX_DURATION_S", "PULSE_UM", "SPINDLE_MAX_RPM",
-           "TRAVEL_UM", "Motion", "Program", "ProgramError", "Segment", "SpindleEvent",
-           "ToolChange", "contour_error_um", "lathe_um", "load", "parse", "plan", "slides_um"]
+           "TRAVEL_UM", "MachineLimits", "Motion", "Program", "ProgramError", "Segment",
+           "SpindleEvent", "ToolChange", "contour_error_um", "lathe_um", "load", "parse", "plan",
+           "slides_um"]

@@ -47,7 +47,7 @@ def _left(t: np.ndarray) -> np.ndarray:
     return np.array([tz, -tx])
 
 
-def arc_segment(start, end, centre, ccw: bool, feed: float, line: int, rapid=False) -> Segment:
+def arc_segment(start, end, centre, ccw: bool, feed: float, line: int, *, rapid=False) -> Segment:
     """An arc from start to end about centre (all (x, z)), counter-clockwise in the (z, x)
     plane (G3) or clockwise (G2), at most a full turn."""
     start, end, centre = (np.asarray(v, float) for v in (start, end, centre))

@@ -75,7 +75,7 @@ def simplify(points: np.ndarray, tol_rad: float = 1e-4) -> np.ndarray:
 
 
 def rough(a: np.ndarray, b: np.ndarray, start: tuple[float, float], depth: float,
-          allowance: float, retract: float, step: float,
+          allowance: float, retract: float, *, step: float,
           pockets: str = "all", side: float | None = None) -> tuple[list, np.ndarray]:
     """G71 in (a, b) = (x, z) (G72: (z, x)): layers parallel to b, stepped by ``depth`` from
     the start point's a towards the profile offset by ``allowance``. On each layer every run
@@ -170,7 +170,7 @@ def thread_depths(i: float, j: float, k: float, degression: float, spring: int) 
     return depths
 
 
-def thread_passes(drive_x: float, start_z: float, end_z: float, i: float, j: float, k: float,
+def thread_passes(drive_x: float, start_z: float, end_z: float, i: float, j: float, k: float, *,
                   degression: float, q_deg: float, spring: int, taper: float = 0.0,
                   ends: int = 0) -> list:
     """G76's moves: for each depth, back (rapid), in (rapid, or with an entry taper, L1 or L3,

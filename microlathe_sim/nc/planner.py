@@ -2,7 +2,8 @@
 
 Feeds clamped to the machine, a trapezoidal speed profile with an acceleration limit, exact
 stop at corners and speed through tangent junctions; the reference as a 0.1 um pulse train.
-May import only ``microlathe_sim.nc.parser`` (and numpy).
+May import only what a program is (``microlathe_sim.nc.program``, ``path``, ``language``'s error)
+and numpy.
 """
 
 from __future__ import annotations
@@ -12,14 +13,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from microlathe_sim.nc.parser import (
-    ACCEL_LIMIT_UM_S2,
-    PULSE_UM,
-    TANGENT_TOL_RAD,
-    Program,
-    ProgramError,
-    Segment,
-)
+from microlathe_sim.nc.language import ProgramError
+from microlathe_sim.nc.path import Segment
+from microlathe_sim.nc.program import DEFAULT_LIMITS, MachineLimits, Program
+
+ACCEL_LIMIT_UM_S2 = 80_000.0
+"""Speed changes are limited to 80 mm/s^2: a change of one full step (2 um) per 5 ms cycle in
+one cycle, what the step-feed drive can do."""
+TANGENT_TOL_RAD = 1e-3
+"""Junctions turning less than this run through at speed; the others stop exactly."""
 
 
 @dataclass
@@ -82,14 +84,43 @@ MAX_DURATION_S = 600.0
 
 
 def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCEL_LIMIT_UM_S2,
-         tail_s: float = 0.0, max_duration_s: float = MAX_DURATION_S) -> Motion:
+         tail_s: float = 0.0, max_duration_s: float = MAX_DURATION_S,
+         limits: MachineLimits | None = None) -> Motion:
     """Time the program's path and sample it at the servo period.
 
     A program longer than ``max_duration_s`` is refused before anything is sampled, naming its
-    longest move (a dwell or a very slow feed)."""
+    longest move (a dwell or a very slow feed). ``limits``: the machine's
+    (:class:`MachineLimits`; its pulse is the reference's resolution), None for the defaults
+    (the experiments layer is to build it from the machine's design)."""
+    pulse = (DEFAULT_LIMITS if limits is None else limits).pulse_um
     segs = program.segments
+    vj = _junction_speeds(segs, accel_um_s2)
+    pieces, seg_t0, sync_starts, duration = _timeline(program, vj, accel_um_s2)
+    if duration + tail_s > max_duration_s:
+        longest = max(pieces, key=lambda p: p[1])
+        raise ProgramError(
+            f"{program.path}:{longest[2].line}:{longest[2].col or 1}: the program runs "
+            f"{duration:.4g} s (this move "
+            f"{longest[1]:.4g} s), more than --max-duration {max_duration_s:g} s; raise "
+            "--max-duration to run it")
+    total = duration + tail_s
+    ticks = np.arange(int(math.floor(total / period_s + 1e-9)) + 1) * period_s
+    pts, lines, per_rev = _sample(pieces, ticks)
+    ref = pulse * np.round(pts / pulse)
+    pulses = np.diff(np.round(pts / pulse), axis=0, prepend=0.0).astype(np.int64)
+    rpm = _spindle_rpm(program, ticks, pts, seg_t0 + [duration], duration)
+    return Motion(time_s=ticks, x_um=pts[:, 0], z_um=pts[:, 1], x_ref_um=ref[:, 0],
+                  z_ref_um=ref[:, 1], pulses_x=pulses[:, 0], pulses_z=pulses[:, 1],
+                  spindle_rpm=rpm, line=lines, duration_s=duration,
+                  sync_starts_s=np.array(sync_starts), per_rev=per_rev)
+
+
+def _junction_speeds(segs: list[Segment], accel_um_s2: float) -> np.ndarray:
+    """The speed at each junction: the lower feed through a tangent one, 0 at corners and
+    where a synchronised run starts, then limited by what the acceleration reaches both
+    ways."""
     n = len(segs)
-    vj = np.zeros(n + 1)  # junction speeds
+    vj = np.zeros(n + 1)
     for i in range(n - 1):
         a, b = segs[i], segs[i + 1]
         ta, tb = a.tangent(True), b.tangent(False)
@@ -104,7 +135,15 @@ def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCE
         vj[i + 1] = min(vj[i + 1], math.sqrt(vj[i] ** 2 + 2 * accel_um_s2 * lengths[i]))
     for i in range(n - 1, -1, -1):  # backward: able to stop / slow for the next
         vj[i] = min(vj[i], math.sqrt(vj[i + 1] ** 2 + 2 * accel_um_s2 * lengths[i]))
-    pieces = []  # (t_start, duration, segment, s_of)
+    return vj
+
+
+def _timeline(program: Program, vj: np.ndarray, accel_um_s2: float) -> tuple:
+    """The pieces (t_start, duration, segment, s_of) of the program's motion, when each
+    segment is reached, when each synchronised run starts (at the spindle's index, waiting
+    for it), and the duration."""
+    segs = program.segments
+    pieces = []
     t = 0.0
     rpm_at = {ev.at_segment: ev.rpm for ev in program.spindle}  # the last at each segment
     rate, revs, sync_starts = 0.0, 0.0, []  # spindle rev/s; its angle in turns (0 at t = 0)
@@ -119,12 +158,12 @@ def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCE
                 wait = (1.0 - frac) / rate
                 hold = Segment("dwell", s.start.copy(), s.start.copy(), 0.0, s.line,
                                dwell_s=wait)
-                pieces.append((t, wait, hold, lambda tt: np.zeros_like(tt)))
+                pieces.append((t, wait, hold, _still))
                 t += wait
                 revs = math.ceil(revs - 1e-9)
             sync_starts.append(t)
         if s.kind == "dwell":
-            pieces.append((t, s.dwell_s, s, lambda tt: np.zeros_like(tt)))
+            pieces.append((t, s.dwell_s, s, _still))
             t += s.dwell_s
             revs += s.dwell_s * rate
             continue
@@ -132,36 +171,40 @@ def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCE
         pieces.append((t, dur, s, s_of))
         t += dur
         revs += dur * rate
-    duration = t
-    if duration + tail_s > max_duration_s:
-        longest = max(pieces, key=lambda p: p[1])
-        raise ProgramError(
-            f"{program.path}:{longest[2].line}:{longest[2].col or 1}: the program runs "
-            f"{duration:.4g} s (this move "
-            f"{longest[1]:.4g} s), more than --max-duration {max_duration_s:g} s; raise "
-            "--max-duration to run it")
-    total = duration + tail_s
-    ticks = np.arange(int(math.floor(total / period_s + 1e-9)) + 1) * period_s
+    return pieces, seg_t0, sync_starts, t
+
+
+def _still(tt):
+    return np.zeros_like(tt)
+
+
+def _sample(pieces: list, ticks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The path's points, lines and per-revolution flags at ``ticks``."""
     pts = np.zeros((ticks.size, 2))
     lines = np.zeros(ticks.size, dtype=int)
     per_rev = np.zeros(ticks.size, dtype=bool)
-    if pieces:  # each tick in the first piece not yet over at it (the last holds the tail)
-        ends = np.array([p[0] + p[1] for p in pieces])
-        which = np.minimum(np.searchsorted(ends, ticks, side="right"), len(pieces) - 1)
-        bounds = np.flatnonzero(np.diff(which, prepend=-1, append=len(pieces) + 1))
-        for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
-            t0, dur, seg, s_of = pieces[which[lo]]
-            lines[lo:hi] = seg.line
-            per_rev[lo:hi] = seg.per_rev
-            if seg.kind == "dwell":
-                pts[lo:hi] = seg.start
-                continue
-            local = np.clip(ticks[lo:hi] - t0, 0.0, dur)
-            pts[lo:hi] = seg.point(s_of(local))
-    ref = PULSE_UM * np.round(pts / PULSE_UM)
-    pulses = np.diff(np.round(pts / PULSE_UM), axis=0, prepend=0.0).astype(np.int64)
+    if not pieces:
+        return pts, lines, per_rev
+    # each tick in the first piece not yet over at it (the last holds the tail)
+    ends = np.array([p[0] + p[1] for p in pieces])
+    which = np.minimum(np.searchsorted(ends, ticks, side="right"), len(pieces) - 1)
+    bounds = np.flatnonzero(np.diff(which, prepend=-1, append=len(pieces) + 1))
+    for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+        t0, dur, seg, s_of = pieces[which[lo]]
+        lines[lo:hi] = seg.line
+        per_rev[lo:hi] = seg.per_rev
+        if seg.kind == "dwell":
+            pts[lo:hi] = seg.start
+            continue
+        local = np.clip(ticks[lo:hi] - t0, 0.0, dur)
+        pts[lo:hi] = seg.point(s_of(local))
+    return pts, lines, per_rev
+
+
+def _spindle_rpm(program: Program, ticks: np.ndarray, pts: np.ndarray, seg_start: list,
+                 duration: float) -> np.ndarray:
+    """The programmed spindle speed at each tick (G96: following the radius)."""
     rpm = np.zeros(ticks.size)
-    seg_start = seg_t0 + [duration]
     for ev in program.spindle:
         t_on = seg_start[ev.at_segment] if ev.at_segment < len(seg_start) else duration
         on = ticks >= t_on - 1e-12
@@ -173,10 +216,7 @@ def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCE
             rpm[on] = math.copysign(1.0, ev.rpm or 1.0) * np.minimum(free, ev.max_rpm)
         else:
             rpm[on] = ev.rpm
-    return Motion(time_s=ticks, x_um=pts[:, 0], z_um=pts[:, 1], x_ref_um=ref[:, 0],
-                  z_ref_um=ref[:, 1], pulses_x=pulses[:, 0], pulses_z=pulses[:, 1],
-                  spindle_rpm=rpm, line=lines, duration_s=duration,
-                  sync_starts_s=np.array(sync_starts), per_rev=per_rev)
+    return rpm
 
 
 def contour_error_um(program: Program, x_um: np.ndarray, z_um: np.ndarray) -> np.ndarray:
@@ -201,8 +241,10 @@ class SpindleFollower:
     reference is the planned path at tau (linear between its 5 ms samples); so is the
     spindle's voltage (its S words and G96's speed follow the program's progress)."""
 
-    def __init__(self, motion: Motion, period_s: float, volts: np.ndarray | None = None):
+    def __init__(self, motion: Motion, period_s: float, volts: np.ndarray | None = None, *,
+                 limits: MachineLimits | None = None):
         self.motion, self.period_s, self.volts = motion, period_s, volts
+        self.pulse_um = (DEFAULT_LIMITS if limits is None else limits).pulse_um
         self.omega_plan = np.abs(motion.spindle_rpm) * 2 * math.pi / 60.0
         self.gates = np.sort(np.asarray(motion.sync_starts_s, dtype=float))
         self.tau = 0.0
@@ -230,7 +272,8 @@ class SpindleFollower:
             else:
                 self.tau = self._gate
         tau = min(self.tau, float(m.time_s[-1]))
-        out = {a: PULSE_UM * round(float(np.interp(tau, m.time_s, v)) / PULSE_UM)
+        pulse = self.pulse_um
+        out = {a: pulse * round(float(np.interp(tau, m.time_s, v)) / pulse)
                for a, v in (("x", m.x_um), ("z", m.z_um))}
         if self.volts is not None:
             out["spindle_v"] = float(self.volts[min(int(tau / dt + 1e-9), self.volts.size - 1)])
