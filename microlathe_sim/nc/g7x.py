@@ -182,16 +182,8 @@ class Cycle:
             raise self.err(f"{code} R (the retract) must be >= 0")
         swap = code.startswith("G72")  # G72 is G71 with X and Z exchanged
         a_i, b_i = (1, 0) if swap else (0, 1)
-        pts = _samples(profile[1:], min(i, d if d > 0 else i, span) / 8)
-        a, b = pts[:, a_i], pts[:, b_i]
-        if not cycles.monotonic(b, 1e-3 * u):
-            raise self.err(f"{code}: the profile must run one way in {'X' if swap else 'Z'} "
-                           "(LinuxCNC: not monotonic)")
-        if not (start[a_i] >= a.max() - 1e-6 or start[a_i] <= a.min() + 1e-6):
-            raise self.err(f"{code}: the start point's {'Z' if swap else 'X'} lies within the "
-                           "profile's; start outside it")
-        if abs(b[0] - start[b_i]) > abs(b[-1] - start[b_i]):  # run away from the start
-            a, b = a[::-1], b[::-1]
+        a, b = self._roughing_samples(start, profile, min(i, d if d > 0 else i, span) / 8,
+                                      swap)
         pockets = {"": "all", ".1": "none", ".2": "only"}[code[3:]]
         rough, poly = cycles.rough(a, b, (start[a_i], start[b_i]), i, d, r,
                                    step=min(i, span) / 8 if d == 0 else min(i, d, span) / 8,
@@ -204,6 +196,23 @@ class Cycle:
             moves.append(("rapid", _unswap(poly[0][0], start[b_i], swap)))
             moves += [("feed", _unswap(pa, pb, swap)) for pa, pb in poly]
         return moves
+
+    def _roughing_samples(self, start, profile, step, swap) -> tuple[np.ndarray, np.ndarray]:
+        """The profile's samples (a across the layers, b along them), running away from the
+        start; refused unless monotonic in b, with the start outside it in a."""
+        code = self.code
+        a_i, b_i = (1, 0) if swap else (0, 1)
+        pts = _samples(profile[1:], step)
+        a, b = pts[:, a_i], pts[:, b_i]
+        if not cycles.monotonic(b, 1e-3 * self.u):
+            raise self.err(f"{code}: the profile must run one way in {'X' if swap else 'Z'} "
+                           "(LinuxCNC: not monotonic)")
+        if not (start[a_i] >= a.max() - 1e-6 or start[a_i] <= a.min() + 1e-6):
+            raise self.err(f"{code}: the start point's {'Z' if swap else 'X'} lies within the "
+                           "profile's; start outside it")
+        if abs(b[0] - start[b_i]) > abs(b[-1] - start[b_i]):  # run away from the start
+            a, b = a[::-1], b[::-1]
+        return a, b
 
     def _g71_numbered(self) -> list:
         """The older G71 form LinuxCNC's sample G71test1.ngc uses (interp_convert.cc before

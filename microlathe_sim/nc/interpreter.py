@@ -124,16 +124,21 @@ class Interpreter:
                 if getattr(err, "drop_comp", False):
                     state.comp, state.radius_comp = None, "G40"
                 continue
-            for seg in out.segments[mark[0]:]:
-                if seg.col is None:
-                    seg.col = line.col
-                if seg.sync_um_rev > 0 or (state.feed_mode == "G95" and not seg.rapid
-                                           and seg.kind != "dwell"):
-                    seg.per_rev = True
+            self._close_line(line, mark[0])
             state.publish(self.reader)
             if out.end_line is not None:
                 break
         return self._program()
+
+    def _close_line(self, line: Line, first: int) -> None:
+        """The line's segments (from ``first``) named by its column, and marked per
+        revolution when fed so (G95) or synchronised."""
+        g95 = self.state.feed_mode == "G95"
+        for seg in self.out.segments[first:]:
+            if seg.col is None:
+                seg.col = line.col
+            if seg.sync_um_rev > 0 or (g95 and not seg.rapid and seg.kind != "dwell"):
+                seg.per_rev = True
 
     def _execute(self, block) -> Line:
         """One block, one method a step of the order of execution."""
@@ -179,10 +184,7 @@ class Interpreter:
                 raise line.err(col, "word Y: this lathe has no Y axis")
             else:
                 raise line.err(col, f"unsupported word {letter}{value:g}")
-        words = block.words
-        firsts = [c for k, _v, c in words if k in "XZ"] or \
-            [c for k, _v, c in words if k == "P"] or [words[0][2]]
-        line.col = firsts[0]
+        line.col = _first_col(block.words)
         return line
 
     def _check_tool(self, line: Line, value: float, col: int) -> None:
@@ -702,6 +704,13 @@ class Interpreter:
             if self.problems is None:
                 raise err
             self.problems.append(str(err))
+
+
+def _first_col(words: list) -> int:
+    """Where a line's move is named in errors: its first X/Z, else its P, else its start."""
+    firsts = [c for k, _v, c in words if k in "XZ"] or \
+        [c for k, _v, c in words if k == "P"] or [words[0][2]]
+    return firsts[0]
 
 
 def _to_slides(seg: Segment) -> None:
