@@ -140,7 +140,7 @@ def _trim(seg: Segment, start=None, end=None) -> Segment:
 
 
 def compensate(moves: list[Segment], start: np.ndarray, side: str, r: float, orientation: int,
-               exit_to: Segment | None, extra: float = 0.0) -> list[Segment]:
+               exit_to: Segment | None, *, extra: float = 0.0) -> list[Segment]:
     """The control point's path for ``moves`` (the entry first) under G41 (``side`` "left")
     or G42 ("right") with nose radius r [um], from the tool's point ``start``; ``exit_to``,
     the move after G40 (a line), or None if the program ends with the compensation on.
@@ -151,70 +151,89 @@ def compensate(moves: list[Segment], start: np.ndarray, side: str, r: float, ori
     moves = [moves[i] for i in index]
     if not moves:
         return [] if exit_to is None else [exit_to]
-    first = moves[0]
     try:
         off = [_offset(s, d, i) for i, s in enumerate(moves)]
     except CompensationError as e:
         raise CompensationError(index[e.index], str(e)) from None
-    if first.kind == "line":
-        # the entry (LinuxCNC's convert_straight_comp1): from the nose's centre where the tool
-        # stands, straight to the point where that line touches the circle of the offset
-        # about the move's end; the corner logic then takes it round onto the next move
-        centre0 = np.asarray(start, float) - shift
-        dist = float(np.linalg.norm(first.end - centre0))
-        if dist <= abs(d) + 1e-9:
-            raise CompensationError(index[0], f"the entry move ({dist / 1000:g} mm from the "
-                                              "nose's centre) is not longer than the nose "
-                                              f"radius ({abs(d) / 1000:g} mm)")
-        u = (centre0 - first.end) / dist
-        theta = math.acos(abs(d) / dist)
-        perp = _left(u)
-        travel_left = _left(-u)
-        touch = [first.end + abs(d) * (math.cos(theta) * u + sg * math.sin(theta) * perp)
-                 for sg in (1.0, -1.0)]
-        tangent = max(touch, key=lambda p: float((p - first.end) @ travel_left) * np.sign(d))
-        off[0] = Segment("line", centre0, tangent, first.feed_um_s, first.line,
-                         rapid=first.rapid)
-    else:  # an arc entry: a straight line to the offset arc's start first (LinuxCNC)
-        lead = Segment("line", np.asarray(start, float) - shift, off[0].start, first.feed_um_s,
-                       first.line, rapid=first.rapid)
-        off.insert(0, lead)
-        moves = [lead, *moves]
-        index = [index[0], *index]
+    moves, index = _entry(moves, off, index, np.asarray(start, float) - shift, d)
     path: list[Segment] = [off[0]]
     for i in range(1, len(off)):
-        prev, nxt = path[-1], off[i]
-        if np.allclose(prev.end, nxt.start, atol=1e-6):
-            path.append(nxt)
-            continue
-        t1 = _tangent(moves[i - 1], True) if i > 1 else _tangent(prev, True)
-        t2 = _tangent(moves[i], False)
-        cross = t1[1] * t2[0] - t1[0] * t2[1]  # > 0: the path turns left (z, x plane)
-        corner = moves[i].start
-        if cross * d < 0 or abs(cross) < 1e-12 and float(t1 @ t2) > 0:  # convex: round it
-            path.append(arc_segment(prev.end, nxt.start, corner, cross > 0, nxt.feed_um_s,
-                                    nxt.line, rapid=nxt.rapid))
-            path.append(nxt)
-            continue
-        pts = _intersections(prev, nxt)
-        if not pts:
-            raise CompensationError(index[i], "a concave corner the nose cannot reach "
-                                              "without gouging (LinuxCNC refuses it too)")
-        meet = min(pts, key=lambda p: float(np.linalg.norm(p - corner)))
-        # the cut-back must not reverse either move
-        if prev.kind == "line" and float((meet - prev.start) @ (prev.end - prev.start)) < -1e-6:
-            raise CompensationError(index[i], "a concave corner the nose cannot reach without "
-                                              "gouging: the move before it is shorter than "
-                                              "the cut-back")
-        if nxt.kind == "line" and float((nxt.end - meet) @ (nxt.end - nxt.start)) < -1e-6:
-            raise CompensationError(index[i], "a concave corner the nose cannot reach without "
-                                              "gouging: the move after it is shorter than the "
-                                              "cut-back")
-        path[-1] = _trim(prev, end=meet)
-        path.append(_trim(nxt, start=meet))
-    out = []
+        _join(path, off[i], moves, i, d, index[i])
     path = [s for k, s in enumerate(path) if k == 0 or s.length > 1e-9]  # corners that fit
-    for s in path:  # the control point: the nose centre shifted by the orientation
+    return _control_path(path, start, shift, exit_to)
+
+
+def _entry(moves: list[Segment], off: list[Segment], index: list[int], centre0: np.ndarray,
+           d: float) -> tuple[list[Segment], list[int]]:
+    """The entry move, ``off[0]`` replaced (a line) or preceded (an arc) by it: from the
+    nose's centre ``centre0`` where the tool stands. Returns the moves and indices, the
+    entry's included."""
+    first = moves[0]
+    if first.kind != "line":  # an arc entry: a straight line to the offset arc's start first
+        lead = Segment("line", centre0, off[0].start, first.feed_um_s, first.line,
+                       rapid=first.rapid)
+        off.insert(0, lead)
+        return [lead, *moves], [index[0], *index]
+    # LinuxCNC's convert_straight_comp1: straight to the point where that line touches the
+    # circle of the offset about the move's end; the corner logic then takes it round onto
+    # the next move
+    dist = float(np.linalg.norm(first.end - centre0))
+    if dist <= abs(d) + 1e-9:
+        raise CompensationError(index[0], f"the entry move ({dist / 1000:g} mm from the "
+                                          "nose's centre) is not longer than the nose "
+                                          f"radius ({abs(d) / 1000:g} mm)")
+    u = (centre0 - first.end) / dist
+    theta = math.acos(abs(d) / dist)
+    perp = _left(u)
+    travel_left = _left(-u)
+    touch = [first.end + abs(d) * (math.cos(theta) * u + sg * math.sin(theta) * perp)
+             for sg in (1.0, -1.0)]
+    tangent = max(touch, key=lambda p: float((p - first.end) @ travel_left) * np.sign(d))
+    off[0] = Segment("line", centre0, tangent, first.feed_um_s, first.line, rapid=first.rapid)
+    return moves, index
+
+
+def _join(path: list[Segment], nxt: Segment, moves: list[Segment], i: int, d: float,
+          at: int) -> None:
+    """``nxt`` (the offset of ``moves[i]``) onto ``path``: a convex corner rounded by an arc,
+    a concave one cut back to the offsets' meeting point (``at``: the move named in errors)."""
+    prev = path[-1]
+    if np.allclose(prev.end, nxt.start, atol=1e-6):
+        path.append(nxt)
+        return
+    t1 = _tangent(moves[i - 1], True) if i > 1 else _tangent(prev, True)
+    t2 = _tangent(moves[i], False)
+    cross = t1[1] * t2[0] - t1[0] * t2[1]  # > 0: the path turns left (z, x plane)
+    corner = moves[i].start
+    if cross * d < 0 or abs(cross) < 1e-12 and float(t1 @ t2) > 0:  # convex: round it
+        path.append(arc_segment(prev.end, nxt.start, corner, cross > 0, nxt.feed_um_s,
+                                nxt.line, rapid=nxt.rapid))
+        path.append(nxt)
+        return
+    pts = _intersections(prev, nxt)
+    if not pts:
+        raise CompensationError(at, "a concave corner the nose cannot reach "
+                                    "without gouging (LinuxCNC refuses it too)")
+    meet = min(pts, key=lambda p: float(np.linalg.norm(p - corner)))
+    # the cut-back must not reverse either move
+    if prev.kind == "line" and float((meet - prev.start) @ (prev.end - prev.start)) < -1e-6:
+        raise CompensationError(at, "a concave corner the nose cannot reach without "
+                                    "gouging: the move before it is shorter than "
+                                    "the cut-back")
+    if nxt.kind == "line" and float((nxt.end - meet) @ (nxt.end - nxt.start)) < -1e-6:
+        raise CompensationError(at, "a concave corner the nose cannot reach without "
+                                    "gouging: the move after it is shorter than the "
+                                    "cut-back")
+    path[-1] = _trim(prev, end=meet)
+    path.append(_trim(nxt, start=meet))
+
+
+def _control_path(path: list[Segment], start: np.ndarray, shift: np.ndarray,
+                  exit_to: Segment | None) -> list[Segment]:
+    """The nose centre's path as the control point's (shifted by the orientation), from the
+    tool's ``start``, with the exit move."""
+    out = []
+    for s in path:
         moved = _trim(s, start=s.start + shift, end=s.end + shift) if s.kind == "line" else \
             arc_segment(s.start + shift, s.end + shift, s.centre + shift, s.sweep > 0,
                         s.feed_um_s, s.line, rapid=s.rapid)

@@ -107,36 +107,47 @@ def rough(a: np.ndarray, b: np.ndarray, start: tuple[float, float], depth: float
     while side * (level - side * depth) > floor + 1e-6:
         above = level
         level -= side * depth
-        free = side * off < side * level - 1e-9  # material above the profile on this layer
-        edges = np.flatnonzero(np.diff(np.r_[False, free, False].astype(int)))
-        runs = list(zip(edges[::2], edges[1::2] - 1, strict=True))  # [first, last] indices
-        for k, (i0, i1) in enumerate(runs):
-            first = k == 0 and i0 == 0
-            if (pockets == "none" and not first) or (pockets == "only" and first):
-                continue
-            b_start, b_end = grid[i0], grid[min(i1 + 1, grid.size - 1)]
-            if first:
-                b_start = b0
-                moves.append(("rapid", (level, b0)))
-            else:  # over the part at the start's a, down to the layer above, feed in
-                moves.append(("rapid", (a0, b_start)))
-                moves.append(("rapid", (above, b_start)))
-                moves.append(("feed", (level, b_start)))
-            if abs(b_end - b_start) < 1e-6:
-                continue
-            moves.append(("feed", (level, b_end)))
-            moves.append(("rapid", (level + side * retract, b_end - sense * retract)))
-            if first:
-                moves.append(("rapid", (level + side * retract, b0)))
-            else:  # out over the part and back to the start's side
-                moves.append(("rapid", (a0, b_end - sense * retract)))
-                moves.append(("rapid", (a0, b0)))
+        moves += _layer(grid, off, level, above, start, side=side, sense=sense,
+                        retract=retract, pockets=pockets)
     keep = np.isfinite(off)
     path = off.copy()
     if pockets == "none":  # the last pass does not go into the pockets either
         path[keep] = side * np.maximum.accumulate(side * off[keep])
     poly = np.c_[path[keep], grid[keep]]
     return moves, simplify(poly)
+
+
+def _layer(grid: np.ndarray, off: np.ndarray, level: float, above: float,
+           start: tuple[float, float], *, side: float, sense: float, retract: float,
+           pockets: str) -> list:
+    """One layer's cuts of :func:`rough` at ``level`` (the layer before at ``above``)."""
+    a0, b0 = start
+    moves: list = []
+    free = side * off < side * level - 1e-9  # material above the profile on this layer
+    edges = np.flatnonzero(np.diff(np.r_[False, free, False].astype(int)))
+    runs = list(zip(edges[::2], edges[1::2] - 1, strict=True))  # [first, last] indices
+    for k, (i0, i1) in enumerate(runs):
+        first = k == 0 and i0 == 0
+        if (pockets == "none" and not first) or (pockets == "only" and first):
+            continue
+        b_start, b_end = grid[i0], grid[min(i1 + 1, grid.size - 1)]
+        if first:
+            b_start = b0
+            moves.append(("rapid", (level, b0)))
+        else:  # over the part at the start's a, down to the layer above, feed in
+            moves.append(("rapid", (a0, b_start)))
+            moves.append(("rapid", (above, b_start)))
+            moves.append(("feed", (level, b_start)))
+        if abs(b_end - b_start) < 1e-6:
+            continue
+        moves.append(("feed", (level, b_end)))
+        moves.append(("rapid", (level + side * retract, b_end - sense * retract)))
+        if first:
+            moves.append(("rapid", (level + side * retract, b0)))
+        else:  # out over the part and back to the start's side
+            moves.append(("rapid", (a0, b_end - sense * retract)))
+            moves.append(("rapid", (a0, b0)))
+    return moves
 
 
 def offset_polyline(a: np.ndarray, b: np.ndarray, side: float, d: float, step: float) -> np.ndarray:

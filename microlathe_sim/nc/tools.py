@@ -54,50 +54,60 @@ def parse_table(text: str, where: str = "tool.tbl") -> dict[int, Tool]:
         body, _, comment = raw.partition(";")
         if not body.strip():
             continue
-        vals: dict[str, float] = {}
-        i, s = 0, body
-        while i < len(s):
-            if s[i].isspace():
-                i += 1
-                continue
-            letter = s[i].upper()
-            if letter not in FIELDS:
-                raise err(where, n, i + 1, f"unknown tool table field '{s[i]}' (fields: "
-                                           f"{' '.join(FIELDS)})")
-            j = i + 1
-            while j < len(s) and not s[j].isspace():
-                j += 1
-            try:
-                v = float(s[i + 1:j])
-            except ValueError:
-                raise err(where, n, i + 1, f"field {letter} needs a number, got "
-                                           f"'{s[i + 1:j]}'") from None
-            if not math.isfinite(v) or abs(v) > 1e6:
-                raise err(where, n, i + 1, f"field {letter} needs a finite number (at most "
-                                           f"1e6), got '{s[i + 1:j]}'")
-            if letter in vals:
-                raise err(where, n, i + 1, f"field {letter} twice")
-            vals[letter] = v
-            i = j
-        for need in "TP":
-            if need not in vals:
-                raise err(where, n, 1, f"a tool needs {need} (T tool number, P pocket)")
-        t = vals["T"]
-        if t != int(t) or t < 0:
-            raise err(where, n, 1, f"tool number T{t:g} is not a whole number >= 0")
-        if int(t) in tools:
-            raise err(where, n, 1, f"tool T{int(t)} twice in the table")
-        q = vals.get("Q", 0.0)
-        if q != int(q) or not 0 <= q <= 9:
-            raise err(where, n, 1, f"orientation Q{q:g} is not 0 to 9")
-        if vals.get("D", 0.0) < 0:
-            raise err(where, n, 1, f"diameter D{vals['D']:g} is negative")
-        tools[int(t)] = Tool(int(t), int(vals["P"]), vals.get("X", 0.0), vals.get("Z", 0.0),
-                             vals.get("D", 0.0), vals.get("I", 0.0), vals.get("J", 0.0), int(q),
-                             comment.strip())
+        tool = _tool(_fields(body, where, n), comment.strip(), where, n, tools)
+        tools[tool.number] = tool
     if not tools:
         raise ProgramError(f"{where}: the tool table holds no tool")
     return tools
+
+
+def _fields(s: str, where: str, n: int) -> dict[str, float]:
+    """A tool table line's fields (letter and number, separated by spaces)."""
+    vals: dict[str, float] = {}
+    i = 0
+    while i < len(s):
+        if s[i].isspace():
+            i += 1
+            continue
+        letter = s[i].upper()
+        if letter not in FIELDS:
+            raise err(where, n, i + 1, f"unknown tool table field '{s[i]}' (fields: "
+                                       f"{' '.join(FIELDS)})")
+        j = i + 1
+        while j < len(s) and not s[j].isspace():
+            j += 1
+        try:
+            v = float(s[i + 1:j])
+        except ValueError:
+            raise err(where, n, i + 1, f"field {letter} needs a number, got "
+                                       f"'{s[i + 1:j]}'") from None
+        if not math.isfinite(v) or abs(v) > 1e6:
+            raise err(where, n, i + 1, f"field {letter} needs a finite number (at most "
+                                       f"1e6), got '{s[i + 1:j]}'")
+        if letter in vals:
+            raise err(where, n, i + 1, f"field {letter} twice")
+        vals[letter] = v
+        i = j
+    return vals
+
+
+def _tool(vals: dict[str, float], comment: str, where: str, n: int, tools: dict) -> Tool:
+    """The tool of a line's fields (T and P required, T not already in ``tools``)."""
+    for need in "TP":
+        if need not in vals:
+            raise err(where, n, 1, f"a tool needs {need} (T tool number, P pocket)")
+    t = vals["T"]
+    if t != int(t) or t < 0:
+        raise err(where, n, 1, f"tool number T{t:g} is not a whole number >= 0")
+    if int(t) in tools:
+        raise err(where, n, 1, f"tool T{int(t)} twice in the table")
+    q = vals.get("Q", 0.0)
+    if q != int(q) or not 0 <= q <= 9:
+        raise err(where, n, 1, f"orientation Q{q:g} is not 0 to 9")
+    if vals.get("D", 0.0) < 0:
+        raise err(where, n, 1, f"diameter D{vals['D']:g} is negative")
+    return Tool(int(t), int(vals["P"]), vals.get("X", 0.0), vals.get("Z", 0.0),
+                vals.get("D", 0.0), vals.get("I", 0.0), vals.get("J", 0.0), int(q), comment)
 
 
 def load_table(path: str | Path | None) -> dict[int, Tool]:
