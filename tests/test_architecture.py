@@ -201,3 +201,76 @@ def _write(code: str) -> str:
     f.write(textwrap.dedent(code))
     f.close()
     return f.name
+
+
+NC_MAX_LINES, NC_MAX_COMPLEXITY, NC_MAX_POSITIONAL = 80, 15, 6
+
+
+def cyclomatic_complexity(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
+    """McCabe's number of ``fn``'s own body (nested functions and classes are counted on their
+    own): 1, plus one for each if/elif, for, while, except, conditional expression and
+    comprehension ``for``/``if``, plus one for each further operand of ``and``/``or``."""
+    count = 1
+
+    def visit(node: ast.AST) -> None:
+        nonlocal count
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda |
+                          ast.ClassDef):
+                continue
+            if isinstance(child, ast.If | ast.For | ast.AsyncFor | ast.While | ast.IfExp |
+                          ast.ExceptHandler):
+                count += 1
+            elif isinstance(child, ast.BoolOp):
+                count += len(child.values) - 1
+            elif isinstance(child, ast.comprehension):
+                count += 1 + len(child.ifs)
+            visit(child)
+
+    visit(fn)
+    return count
+
+
+def oversized_functions(folder: Path) -> list[str]:
+    """Every function in ``folder``'s modules over the limits: lines from ``def`` to its last
+    line (docstring included), complexity, positional parameters."""
+    bad = []
+    for path in sorted(folder.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            lines = node.end_lineno - node.lineno + 1
+            cc = cyclomatic_complexity(node)
+            positional = len(node.args.posonlyargs) + len(node.args.args)
+            if lines > NC_MAX_LINES or cc > NC_MAX_COMPLEXITY or positional > NC_MAX_POSITIONAL:
+                bad.append(f"{path.name}:{node.lineno} {node.name}: {lines} lines, complexity "
+                           f"{cc}, {positional} positional parameters")
+    return bad
+
+
+def test_the_complexity_counter_counts_what_it_says():
+    fn = ast.parse(textwrap.dedent("""
+        def f(a, b):
+            if a and b or a:                # if, two more operands
+                return [x for x in a if x]  # for, if
+            elif b:                         # elif
+                pass
+            for _ in a:                     # for
+                while b:                    # while
+                    try:
+                        pass
+                    except ValueError:      # except
+                        pass
+            def inner():                    # not counted here
+                if a:
+                    pass
+            return 1 if a else 2            # conditional expression
+        """)).body[0]
+    assert cyclomatic_complexity(fn) == 1 + 1 + 2 + 2 + 1 + 1 + 1 + 1 + 1
+
+
+def test_nc_functions_stay_small():
+    """No function in microlathe_sim/nc/ over 80 lines, over complexity 15, or with more than
+    6 positional parameters (issue 26: the parser's one 357-line function, complexity ~100)."""
+    bad = oversized_functions(PACKAGE / "nc")
+    assert not bad, "\n".join(bad)

@@ -195,14 +195,7 @@ class _Line:
                             f"or a function ({', '.join(FUNCTIONS)})", start)
         self.i += len(name)
         if name == "EXISTS":
-            self.i += 1
-            if self.peek(2) != "#<":
-                raise self.fail("EXISTS needs a named parameter: EXISTS[#<name>]")
-            ref = self.parameter_ref()
-            if self.peek() != "]":
-                raise self.fail("EXISTS[#<name>] not closed by ']'")
-            self.i += 1
-            return 1.0 if self.lookup(ref, None) is not None else 0.0
+            return self._exists()
         arg = self.expression()
         if name == "ATAN":
             if self.peek() != "/":
@@ -212,24 +205,31 @@ class _Line:
                 raise self.fail("ATAN needs the form ATAN[y]/[x]")
             x = self.expression()
             return math.degrees(math.atan2(arg, x))
-        where = start
+        self._check_domain(name, arg, start)
+        try:
+            out = _FUNCTIONS[name](arg)
+        except OverflowError:
+            raise self.fail(f"{name} of {arg:g} overflows", start) from None
+        return float(out)
+
+    def _exists(self) -> float:
+        """EXISTS[#<name>]: 1 if the named parameter is set, else 0."""
+        self.i += 1
+        if self.peek(2) != "#<":
+            raise self.fail("EXISTS needs a named parameter: EXISTS[#<name>]")
+        ref = self.parameter_ref()
+        if self.peek() != "]":
+            raise self.fail("EXISTS[#<name>] not closed by ']'")
+        self.i += 1
+        return 1.0 if self.lookup(ref, None) is not None else 0.0
+
+    def _check_domain(self, name: str, arg: float, where: int) -> None:
         if name in ("ACOS", "ASIN") and not -1 <= arg <= 1:
             raise self.fail(f"{name} of {arg:g}: outside -1 to 1", where)
         if name == "LN" and arg <= 0:
             raise self.fail(f"LN of {arg:g}: needs a positive value", where)
         if name == "SQRT" and arg < 0:
             raise self.fail(f"SQRT of {arg:g}: needs a value >= 0", where)
-        try:
-            out = {"ABS": abs, "ACOS": lambda a: math.degrees(math.acos(a)),
-                   "ASIN": lambda a: math.degrees(math.asin(a)),
-                   "COS": lambda a: math.cos(math.radians(a)), "EXP": math.exp,
-                   "FIX": math.floor, "FUP": math.ceil,
-                   "ROUND": lambda a: float(math.floor(abs(a) + 0.5)) * (1 if a >= 0 else -1),
-                   "LN": math.log, "SIN": lambda a: math.sin(math.radians(a)), "SQRT": math.sqrt,
-                   "TAN": lambda a: math.tan(math.radians(a))}[name](arg)
-        except OverflowError:
-            raise self.fail(f"{name} of {arg:g} overflows", where) from None
-        return float(out)
 
     def binary_op(self) -> tuple[str, int] | None:
         for op, prec in BINARY:
@@ -278,17 +278,32 @@ class _Line:
                 v = math.fmod(a, b)
                 v = v + abs(b) if v < 0 else v  # LinuxCNC: the result is >= 0
             else:
-                v = {"*": a * b, "/": a / b if b else 0.0, "+": a + b, "-": a - b,
-                     "EQ": float(abs(a - b) < TOLERANCE_EQUAL),
-                     "NE": float(abs(a - b) >= TOLERANCE_EQUAL), "GT": float(a > b),
-                     "GE": float(a >= b), "LT": float(a < b), "LE": float(a <= b),
-                     "AND": float(a != 0 and b != 0), "OR": float(a != 0 or b != 0),
-                     "XOR": float((a != 0) != (b != 0))}[op]
+                v = _plain(op, a, b)
         except OverflowError:
             raise self.fail(f"{a:g} {op} {b:g} overflows", at) from None
         if isinstance(v, complex) or not math.isfinite(v):
             raise self.fail(f"{a:g} {op} {b:g} is not a finite number", at)
         return float(v)
+
+
+_FUNCTIONS = {"ABS": abs, "ACOS": lambda a: math.degrees(math.acos(a)),
+              "ASIN": lambda a: math.degrees(math.asin(a)),
+              "COS": lambda a: math.cos(math.radians(a)), "EXP": math.exp,
+              "FIX": math.floor, "FUP": math.ceil,
+              "ROUND": lambda a: float(math.floor(abs(a) + 0.5)) * (1 if a >= 0 else -1),
+              "LN": math.log, "SIN": lambda a: math.sin(math.radians(a)), "SQRT": math.sqrt,
+              "TAN": lambda a: math.tan(math.radians(a))}
+"""The one-argument functions (ATAN and EXISTS are read on their own); angles in degrees."""
+
+
+def _plain(op: str, a: float, b: float) -> float:
+    """A binary operator other than ** and MOD."""
+    return {"*": a * b, "/": a / b if b else 0.0, "+": a + b, "-": a - b,
+            "EQ": float(abs(a - b) < TOLERANCE_EQUAL),
+            "NE": float(abs(a - b) >= TOLERANCE_EQUAL), "GT": float(a > b),
+            "GE": float(a >= b), "LT": float(a < b), "LE": float(a <= b),
+            "AND": float(a != 0 and b != 0), "OR": float(a != 0 or b != 0),
+            "XOR": float((a != 0) != (b != 0))}[op]
 
 
 @dataclass
@@ -336,23 +351,7 @@ def _oword(chars, where, lineno) -> _OLine | None:
     if s[i:i + 1] != "O":
         return None
     col = chars[i][0]
-    j = i + 1
-    if s[j:j + 1] == "<":
-        end = s.find(">", j)
-        if end < 0:
-            raise err(where, lineno, col, "o-word name without its closing '>'")
-        key = "<" + s[j + 1:end].lower() + ">"
-        if key == "<>":
-            raise err(where, lineno, col, "o<> needs a name")
-        j = end + 1
-    else:
-        k = j
-        while k < len(s) and s[k].isdigit():
-            k += 1
-        if k == j:
-            raise err(where, lineno, col, "O needs a number or a <name>")
-        key = str(int(s[j:k]))
-        j = k
+    key, j = _oword_key(s, i + 1, where, lineno, col)
     low = s[j:].lower()
     kw = next((w for w in sorted(KEYWORDS, key=len, reverse=True) if low.startswith(w)), None)
     if kw is None:
@@ -362,87 +361,141 @@ def _oword(chars, where, lineno) -> _OLine | None:
     return _OLine(0, key, kw, col, j + len(kw))
 
 
+def _oword_key(s: str, j: int, where: str, lineno: int, col: int) -> tuple[str, int]:
+    """The o-word's number or <name> at ``s[j:]``, and where it ends."""
+    if s[j:j + 1] == "<":
+        end = s.find(">", j)
+        if end < 0:
+            raise err(where, lineno, col, "o-word name without its closing '>'")
+        key = "<" + s[j + 1:end].lower() + ">"
+        if key == "<>":
+            raise err(where, lineno, col, "o<> needs a name")
+        return key, end + 1
+    k = j
+    while k < len(s) and s[k].isdigit():
+        k += 1
+    if k == j:
+        raise err(where, lineno, col, "O needs a number or a <name>")
+    return str(int(s[j:k])), k
+
+
 def _scan(source: _Source, lines_chars: list) -> None:
     """Match the file's control structures and find its subroutines (LinuxCNC matches them by
     their o-number)."""
-    where = source.where
-    stack: list[tuple[str, _OLine, dict]] = []
+    scan = _Scanner(source)
     for idx, chars in enumerate(lines_chars):
         if chars is None:
             continue
-        ol = _oword(chars, where, idx + 1)
+        ol = _oword(chars, source.where, idx + 1)
         if ol is None:
             continue
         ol.idx = idx
         source.olines[idx] = ol
-        kw, key = ol.keyword, ol.key
-        top = stack[-1] if stack else None
+        getattr(scan, "_" + ol.keyword, scan._other)(ol)
+    scan.finish()
 
-        def close(opening: str, ol=ol, kw=kw, key=key, top=top, idx=idx) -> dict:
-            if top is None or top[0] != opening or top[1].key != key:
-                raise err(where, idx + 1, ol.col, f"o{key} {kw} without o{key} {opening}" + (
-                    f" (o{top[1].key} {top[0]} of line {top[1].idx + 1} is still open)"
-                    if top else ""))
-            stack.pop()
-            return top[2]
 
-        if kw == "sub":
-            if any(t[0] == "sub" for t in stack):
-                raise err(where, idx + 1, ol.col, f"o{key} sub inside another subroutine "
-                                                  "(LinuxCNC does not nest definitions)")
-            info = {"start": idx}
-            stack.append(("sub", ol, info))
-        elif kw == "endsub":
-            info = close("sub")
-            source.subs[key] = (info["start"], idx)
-            source.match[info["start"]] = {"end": idx}
-        elif kw == "if":
-            stack.append(("if", ol, {"branches": [idx]}))
-        elif kw in ("elseif", "else"):
-            if top is None or top[0] != "if" or top[1].key != key:
-                raise err(where, idx + 1, ol.col, f"o{key} {kw} without o{key} if")
-            if any(source.olines[b].keyword == "else" for b in top[2]["branches"]):
-                raise err(where, idx + 1, ol.col, f"o{key} {kw} after o{key} else")
-            top[2]["branches"].append(idx)
-        elif kw == "endif":
-            info = close("if")
-            info["branches"].append(idx)
-            for b in info["branches"]:
-                source.match[b] = info
-        elif kw == "while":
-            if top is not None and top[0] == "do" and top[1].key == key:
-                info = close("do")
-                info["end"] = idx
-                source.match[info["start"]] = source.match[idx] = info
-            else:
-                stack.append(("while", ol, {"start": idx, "kind": "while"}))
-        elif kw == "endwhile":
-            info = close("while")
-            info["end"] = idx
-            source.match[info["start"]] = source.match[idx] = info
-        elif kw == "do":
-            stack.append(("do", ol, {"start": idx, "kind": "do"}))
-        elif kw == "repeat":
-            stack.append(("repeat", ol, {"start": idx, "kind": "repeat"}))
-        elif kw == "endrepeat":
-            info = close("repeat")
-            info["end"] = idx
-            source.match[info["start"]] = source.match[idx] = info
-        elif kw in ("break", "continue"):
-            loop = next((t for t in reversed(stack) if t[1].key == key
-                         and t[0] in ("while", "do", "repeat")), None)
-            if loop is None:
-                raise err(where, idx + 1, ol.col, f"o{key} {kw} outside an o{key} loop")
-            source.match[idx] = loop[2]
-        elif kw == "return":
-            if not any(t[0] == "sub" and t[1].key == key for t in stack):
-                raise err(where, idx + 1, ol.col, f"o{key} return outside o{key} sub")
-    if stack:
-        kind, ol, _ = stack[-1]
-        closing = {"sub": "endsub", "if": "endif", "while": "endwhile", "do": "while",
-                   "repeat": "endrepeat"}[kind]
-        raise err(where, ol.idx + 1, ol.col, f"o{ol.key} {kind} is not closed by o{ol.key} "
-                                             f"{closing} before the end of the file")
+class _Scanner:
+    """:func:`_scan`'s open structures (keyword, its o-line, what it matches), one method an
+    o-word keyword."""
+
+    CLOSING = {"sub": "endsub", "if": "endif", "while": "endwhile", "do": "while",
+               "repeat": "endrepeat"}
+
+    def __init__(self, source: _Source):
+        self.source, self.where = source, source.where
+        self.stack: list[tuple[str, _OLine, dict]] = []
+
+    def err(self, ol: _OLine, msg: str) -> ProgramError:
+        return err(self.where, ol.idx + 1, ol.col, msg)
+
+    def top(self):
+        return self.stack[-1] if self.stack else None
+
+    def close(self, ol: _OLine, opening: str) -> dict:
+        top, key = self.top(), ol.key
+        if top is None or top[0] != opening or top[1].key != key:
+            raise self.err(ol, f"o{key} {ol.keyword} without o{key} {opening}" + (
+                f" (o{top[1].key} {top[0]} of line {top[1].idx + 1} is still open)"
+                if top else ""))
+        self.stack.pop()
+        return top[2]
+
+    def _loop_end(self, ol: _OLine, opening: str) -> None:
+        info = self.close(ol, opening)
+        info["end"] = ol.idx
+        self.source.match[info["start"]] = self.source.match[ol.idx] = info
+
+    def _sub(self, ol: _OLine) -> None:
+        if any(t[0] == "sub" for t in self.stack):
+            raise self.err(ol, f"o{ol.key} sub inside another subroutine (LinuxCNC does not "
+                               "nest definitions)")
+        self.stack.append(("sub", ol, {"start": ol.idx}))
+
+    def _endsub(self, ol: _OLine) -> None:
+        info = self.close(ol, "sub")
+        self.source.subs[ol.key] = (info["start"], ol.idx)
+        self.source.match[info["start"]] = {"end": ol.idx}
+
+    def _if(self, ol: _OLine) -> None:
+        self.stack.append(("if", ol, {"branches": [ol.idx]}))
+
+    def _elseif(self, ol: _OLine) -> None:
+        top, key, kw = self.top(), ol.key, ol.keyword
+        if top is None or top[0] != "if" or top[1].key != key:
+            raise self.err(ol, f"o{key} {kw} without o{key} if")
+        if any(self.source.olines[b].keyword == "else" for b in top[2]["branches"]):
+            raise self.err(ol, f"o{key} {kw} after o{key} else")
+        top[2]["branches"].append(ol.idx)
+
+    _else = _elseif
+
+    def _endif(self, ol: _OLine) -> None:
+        info = self.close(ol, "if")
+        info["branches"].append(ol.idx)
+        for b in info["branches"]:
+            self.source.match[b] = info
+
+    def _while(self, ol: _OLine) -> None:
+        top = self.top()
+        if top is not None and top[0] == "do" and top[1].key == ol.key:
+            self._loop_end(ol, "do")
+        else:
+            self.stack.append(("while", ol, {"start": ol.idx, "kind": "while"}))
+
+    def _endwhile(self, ol: _OLine) -> None:
+        self._loop_end(ol, "while")
+
+    def _do(self, ol: _OLine) -> None:
+        self.stack.append(("do", ol, {"start": ol.idx, "kind": "do"}))
+
+    def _repeat(self, ol: _OLine) -> None:
+        self.stack.append(("repeat", ol, {"start": ol.idx, "kind": "repeat"}))
+
+    def _endrepeat(self, ol: _OLine) -> None:
+        self._loop_end(ol, "repeat")
+
+    def _break(self, ol: _OLine) -> None:
+        loop = next((t for t in reversed(self.stack) if t[1].key == ol.key
+                     and t[0] in ("while", "do", "repeat")), None)
+        if loop is None:
+            raise self.err(ol, f"o{ol.key} {ol.keyword} outside an o{ol.key} loop")
+        self.source.match[ol.idx] = loop[2]
+
+    _continue = _break
+
+    def _return(self, ol: _OLine) -> None:
+        if not any(t[0] == "sub" and t[1].key == ol.key for t in self.stack):
+            raise self.err(ol, f"o{ol.key} return outside o{ol.key} sub")
+
+    def _other(self, ol: _OLine) -> None:
+        """call: nothing to match."""
+
+    def finish(self) -> None:
+        if self.stack:
+            kind, ol, _ = self.stack[-1]
+            raise self.err(ol, f"o{ol.key} {kind} is not closed by o{ol.key} "
+                               f"{self.CLOSING[kind]} before the end of the file")
 
 
 class Reader:
@@ -574,11 +627,7 @@ class Reader:
                     continue
                 return
             idx = frame.pc
-            lineno = idx + 1
-            self.executed += 1
-            if self.executed > self.max_blocks:
-                raise err(src.where, lineno, 1, f"more than {self.max_blocks} lines executed: "
-                                                "an endless loop? (the program is refused)")
+            self._count(src, idx + 1)
             raw = src.lines[idx]
             if raw.strip() == "%":
                 if idx > 0 and src is self.main and any(
@@ -587,25 +636,41 @@ class Reader:
                 frame.pc += 1
                 continue
             try:
-                chars = strip_comments(raw, src.where, lineno)
-                ol = src.olines.get(idx)
-                if ol is not None:
-                    frame = self._oword_step(frame, stack, ol, chars, lineno)
-                    if frame is sentinel:
-                        return
-                    continue
-                block = self._read_block(frame, chars, lineno)
-                if block is not None:
-                    block.depth = len(stack)
+                nxt, block = self._execute_line(frame, stack, raw, idx)
             except ProgramError as e:
                 if self.problems is None:
                     raise
                 self.problems.append(str(e))
                 frame.pc = self._past(src, idx)
                 continue
+            if nxt is not None:  # an O-word line: the frame to go on in
+                if nxt is sentinel:
+                    return
+                frame = nxt
+                continue
             frame.pc = idx + 1
             if block is not None:
                 yield block
+
+    def _count(self, src: _Source, lineno: int) -> None:
+        self.executed += 1
+        if self.executed > self.max_blocks:
+            raise err(src.where, lineno, 1, f"more than {self.max_blocks} lines executed: "
+                                            "an endless loop? (the program is refused)")
+
+    def _execute_line(self, frame: _Frame, stack: list[_Frame], raw: str,
+                      idx: int) -> tuple[_Frame | None, Block | None]:
+        """Line ``idx``: an O-word's step (the frame to go on in) or a block (None if empty)."""
+        lineno = idx + 1
+        src = frame.source
+        chars = strip_comments(raw, src.where, lineno)
+        ol = src.olines.get(idx)
+        if ol is not None:
+            return self._oword_step(frame, stack, ol, chars, lineno), None
+        block = self._read_block(frame, chars, lineno)
+        if block is not None:
+            block.depth = len(stack)
+        return None, block
 
     @staticmethod
     def _past(src: _Source, idx: int) -> int:
@@ -691,71 +756,98 @@ class Reader:
 
     def _oword_step(self, frame: _Frame, stack: list[_Frame], ol: _OLine, chars,
                     lineno) -> _Frame:
-        src, idx, kw = frame.source, ol.idx, ol.keyword
-        m = src.match.get(idx)
-        where = src.where
-        if kw == "sub":
-            frame.pc = m["end"] + 1  # a definition is skipped where it stands
-        elif kw in ("endsub", "return"):
-            args = self._args(frame, chars, ol, lineno)
-            if frame.sub_key is None:
-                raise err(where, lineno, ol.col, f"o{ol.key} {kw} reached outside a call")
-            self.globals_["_value"] = args[0] if args else 0.0
-            self.globals_["_value_returned"] = 1.0 if args else 0.0
-            for n in range(1, 31):
-                if n in frame.numbered:
-                    self.params[n] = frame.numbered[n]
-                else:
-                    self.params.pop(n, None)
-            return stack.pop()
-        elif kw == "call":
-            args = self._args(frame, chars, ol, lineno)
-            if len(args) > 30:
-                raise err(where, lineno, ol.col, "a call takes at most 30 arguments")
-            if len(stack) >= MAX_CALL_DEPTH:
-                raise err(where, lineno, ol.col, f"calls nested deeper than {MAX_CALL_DEPTH} "
-                                                 "(endless recursion?)")
-            sub_src, start, _end = self._find_sub(ol.key, src, ol.col, lineno)
-            saved = {n: self.params[n] for n in range(1, 31) if n in self.params}
-            for n in range(1, 31):
-                self.params.pop(n, None)
-            for n, v in enumerate(args, 1):
-                self.params[n] = v
-            frame.pc = idx + 1
-            stack.append(frame)
-            self.globals_["_value_returned"] = 0.0
-            return _Frame(sub_src, start + 1, ol.key, {}, saved)
-        elif kw == "if":
-            frame.pc = self._branch(frame, m, 0, lineno, chars)
-        elif kw in ("elseif", "else"):
-            frame.pc = m["branches"][-1] + 1  # a branch ran: leave the chain
-        elif kw == "endif":
-            frame.pc = idx + 1
-        elif kw == "while":
-            if m["kind"] == "do":  # the end of a do loop
-                frame.pc = m["start"] + 1 if self._cond(frame, chars, ol, lineno) else idx + 1
+        """An O-word line executed: the frame to go on in (its ``pc`` set)."""
+        step = _O_STEPS[ol.keyword]
+        return step(self, frame, stack, ol, chars, lineno)
+
+    def _o_sub(self, frame, stack, ol, chars, lineno) -> _Frame:
+        frame.pc = frame.source.match[ol.idx]["end"] + 1  # a definition is skipped there
+        return frame
+
+    def _o_return(self, frame, stack, ol, chars, lineno) -> _Frame:
+        """endsub / return: the value returned, #1-#30 of the caller restored."""
+        args = self._args(frame, chars, ol, lineno)
+        if frame.sub_key is None:
+            raise err(frame.source.where, lineno, ol.col, f"o{ol.key} {ol.keyword} reached "
+                                                          "outside a call")
+        self.globals_["_value"] = args[0] if args else 0.0
+        self.globals_["_value_returned"] = 1.0 if args else 0.0
+        for n in range(1, 31):
+            if n in frame.numbered:
+                self.params[n] = frame.numbered[n]
             else:
-                frame.pc = idx + 1 if self._cond(frame, chars, ol, lineno) else m["end"] + 1
-        elif kw == "endwhile":
-            frame.pc = m["start"]
-        elif kw == "do":
-            frame.pc = idx + 1
-        elif kw == "repeat":
-            args = self._args(frame, chars, ol, lineno)
-            if len(args) != 1:
-                raise err(where, lineno, ol.col, f"o{ol.key} repeat needs one [count]")
-            count = round(args[0])
-            frame.repeats[idx] = count
-            frame.pc = idx + 1 if count > 0 else m["end"] + 1
-        elif kw == "endrepeat":
-            left = frame.repeats.get(m["start"], 1) - 1
-            frame.repeats[m["start"]] = left
-            frame.pc = m["start"] + 1 if left > 0 else idx + 1
-        elif kw == "break":
-            frame.repeats.pop(m["start"], None)
-            frame.pc = m["end"] + 1
-        elif kw == "continue":
-            frame.pc = m["end"] if m["kind"] in ("repeat", "do") else m["start"]
+                self.params.pop(n, None)
+        return stack.pop()
+
+    def _o_call(self, frame, stack, ol, chars, lineno) -> _Frame:
+        where = frame.source.where
+        args = self._args(frame, chars, ol, lineno)
+        if len(args) > 30:
+            raise err(where, lineno, ol.col, "a call takes at most 30 arguments")
+        if len(stack) >= MAX_CALL_DEPTH:
+            raise err(where, lineno, ol.col, f"calls nested deeper than {MAX_CALL_DEPTH} "
+                                             "(endless recursion?)")
+        sub_src, start, _end = self._find_sub(ol.key, frame.source, ol.col, lineno)
+        saved = {n: self.params[n] for n in range(1, 31) if n in self.params}
+        for n in range(1, 31):
+            self.params.pop(n, None)
+        for n, v in enumerate(args, 1):
+            self.params[n] = v
+        frame.pc = ol.idx + 1
+        stack.append(frame)
+        self.globals_["_value_returned"] = 0.0
+        return _Frame(sub_src, start + 1, ol.key, {}, saved)
+
+    def _o_if(self, frame, stack, ol, chars, lineno) -> _Frame:
+        frame.pc = self._branch(frame, frame.source.match[ol.idx], 0, lineno, chars)
+        return frame
+
+    def _o_else(self, frame, stack, ol, chars, lineno) -> _Frame:
+        frame.pc = frame.source.match[ol.idx]["branches"][-1] + 1  # a branch ran: leave
+        return frame
+
+    def _o_next(self, frame, stack, ol, chars, lineno) -> _Frame:
+        """endif, do: on to the next line."""
+        frame.pc = ol.idx + 1
+        return frame
+
+    def _o_while(self, frame, stack, ol, chars, lineno) -> _Frame:
+        m = frame.source.match[ol.idx]
+        if m["kind"] == "do":  # the end of a do loop
+            frame.pc = m["start"] + 1 if self._cond(frame, chars, ol, lineno) else ol.idx + 1
+        else:
+            frame.pc = ol.idx + 1 if self._cond(frame, chars, ol, lineno) else m["end"] + 1
+        return frame
+
+    def _o_endwhile(self, frame, stack, ol, chars, lineno) -> _Frame:
+        frame.pc = frame.source.match[ol.idx]["start"]
+        return frame
+
+    def _o_repeat(self, frame, stack, ol, chars, lineno) -> _Frame:
+        args = self._args(frame, chars, ol, lineno)
+        if len(args) != 1:
+            raise err(frame.source.where, lineno, ol.col, f"o{ol.key} repeat needs one [count]")
+        count = round(args[0])
+        frame.repeats[ol.idx] = count
+        frame.pc = ol.idx + 1 if count > 0 else frame.source.match[ol.idx]["end"] + 1
+        return frame
+
+    def _o_endrepeat(self, frame, stack, ol, chars, lineno) -> _Frame:
+        m = frame.source.match[ol.idx]
+        left = frame.repeats.get(m["start"], 1) - 1
+        frame.repeats[m["start"]] = left
+        frame.pc = m["start"] + 1 if left > 0 else ol.idx + 1
+        return frame
+
+    def _o_break(self, frame, stack, ol, chars, lineno) -> _Frame:
+        m = frame.source.match[ol.idx]
+        frame.repeats.pop(m["start"], None)
+        frame.pc = m["end"] + 1
+        return frame
+
+    def _o_continue(self, frame, stack, ol, chars, lineno) -> _Frame:
+        m = frame.source.match[ol.idx]
+        frame.pc = m["end"] if m["kind"] in ("repeat", "do") else m["start"]
         return frame
 
     def _branch(self, frame, m, k, lineno, chars) -> int:
@@ -772,3 +864,12 @@ class Reader:
             else:  # else or endif
                 return b + 1
         return branches[-1] + 1
+
+
+_O_STEPS = {"sub": Reader._o_sub, "endsub": Reader._o_return, "return": Reader._o_return,
+            "call": Reader._o_call, "if": Reader._o_if, "elseif": Reader._o_else,
+            "else": Reader._o_else, "endif": Reader._o_next, "while": Reader._o_while,
+            "endwhile": Reader._o_endwhile, "do": Reader._o_next, "repeat": Reader._o_repeat,
+            "endrepeat": Reader._o_endrepeat, "break": Reader._o_break,
+            "continue": Reader._o_continue}
+"""Each O-word keyword's step of :meth:`Reader._oword_step`."""
