@@ -1,8 +1,11 @@
 """NC part programs: the lathe dialect of RS274/NGC (as LinuxCNC reads it) to a servo reference.
 
 The language (comments, ``#`` parameters, ``[ ]`` expressions, O-word subroutines and control
-flow) is read by :mod:`microlathe_sim.nc.language`; this module executes the blocks. Supported,
-and nothing else (any other word is refused with its line and column):
+flow) is read by :mod:`microlathe_sim.nc.language`; the blocks are executed by
+:mod:`microlathe_sim.nc.interpreter` (over :mod:`~microlathe_sim.nc.modal`'s typed state, the
+cycles in :mod:`~microlathe_sim.nc.g7x`); this module is the entry (:func:`parse`,
+:func:`load`). Supported, and nothing else (any other word is refused with its line and
+column):
 
 * motion ``G0`` (rapid), ``G1`` (line), ``G2``/``G3`` (arcs, centre ``I``/``K`` or radius ``R``;
   ``R`` < 0 asks for the arc longer than a half turn), ``G4 P<seconds>`` (dwell);
@@ -40,7 +43,8 @@ surface, 0.1 mm beyond its face). :class:`Segment` coordinates are the slides' d
 from the start pose in um, what the servo follows: +x moves the tool towards the spindle axis
 (deeper), +z along the pin towards the chuck, so a slide displacement is minus the machine
 coordinate. The slides' travel is +/- 2.5 mm (assumed: the paper does not give it); a program
-that leaves it is refused before any motion.
+that leaves it is refused before any motion. The travel, the feed limit, the spindle's highest
+speed and the pulse are :class:`MachineLimits`' defaults (``limits=`` of :func:`parse`).
 
 Motion: the path is followed at the programmed feed, clamped to the machine's 0.4 mm/s (with a
 warning); ``G0`` moves at 0.4 mm/s. Speed changes are limited to 80 mm/s^2: a change of one full
