@@ -167,13 +167,14 @@ class Interpreter:
 
     def _read(self, block) -> Line:
         """The block's words by kind; unknown codes, repeated words and Y refused."""
-        line = Line(block.where, block.line, block.depth, {}, [], [], self.out.warnings)
+        line = Line(block.where, block.line, block.depth, self.out.warnings)
         for letter, value, col in block.words:
             if letter == "G" or letter == "M":
                 code = f"{letter}{round(value, 4):g}"
                 if code not in (G_CODES if letter == "G" else M_CODES):
                     raise line.err(col, f"unsupported word {code}")
                 (line.gcodes if letter == "G" else line.mcodes).append((code, col))
+                line.codes.add(code)
             elif letter in VALUE_WORDS or letter == "T":
                 if letter == "T":
                     self._check_tool(line, value, col)
@@ -505,9 +506,10 @@ class Interpreter:
             if not given:
                 raise line.err(col, "G92 needs an axis word (X and/or Z)")
             base = state.offsets[state.work] + state.tool_offset
+            g92 = state.g92.copy()  # replaced, not changed in place (ModalState.snapshot)
             for i, v in given.items():  # the current point becomes v
-                state.g92[i] = state.pos[i] - base[i] - v
-            state.g92_on = True
+                g92[i] = state.pos[i] - base[i] - v
+            state.g92, state.g92_on = g92, True
         elif code == "G92.1":
             state.g92 = np.zeros(2)
         else:
@@ -524,12 +526,14 @@ class Interpreter:
             raise line.err(col, "G10 L2/L20 needs P0 (the active system) to P9")
         level, n = int(vals.pop("L")[0]), int(vals.pop("P")[0])
         system = state.work if n == 0 else WORK_SYSTEMS[n - 1]
+        origin = state.offsets[system].copy()  # replaced, not changed in place (snapshot)
         for i, v in self._axis_words(line).items():
             if level == 2:
-                state.offsets[system][i] = v
+                origin[i] = v
             else:
                 g92 = state.g92[i] if state.g92_on else 0.0
-                state.offsets[system][i] = state.pos[i] - v - g92 - state.tool_offset[i]
+                origin[i] = state.pos[i] - v - g92 - state.tool_offset[i]
+        state.offsets = {**state.offsets, system: origin}
 
     def _motion(self, line: Line, g53: bool) -> None:
         """A canned cycle, then the motion mode's move to the axis words (G53: machine

@@ -9,7 +9,6 @@ save and its return's restore.
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
 
@@ -54,7 +53,9 @@ class Compensation:
 class ModalState:
     """The modes in force and what the words left (machine coordinates, um, lathe directions).
 
-    ``pos`` is the current point; ``offsets`` the work systems' origins; ``g92`` the G92
+    The arrays and the ``offsets`` dict are replaced, never changed in place (so that
+    :meth:`snapshot` can be shallow). ``pos`` is the current point; ``offsets`` the work
+    systems' origins; ``g92`` the G92
     offset (``g92_on`` whether it applies); ``tool_offset`` the tool length offset (G43).
     ``feed`` is um/min (G94) or um/rev (G95), None until F; ``rpm`` the programmed speed,
     ``css`` G96's surface speed [um/s] and ``css_max`` its D."""
@@ -101,11 +102,11 @@ class ModalState:
 
     def snapshot(self) -> Snapshot:
         """A copy to :meth:`restore` if the line fails (the compensation's buffer only grows
-        on a line: its length restores it)."""
-        snap = copy.copy(self)
-        snap.offsets = {w: o.copy() for w, o in self.offsets.items()}
-        snap.g92, snap.tool_offset = self.g92.copy(), self.tool_offset.copy()
-        snap.pos = self.pos.copy()
+        on a line: its length restores it). Shallow: the arrays (``pos``, ``g92``,
+        ``tool_offset``) and the ``offsets`` dict are replaced when they change, never changed
+        in place, so the snapshot's stay as they were."""
+        snap = object.__new__(ModalState)
+        snap.__dict__.update(self.__dict__)
         comp = self.comp
         return Snapshot(snap, (len(comp.moves), comp.exit) if comp is not None else None)
 

@@ -8,7 +8,6 @@ interpreter turns the program's segments into the slides' at its end.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -24,37 +23,37 @@ _INCH, SPIRAL_RELATIVE_TOLERANCE): an error when the radii differ by more than 0
 (0.00283 in) or by more than 0.1 % of the larger."""
 
 
-@dataclass
 class Line:
     """One block being executed: its words by kind, and what its steps leave for the later
     ones. ``vals`` holds the value words (letter -> (value, column)); a step that reads a word
-    pops it, and the words left at the end are refused."""
+    pops it, and the words left at the end are refused. (A plain class: the per-line values
+    below are class defaults until a step sets them, which keeps a block's cost low.)"""
 
-    where: str
-    lineno: int
-    depth: int
-    vals: dict[str, tuple[float, int]]
-    gcodes: list[tuple[str, int]]
-    mcodes: list[tuple[str, int]]
-    warnings: list[str]
     col: int = 1  # where the line's move is named in errors
     units_before: str = "G21"  # F and S are read in the units before the line's G20/G21
     cycle: tuple[str, int] | None = None  # the line's canned cycle (code, column)
-    offset: np.ndarray = field(default_factory=lambda: np.zeros(2))  # program to machine
+    offset: np.ndarray | None = None  # the move's program zero in machine coordinates
     pitch_um: float = 0.0  # G33/G76: the distance a revolution
     taper_pitch_um: float = 0.0  # G76's taper moves: the pitch along them
     feed_now: float = 0.0  # a cycle's feed [um/s]
     css_change: bool = False  # S's mode or G96's D changed on the line
     comp_word: tuple[str, int] | None = None  # the line's G40-G42
     spindle_change: str | None = None  # the line's M3/M4/M5
-    axes_given: list[str] = field(default_factory=list)  # X/Z left for the motion's move
+    axes_given: list[str] | tuple = ()  # X/Z left for the motion's move
+
+    def __init__(self, where: str, lineno: int, depth: int, warnings: list[str]):
+        self.where, self.lineno, self.depth, self.warnings = where, lineno, depth, warnings
+        self.vals: dict[str, tuple[float, int]] = {}
+        self.gcodes: list[tuple[str, int]] = []
+        self.mcodes: list[tuple[str, int]] = []
+        self.codes: set[str] = set()  # the G and M codes on the line
 
     def err(self, col: int, msg: str) -> ProgramError:
         return _err(self.where, self.lineno, col, msg)
 
     def has(self, code: str) -> bool:
         """Whether G or M code ``code`` is on the line."""
-        return any(c == code for c, _ in (self.mcodes if code[0] == "M" else self.gcodes))
+        return code in self.codes
 
     def col_of(self, code: str) -> int:
         return [c for g, c in self.gcodes if g == code][0]
