@@ -62,6 +62,8 @@ REFUSED_UNDER_COMP = ("G17", "G20", "G21", "G28", "G30", "G43", "G43.1", "G49", 
 """What LinuxCNC refuses while nose radius compensation is on (and M6, and a dwell, which this
 simulator does not queue with the compensated moves)."""
 VALUE_WORDS = frozenset("XZIJKRFSPQLDEHUW")
+GROUP_OF = {code: group for group, codes in MODAL_GROUPS.items() for code in codes}
+"""Each modal code's group (the :class:`ModalState` field it sets)."""
 
 
 @dataclass
@@ -198,13 +200,17 @@ class Interpreter:
         state = self.state
         line.units_before = state.units
         gcodes = line.gcodes
-        for group, members in MODAL_GROUPS.items():
-            these = [(c, col) for c, col in gcodes if c in members]
-            if len(these) > 1:
-                raise line.err(these[1][1], f"{these[0][0]} and {these[1][0]} on one line "
-                                            "(same modal group)")
-            if these:
-                setattr(state, group, these[0][0])
+        found: dict[str, list[tuple[str, int]]] = {}  # group -> its codes on the line
+        for code, col in gcodes:
+            group = GROUP_OF.get(code)
+            if group is not None:
+                found.setdefault(group, []).append((code, col))
+        if any(len(these) > 1 for these in found.values()):
+            these = next(found[g] for g in MODAL_GROUPS if len(found.get(g, ())) > 1)
+            raise line.err(these[1][1], f"{these[0][0]} and {these[1][0]} on one line (same "
+                                        "modal group)")
+        for group, these in found.items():
+            setattr(state, group, these[0][0])
         cycle_here = [(c, col) for c, col in gcodes if c in CYCLES]
         if len(cycle_here) > 1:
             raise line.err(cycle_here[1][1], "two canned cycles on one line")
