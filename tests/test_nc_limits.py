@@ -1,0 +1,41 @@
+"""MachineLimits: the machine's travel, feed, spindle and pulse as parse, load and plan take
+them (``limits=None``: the defaults, today's constants)."""
+
+import pytest
+
+from microlathe_sim import nc
+from microlathe_sim.nc import MachineLimits, ProgramError, parse, plan
+from microlathe_sim.nc.program import DEFAULT_LIMITS
+
+MOVE = "G18 G21 G90 G94\nG1 X0.9 F12\nG1 Z-1.2\n"
+
+
+def test_the_defaults_are_the_former_constants():
+    assert (DEFAULT_LIMITS.travel_um, DEFAULT_LIMITS.feed_limit_um_s,
+            DEFAULT_LIMITS.spindle_max_rpm, DEFAULT_LIMITS.pulse_um) == \
+        (nc.TRAVEL_UM, nc.FEED_LIMIT_UM_S, nc.SPINDLE_MAX_RPM, nc.PULSE_UM) == \
+        (2500.0, 400.0, 15000.0, 0.1)
+    with pytest.raises(AttributeError):
+        DEFAULT_LIMITS.travel_um = 1.0  # frozen
+
+
+def test_parse_follows_the_limits_given():
+    assert parse(MOVE, limits=None).segments[0].feed_um_s == pytest.approx(200.0)
+    with pytest.raises(ProgramError, match=r"travel \(\+/-1 mm"):
+        parse(MOVE, limits=MachineLimits(travel_um=1000.0))
+    slow = MachineLimits(feed_limit_um_s=10.0)
+    prog = parse(MOVE, limits=slow)
+    assert prog.segments[0].feed_um_s == 10.0
+    assert "above the machine's 0.6 mm/min (0.01 mm/s), clamped" in prog.warnings[0]
+    prog = parse("M3 S9000\nG0 X0.9\n", limits=MachineLimits(spindle_max_rpm=6000.0))
+    assert prog.spindle[0].rpm == 6000.0 and "6000 rpm, clamped" in prog.warnings[0]
+
+
+def test_plan_and_load_take_the_limits(tmp_path):
+    path = tmp_path / "p.ngc"
+    path.write_text(MOVE)
+    prog = nc.load(path, limits=MachineLimits())
+    coarse = plan(prog, limits=MachineLimits(pulse_um=1.0))
+    assert (coarse.x_ref_um == coarse.x_ref_um.round()).all()
+    fine = plan(prog)
+    assert abs(fine.x_ref_um - fine.x_um).max() <= 0.05 + 1e-9
