@@ -8,9 +8,9 @@ reader's), feed mode G93/G94/G95, feed F, spindle speed S, select tool T, change
 spindle on/off M3/M4/M5, save state M70-M73, coolant, overrides, dwell G4, plane, units,
 cutter radius compensation G40-G42, tool length offset G43/G49, coordinate system G54-G59.3,
 path control G61/G64, distance mode G90/G91, retract mode, home and coordinate offsets
-G28/G30/G10/G92, motion G0-G3/G33/G7x/G76/G8x, stop M0/M1/M2/M30/M60. :meth:`Interpreter.
-_execute` calls one method a step, in that order, with these departures (kept from the
-parser this replaces, so that programs read as before):
+G28/G30/G10/G92, motion G0-G3/G33/G7x/G76/G8x, stop M0/M1/M2/M30/M60.
+:meth:`Interpreter._execute` calls one method a step, in that order, with these departures
+(kept from the parser this replaces, so that programs read as before):
 
 * the line's modal words (plane, units, distance, work system, ...) are recorded first
   (:meth:`_modes`), and every step sees them; F and S are read in the units before the line's
@@ -20,6 +20,9 @@ parser this replaces, so that programs read as before):
   offset, so that G96's radius is from X0 of the line's own offsets;
 * the dwell is queued after that (nothing in between makes a move, so the order of the
   segments is LinuxCNC's); M0/M1/M60 and coolant are recorded (warnings), not executed.
+
+(One change from that parser, for a line with two errors only: M6 is checked before M73, in
+LinuxCNC's order, where it checked them in the order of the words.)
 """
 
 from __future__ import annotations
