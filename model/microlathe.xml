@@ -36,6 +36,8 @@
     <numeric name="guide_stribeck_velocity_m_s" data="1.0e-3"/>
     <numeric name="pzt_stroke_m" data="2.532e-6"/>         <!-- full-step swing: calibrated, README -->
     <numeric name="pzt_range_m" data="6.5e-6"/>           <!-- PICMA P-882.11 nominal travel -->
+    <numeric name="feed_limit_m_s" data="4e-4"/>          <!-- the drive's top speed [paper: 0.4 mm/s] -->
+    <numeric name="command_pulse_m" data="1e-7"/>         <!-- a command pulse [paper: 0.1 um] -->
     <numeric name="pzt_hysteresis_ratio" data="0.12"/>    <!-- open-loop hysteresis, 10-15 % -->
     <numeric name="encoder_resolution_m" data="62.5e-9"/> <!-- [paper] -->
     <numeric name="cycle_hz" data="200"/>                 <!-- [paper] step-feed cycle -->

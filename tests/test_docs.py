@@ -254,8 +254,6 @@ def test_no_issue_numbers_in_the_documentation():
     assert not found, found
 
 
-@pytest.mark.xfail(strict=True, reason="cli.py's --robustness help names an issue; its owner "
-                                       "rewords it (then remove this mark)")
 def test_no_issue_numbers_in_the_help():
     from microlathe_sim.cli import build_parser
 

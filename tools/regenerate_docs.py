@@ -47,7 +47,8 @@ from readme_blocks import write_block  # noqa: E402
 
 RESULTS_DIR = ROOT / "docs" / "results"
 RUNS = ROOT / "runs" / "docs"  # the commands' own output folders (not committed)
-STUDIES = ("wn_discretization", "friction_preload_pi", "friction_preload_rm")
+STUDIES = ("wn_discretization", "friction_preload_pi", "friction_preload_rm", "pi_dead_zone",
+           "pi_dead_zone_linear")
 REPRODUCE_RUNS = ("runs/rigid", "runs/stribeck", "runs/reproduce")  # as README.md gives them
 MADE_BY = re.compile(r"^Made by `microlathe reproduce`.*$", re.M)  # REPORT.md's dated line
 
@@ -330,10 +331,14 @@ def render_study(name: str) -> dict[Path, str]:
         first, second = params
         a_levels = sorted({float(r[first]) for r in rows})
         b_levels = list(dict.fromkeys(r[second] for r in rows))
-        b_levels = [b for b in spec["parameters"][second] if b in b_levels] or b_levels
+        if all(_num(b) is not None for b in b_levels):  # numeric levels: in order, short
+            b_levels.sort(key=float)
+        else:
+            b_levels = [b for b in spec["parameters"][second] if b in b_levels] or b_levels
         cell = {(float(r[first]), r[second]): r for r in rows}
         lines.append("Each cell: " + " / ".join(f"`{m}`" for m in metrics) + ".")
-        lines += ["", f"| `{first}` | " + " | ".join(f"`{b}`" for b in b_levels) + " |",
+        lines += ["", f"| `{first}` | " + " | ".join(
+            f"`{float(b):.4g}`" if _num(b) is not None else f"`{b}`" for b in b_levels) + " |",
                   "|---|" + "---|" * len(b_levels)]
         for a in a_levels:
             cells = []

@@ -2,7 +2,8 @@
 
 Holds ``trajectories`` (the paper's four test references), ``closed_loop`` (a trajectory or a
 part program with a controller, and the metrics of a run), ``cutting`` (a part program cut with
-the cutting process in the loop), ``drive_curve`` (the drive's per-cycle move identified by a
+the cutting process in the loop; its cut plan), ``open_loop`` (the drive's open-loop feed and
+hold), ``drive_curve`` (the drive's per-cycle move identified by a
 ladder of steady commands, for ``pi_hc`` and ``rm_hc``), ``compare`` (every controller on the
 four tests, the periodic ones over many periods), ``reproduce`` (the paper's experiment:
 identification, design, the four tests), ``parallel`` (worker processes and a progress

@@ -395,6 +395,21 @@ def metrics(result: RunResult, trajectory: str, axes) -> dict:
     return out
 
 
+def machine_limits(machine: Machine) -> nc.MachineLimits:
+    """What the NC interpreter and planner may ask of ``machine``, read from its design: each
+    slide's travel (the slide joints' range), the drive's top speed and command pulse (the
+    model's ``feed_limit_m_s``, ``command_pulse_m``), the spindle's rated speed (the motor's
+    no-load speed at its nominal voltage, to the rpm)."""
+    d = machine.design
+    def um(metres: float) -> float:  # to the picometre: 1e-7 m is 0.1 um, not 0.0999...
+        return round(metres * 1e6, 6)
+
+    return nc.MachineLimits(travel_um=um(machine.travel_m),
+                            feed_limit_um_s=um(d.feed_limit_m_s),
+                            spindle_max_rpm=float(round(machine.spindle_rated_rpm)),
+                            pulse_um=um(d.command_pulse_m))
+
+
 @dataclass
 class ProgramSetup:
     """A part program made ready to run: its motion, the machine, config and controllers."""
@@ -416,20 +431,21 @@ def program_setup(path, controller, *, scale: float = 1.0,
                   nc_options: Mapping[str, object] | None = None) -> ProgramSetup:
     """Load, check and plan a program; build the machine, run config and controllers.
     ``nc_options``: :func:`microlathe_sim.nc.load`'s ``tool_table`` and ``subroutine_path``."""
-    program = nc.load(path, scale=scale, **(nc_options or {}))
-    if not program.segments:
-        raise MicrolatheError(f"program {path} has no motion")
     settings = as_settings(settings).with_run(**(config_overrides or {}))
     machine = settings.load_machine(model_path, machine)
+    limits = machine_limits(machine)
+    program = nc.load(path, scale=scale, limits=limits, **(nc_options or {}))
+    if not program.segments:
+        raise MicrolatheError(f"program {path} has no motion")
     motion = nc.plan(program, settings.run.servo_period_s, tail_s=tail_s,
-                     max_duration_s=max_duration_s)
+                     max_duration_s=max_duration_s, limits=limits)
     if motion.per_rev.any():  # room for a spindle slower than programmed
         rpm = np.abs(motion.spindle_rpm)
         turn_s = 60.0 / max(float(rpm[rpm > 0].min()), 1.0) if (rpm > 0).any() else 0.0
         margin = 0.1 * motion.per_rev.sum() * settings.run.servo_period_s + \
             turn_s * len(motion.sync_starts_s) + 0.05
         motion = nc.plan(program, settings.run.servo_period_s, tail_s=tail_s + margin,
-                         max_duration_s=max_duration_s + margin)
+                         max_duration_s=max_duration_s + margin, limits=limits)
     config = settings.run_config(machine, motion.time_s[-1])
     spec = controller_spec.parse(controller)
     drives = identify_drives(spec, machine, config, AXES)
@@ -445,12 +461,12 @@ def program_setup(path, controller, *, scale: float = 1.0,
     return ProgramSetup(program, machine, motion, config, controllers, settings, caught)
 
 
-def spindle_follower(motion, config, volts):
+def spindle_follower(motion, config, volts, limits=None):
     """A :class:`~microlathe_sim.nc.planner.SpindleFollower` for a program with moves fed per
     revolution or synchronised to the spindle (None without: its reference is the plan's)."""
     if not motion.per_rev.any():  # (synchronised moves are per revolution too)
         return None
-    return SpindleFollower(motion, config.servo_period_s, volts)
+    return SpindleFollower(motion, config.servo_period_s, volts, limits=limits)
 
 
 def run_program(path, controller, *, scale: float = 1.0,
@@ -476,7 +492,8 @@ def run_program(path, controller, *, scale: float = 1.0,
     volts = machine.spindle_voltage_for(motion.spindle_rpm)
     result = ServoLoop(machine, config).run(
         controllers, references={"x": motion.x_ref_um, "z": motion.z_ref_um},
-        spindle_voltage_v=volts, reference_warp=spindle_follower(motion, config, volts))
+        spindle_voltage_v=volts,
+        reference_warp=spindle_follower(motion, config, volts, machine_limits(machine)))
     m = metrics(result, "program", AXES)
     ce = nc.contour_error_um(program, result.axes["x"].true_um, result.axes["z"].true_um)
     m["contour_error_max_um"] = float(np.max(ce))

@@ -17,6 +17,7 @@ from microlathe_sim import controller_spec, nc
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.closed_loop import (
     Experiment,
+    machine_limits,
     program_setup,
     spindle_follower,
 )
@@ -100,7 +101,7 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
     result = ServoLoop(machine, config).run(
         controllers, references={"x": motion.x_ref_um, "z": motion.z_ref_um},
         spindle_voltage_v=volts, process=cutting,
-        reference_warp=spindle_follower(motion, config, volts))
+        reference_warp=spindle_follower(motion, config, volts, machine_limits(machine)))
     nominal = nominal_surface(program, surface, cutting.r0_tool_um, cutting.a0_tool_um,
                               nose_um)
     hist = cutting.history()

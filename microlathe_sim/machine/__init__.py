@@ -2,9 +2,10 @@
 
 Holds ``model`` (the MJCF loaded with :class:`MachineParams`, the design values, the named
 elements of each axis), ``drive`` (the step-feed drive: from a command to the PZTs' phase
-plan), ``hysteresis`` (the feed PZT's Prandtl-Ishlinskii operator) and ``encoder`` (62.5 nm
-quantisation and noise). The bottom layer: it may import only ``microlathe_sim.errors``,
-mujoco and numpy.
+plan), ``friction`` (the guide contacts' friction: rigid rows or Maxwell-slip elements, the
+per-step Stribeck mode), ``hysteresis`` (the feed PZT's Prandtl-Ishlinskii operator) and
+``encoder`` (62.5 nm quantisation and noise). It may import only ``microlathe_sim.errors``,
+``microlathe_sim.parameters`` (the settings' ranges it validates with), mujoco and numpy.
 """
 
 from microlathe_sim.machine.drive import (

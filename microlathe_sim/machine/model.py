@@ -164,6 +164,8 @@ class Design:
     guide_presliding_m: float
     guide_static_ratio: float
     guide_stribeck_velocity_m_s: float
+    feed_limit_m_s: float = 4e-4
+    command_pulse_m: float = 1e-7
 
     @property
     def main_friction_n(self) -> float:
@@ -190,8 +192,10 @@ _NUMERICS = (
     "spindle_voltage_v", "drive_command_gain_um", "drive_command_latency_s",
     "drive_fine_threshold_um",
 )
-_OPTIONAL_NUMERICS = {  # absent from a model file: rigid Coulomb contacts, static = kinetic
+_OPTIONAL_NUMERICS = {  # absent from a model file: rigid Coulomb contacts, static = kinetic,
+    # the paper's 0.4 mm/s drive speed and 0.1 um command pulse
     "guide_presliding_m": 0.0, "guide_static_ratio": 1.0, "guide_stribeck_velocity_m_s": 1e-3,
+    "feed_limit_m_s": 4e-4, "command_pulse_m": 1e-7,
 }
 
 
@@ -429,6 +433,14 @@ class Machine:
         gain = float(self.model.actuator_gainprm[self.spindle_actuator, 0])
         damping = -float(self.model.actuator_biasprm[self.spindle_actuator, 2])
         return gain / damping * self.design.spindle_voltage_v * 60.0 / (2.0 * math.pi)
+
+    @property
+    def travel_m(self) -> float:
+        """Each main slide's travel either side of its start pose: the smallest half-range of
+        the slide joints' ``range`` in the MJCF [m]."""
+        m = self.model
+        spans = [float(np.max(np.abs(m.jnt_range[m.joint(f"{a}_main").id]))) for a in AXES]
+        return min(spans)
 
     def spindle_voltage_for(self, rpm):
         """The motor voltage whose no-load speed is ``rpm`` (a number or an array) [V]."""

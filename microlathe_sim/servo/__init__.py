@@ -2,9 +2,9 @@
 
 Holds ``loop`` (:class:`RunConfig`, :class:`ServoLoop` with ``reset()``/``step()``/``run()``,
 the ``Controller`` and ``Process`` protocols, the physics-rate tracer), ``batch``
-(:class:`BatchRun`: many loops stepped in lockstep by one ``mujoco.batch.Batch``) and
-``result`` (the arrays of a run). It may import ``microlathe_sim.machine`` and ``errors``,
-never experiments, outputs or the command line.
+(:class:`BatchRun`: many loops stepped in lockstep by one ``mujoco.batch.Batch``),
+``result`` (the arrays of a run) and ``spindle`` (the spindle's speed loop). It may import
+``microlathe_sim.machine`` and ``errors``, never experiments, outputs or the command line.
 """
 
 from microlathe_sim.servo.batch import BatchRun, batch_key

@@ -28,6 +28,12 @@ RUN_METRICS = ("radial_error_max_um", "radial_error_rms_um", "measured_radial_er
 PERIOD_METRICS = ("last_period_rms_error_um", "last_period_max_abs_error_um",
                   "last_period_radial_error_max_um")
 """Figures of the run's last period: periodic trajectories, at least one period long."""
+RAMP_METRICS = ("ramp_max_abs_error_um", "measured_ramp_max_abs_error_um",
+                "measured_ramp_max_abs_error_counts")
+"""Along the ramps (after 0.1 s, the reversals' windows left out): moving references."""
+REVERSAL_METRICS = ("reversal_max_abs_error_um", "measured_reversal_max_abs_error_um",
+                    "measured_reversal_max_abs_error_counts")
+"""At the reversals (+-0.1 s): references that turn back (the linear test)."""
 EXTRA_METRICS = ("rm_max_pole_magnitude",)
 CRASH_ENV = "MICROLATHE_STUDY_CRASH_SAMPLE"
 MAX_SAMPLES = 100_000
@@ -159,7 +165,8 @@ def parse_spec(text: str, where: str = "spec") -> StudySpec:
         fail("metrics", "must be a non-empty list of metric names")
     traj = TRAJECTORIES[raw["trajectory"]]
     allowed = AXIS_METRICS + EXTRA_METRICS + (PERIOD_METRICS[:2] if traj.period_s else ()) + (
-        RUN_METRICS if raw["trajectory"] == "circle" else ())
+        RUN_METRICS if raw["trajectory"] == "circle" else ()) + (
+        RAMP_METRICS if traj.ramps else ()) + (REVERSAL_METRICS if traj.reversals_s else ())
     for m in metrics:
         if m not in allowed:
             fail("metrics", f"unknown metric '{m}' for the {raw['trajectory']} trajectory "
