@@ -162,7 +162,8 @@ def discussion(summary) -> list[str]:
         + ("PI settles finer than the paper's 0.3 um here, with the friction modelled in this "
            f"run ({friction_label(summary)}); a larger dead zone than the one count "
            f"({summary['design']['pi']['x']['dead_zone_um']:g} um) used here is a candidate, "
-           "not tested in this run." if ss_pi < 0.15 else ""))
+           "not tested in this run (`microlathe study studies/pi_dead_zone.toml` grids PI's "
+           "dead band against its gain on the step)." if ss_pi < 0.15 else ""))
     if best == 320:
         out.append(
             "**The scan's best wn is the paper's 320**, although the linear analysis puts eq. "
