@@ -89,3 +89,39 @@ def test_seed_variants_differ_and_the_spread_holds_each_run():
     med, rng = _spread([{"axes": {"x": {"e": v}}, "n": v} for v in (3.0, 1.0, 2.0)])
     assert med["axes"]["x"]["e"] == 2.0 and rng["axes"]["x"]["e"] == [1.0, 3.0]
     assert rng["n"] == [1.0, 3.0]
+
+
+def test_the_claims_table_judges_each_claim_by_its_number():
+    """REPORT.md's claims table on a committed reproduce summary: each verdict is one of the
+    kinds and follows the number it reads: move RM's ramp error under 0.5 um and PI's
+    steady-state error to 0.3 um and those claims turn to reproduced, the conclusion counts
+    them."""
+    import copy
+    import json
+    from pathlib import Path
+
+    from microlathe_sim.output.report import claims_table
+
+    root = Path(__file__).resolve().parents[1]
+    summary = json.loads((root / "docs/results/reproduce/summary.json").read_text())
+    kinds = ("reproduced", "matched by calibration", "missed", "modelled as given",
+             "not in this run", "not modelled")
+    rows = claims_table(summary)
+    assert len(rows) >= 19 and all(r[4].startswith(kinds) for r in rows)
+    verdict = {r[1]: r[4] for r in rows}
+    changed = copy.deepcopy(summary)
+    for run in changed["runs"]:
+        if (run["trajectory"], run["controller"]) == ("linear", "rm"):
+            run["axes"]["x"]["ramp_max_abs_error_um"] = 0.3
+            run.pop("spread", None)
+        if (run["trajectory"], run["controller"]) == ("step", "pi"):
+            run["axes"]["x"]["steady_state_error_um"] = 0.3
+            run.pop("spread", None)
+    after = {r[1]: r[4] for r in claims_table(changed)}
+    for claim in ("RM following error (read along the ramps)",
+                  "PI keeps a larger steady-state error"):
+        assert verdict[claim].startswith("missed") and after[claim] == "reproduced", claim
+    count = {r[1]: r[3] for r in claims_table(changed)}
+    wins = int(count["motion accuracy improved by RM instead of PI"].split()[0])
+    assert wins == int({r[1]: r[3] for r in rows}[
+        "motion accuracy improved by RM instead of PI"].split()[0]) + 1

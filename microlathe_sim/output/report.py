@@ -243,6 +243,162 @@ def claims_rows(summary) -> list[tuple[str, float | None]]:
     return rows
 
 
+def _val(summary, traj, ctrl, key, radial=False):
+    """(median, [min, max] or None) of a run's number (x axis unless ``radial``)."""
+    v = _run(summary, traj, ctrl)[key] if radial else _x(summary, traj, ctrl, key)
+    return v, _spread(summary, traj, ctrl, key, radial)
+
+
+def _below(value, rng, limit: float) -> str:
+    """The verdict of a claim "below ``limit``" from the median, with the range's word."""
+    ok = abs(value) < limit
+    word = "reproduced" if ok else "missed"
+    if rng is not None and (min(abs(r) for r in rng) < limit) != (max(abs(r) for r in rng)
+                                                                  < limit):
+        word += " (the range straddles it)"
+    return word
+
+
+def _about(value, rng, target: float, factor: float = 1.5) -> str:
+    """"About ``target``": within ``factor`` of it either way (the paper reads its figures by
+    eye; 1.5 is the width of such a reading at these scales)."""
+    def near(v):
+        return target / factor <= abs(v) <= target * factor
+    word = "reproduced" if near(value) else "missed"
+    if rng is not None and near(rng[0]) != near(rng[1]):
+        word += " (the range straddles it)"
+    return word
+
+
+def _less(a, b) -> str:
+    return "reproduced" if a[0] < b[0] else "missed"
+
+
+def claims_table(summary) -> list[tuple[str, str, str, str, str]]:
+    """Every claim of the paper checked on this run: (area, claim, paper, simulated, verdict).
+    Verdicts are computed from the numbers: reproduced, matched by calibration (the machine's
+    values were fitted to it), missed (with the mechanism the run measures), modelled as given
+    (a design value the model takes), not in this run (another command measures it) or not
+    modelled."""
+    m, d = summary.get("machine", {}), summary["design"]
+    rows = []
+
+    def add(area, claim, paper, sim, verdict):
+        rows.append((area, claim, paper, sim, verdict))
+
+    def cell(v):
+        return spread_cell(*v)
+
+    if "total_mass_g" in m:
+        add("machine", "weighs 100 g", "100 g", f"{m['total_mass_g']:.1f} g",
+            "modelled as given" if abs(m["total_mass_g"] / 100 - 1) < 0.05 else "missed")
+        add("machine", "spindle up to 15,000 rpm (1.2 W d.c. motor)", "15000 rpm",
+            f"{m['spindle_rated_rpm']:.0f} rpm (no-load at 6 V)", "modelled as given")
+        add("machine", "62.5 nm encoders", "0.0625 um", f"{m['encoder_resolution_um']:g} um",
+            "modelled as given")
+        add("drive", "step feed repeated at 200 Hz", "200 Hz", f"{m['cycle_hz']:g} Hz",
+            "modelled as given")
+        add("drive", "feed rate 0.4 mm/s at 200 Hz", "0.4 mm/s",
+            f"full step {m['pzt_stroke_um']:.3f} um swing (`microlathe feed`: docs)",
+            "matched by calibration")
+        add("drive", "step sequence optimised for smooth feed motion", "",
+            "the drive's move per cycle has a dead band between fine moves and steps "
+            "(`microlathe drive-curve`)", "not modelled")
+        add("drive", "PI considers the PZTs' hysteresis", "",
+            f"Prandtl-Ishlinskii loop, ratio {m['pzt_hysteresis_ratio']:g}", "modelled as given")
+        add("servo", "servo cycle 5 ms, system resolution 0.1 um", "5 ms, 0.1 um",
+            f"{1000 * m['servo_period_s']:g} ms, {m['command_pulse_um']:g} um",
+            "modelled as given")
+    for a, i in summary["identification"].items():
+        cal = "matched by calibration" if a == "x" else (
+            "reproduced" if abs(i["alpha1_vs_paper"]) < 0.1 else
+            "missed (the latency is calibrated on x alone)")
+        add("identification", f"alpha1, {a} axis", "6.67e-06",
+            f"{i['alpha1']:.4g} ({100 * i['alpha1_vs_paper']:+.1f} %)", cal)
+        cal2 = "matched by calibration" if a == "x" else (
+            "reproduced" if abs(i["alpha2_vs_paper"]) < 0.1 else
+            "missed (the command gain is calibrated on the mean of the axes)")
+        add("identification", f"alpha2, {a} axis", "0.0033",
+            f"{i['alpha2']:.4g} ({100 * i['alpha2_vs_paper']:+.1f} %)", cal2)
+    best = d["rm"]["omega_n_best"]
+    add("servo", "best performance at wn = 320", "320", f"{best:g} (best of the scan)",
+        "reproduced" if best == 320 else "missed")
+    pole = d["rm"]["max_pole_magnitude"]["rm"]["x"]
+    rm_why = (f"; eq. 12 at wn 320 is unstable on the identified plant (|z| = {f3(pole)}) and "
+              "saturates" if pole > 1 else "")
+    ref = (summary.get("reference_rows") or {}).get("rows", {})
+    pi_lin, rm_lin = (_val(summary, "linear", c, "ramp_max_abs_error_um") for c in ("pi", "rm"))
+    pi_ref = ref.get("linear", {}).get("pi", {}).get("paper_loop_ramp_max_abs_error_um")
+    v = _about(*pi_lin, 0.9)
+    if v.startswith("missed") and pi_ref is not None:
+        v += (f"; the same PI on the identified eq. 10 model, no friction, lags "
+              f"{f3(pi_ref)} um along the ramps")
+    add("linear", "PI following error (read along the ramps)", "0.9 um", cell(pi_lin), v)
+    v = _below(*rm_lin, 0.5)
+    add("linear", "RM following error (read along the ramps)", "< 0.5 um", cell(rm_lin),
+        v + (rm_why if v.startswith("missed") else ""))
+    pi_rms, rm_rms = (_val(summary, "linear", c, "rms_error_um") for c in ("pi", "rm"))
+    add("linear", "RM strongly reduces PI's oscillations (RMS error)", "RM < PI",
+        f"PI {cell(pi_rms)}, RM {cell(rm_rms)}", _less(rm_rms, pi_rms))
+    pi_s, rm_s = (_val(summary, "sine", c, "rms_error_um") for c in ("pi", "rm"))
+    add("sine", "oscillation decreases with RM (RMS error)", "RM < PI",
+        f"PI {cell(pi_s)}, RM {cell(rm_s)}", _less(rm_s, pi_s))
+    rm_sine = _val(summary, "sine", "rm", "tracking_max_abs_error_um")
+    v = _below(*rm_sine, 0.5)
+    add("sine", "RM following error", "< 0.5 um", cell(rm_sine),
+        v + (rm_why if v.startswith("missed") else ""))
+    pi_pp, rm_pp = (_val(summary, "step", c, "oscillation_pp_um") for c in ("pi", "rm"))
+    add("step", "RM increases the steady-state oscillation", "RM > PI",
+        f"PI {cell(pi_pp)}, RM {cell(rm_pp)} peak to peak", _less(pi_pp, rm_pp))
+    rm_ss = _val(summary, "step", "rm", "steady_state_error_um")
+    add("step", "RM's error stays around zero", "< 0.1 um", cell(rm_ss), _below(*rm_ss, 0.1))
+    pi_ss = _val(summary, "step", "pi", "steady_state_error_um")
+    v = _about(*pi_ss, 0.3)
+    if v.startswith("missed"):
+        v += (f"; with a dead zone of {d['pi']['x']['dead_zone_um']:g} um (one count): "
+              "`studies/pi_dead_zone.toml` grids larger ones")
+    add("step", "PI keeps a larger steady-state error", "close to 0.3 um", cell(pi_ss), v)
+    pi_c, rm_c = (_val(summary, "circle", c, "radial_error_max_um", radial=True)
+                  for c in ("pi", "rm"))
+    add("circle", "RM fits the circle better (max radial error)", "RM < PI",
+        f"PI {cell(pi_c)}, RM {cell(rm_c)}", _less(rm_c, pi_c))
+    pi_cr, rm_cr = (_val(summary, "circle", c, "radial_error_rms_um", radial=True)
+                    for c in ("pi", "rm"))
+    add("circle", "RM fits the circle better (RMS radial error)", "RM < PI",
+        f"PI {cell(pi_cr)}, RM {cell(rm_cr)}", _less(rm_cr, pi_cr))
+    for f in summary.get("fine_positioning", []):
+        if f["commanded_um"] == 0.1:
+            add("servo", "a 0.1 um command is made (system resolution)", "0.1 um",
+                f"{f3(f['moved_um'])} um from rest",
+                "reproduced" if f["made_fraction"] > 0.5 else
+                "missed (the pre-sliding contacts take part of a fine move)")
+    add("machining", "1.5 um roughness in the feed direction (brass, diamond, PI)", "1.5 um",
+        "MACHINING.md (`microlathe machine --compare`)", "not in this run")
+    add("machining", "2.5 um roundness", "2.5 um", "MACHINING.md", "not in this run")
+    wins = sum(1 for r in rows if r[0] in ("linear", "sine", "step", "circle")
+               and "RM" in r[1] and r[4].startswith("reproduced"))
+    total = sum(1 for r in rows if r[0] in ("linear", "sine", "step", "circle") and "RM" in r[1])
+    add("conclusion", "motion accuracy improved by RM instead of PI", "",
+        f"{wins} of the {total} RM claims above hold",
+        "reproduced" if wins > total / 2 else "missed")
+    return rows
+
+
+def claims_section(summary) -> list[str]:
+    rows = claims_table(summary)
+    count = {}
+    for r in rows:
+        key = r[4].split(" (")[0].split(";")[0]
+        count[key] = count.get(key, 0) + 1
+    lines = ["\n## The paper's claims, one by one\n",
+             f"{len(rows)} claims: " + ", ".join(f"{n} {k}" for k, n in count.items())
+             + ". Each verdict is computed from this run's numbers (medians over the seeds "
+               "where there are several; the range straddling the paper's value is said).\n",
+             "| area | claim | paper | simulated | verdict |", "|---|---|---|---|---|"]
+    lines += [f"| {a} | {c} | {p} | {s} | {v} |" for a, c, p, s, v in rows]
+    return lines
+
+
 def _cell(v) -> str:
     if v is None:
         return "-"
@@ -366,6 +522,7 @@ def render(summary, compared=()) -> str:
         lines.append(f"\nThe scan's best wn is the paper's {best:g}: RM at the best wn is the "
                      "same run, shown once.")
     lines += reference_section(summary, shown, heads)
+    lines += claims_section(summary)
     lines.append("\n## Friction and fine positioning\n")
     fr = summary.get("friction")
     if fr:
