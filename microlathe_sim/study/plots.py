@@ -94,13 +94,15 @@ def plot_grid(path: Path, spec: StudySpec, rows: list[dict], results: dict[int, 
     y = metric_matrix(spec, rows, results)
     fig, axes = plt.subplots(1, len(spec.metrics), figsize=(5.2 * len(spec.metrics), 4.0),
                              squeeze=False)
-    levels = sorted({r[b] for r in rows}, key=str)
+    numeric = all(isinstance(r[b], int | float) and not isinstance(r[b], bool) for r in rows)
+    levels = sorted({r[b] for r in rows}, key=float if numeric else str)
     for j, m in enumerate(spec.metrics):
         ax = axes[0, j]
         for lev in levels:
             idx = [i for i, r in enumerate(rows) if r[b] == lev]
             idx.sort(key=lambda i: rows[i][a])
-            ax.plot([rows[i][a] for i in idx], y[idx, j], "o-", ms=4, label=f"{b} = {lev}")
+            shown = f"{lev:.4g}" if numeric else lev
+            ax.plot([rows[i][a] for i in idx], y[idx, j], "o-", ms=4, label=f"{b} = {shown}")
         if m == "rm_max_pole_magnitude":
             ax.axhline(1.0, color="0.4", ls=":", lw=0.8)
         ax.set_xlabel(_label(a))
