@@ -1,7 +1,9 @@
 """The paper's four test trajectories (section 4), as references in micrometres.
 
 * ``linear``: 100 um/s with a change of direction at 1.25 s (back to the start at 2.5 s).
-* ``sine``: 20 um amplitude, 1 s period.
+* ``sine``: 20 um amplitude, 1 s period. The paper's "20 um of amplitude" is read as the peak
+  (+-20 um, 40 um peak to peak); read as peak to peak it would be a 10 um peak, half the speed
+  and so half the lag of an ideal loop.
 * ``step``: 100 um, applied at t = 0.
 * ``circle``: 20 um radius in the plane of the two slides, both axes servoed at once, starting at
   the origin: x = R sin(w t), z = R (1 - cos(w t)), centre (0, R). The paper does not give the
