@@ -121,6 +121,10 @@ class ControllerSpec:
         ``cutting``: the name must be one a cut can run (no learning; ``rm_r1`` allowed)."""
         spec = cls._decode(name)
         choices = cutting_names() if cutting else trajectory_names()
+        if spec is not None and not cutting and "r1" in spec.wrappers:
+            raise MicrolatheError(f"{option}: {name} rejects a cut's forces (eq. 4): it runs "
+                                  "in a cut, microlathe machine; here choose from "
+                                  f"{', '.join(choices)}")
         if spec is None or (spec.user is None and name not in choices):
             raise MicrolatheError(f"{option}: unknown controller '{name}' (choose from "
                                   f"{', '.join(choices)}, or {USER_SYNTAX} for your own class)")

@@ -47,7 +47,7 @@ def test_a_cut_refuses_learning_and_offers_the_force_rejection():
     assert "rm_r1" in cutting_names() and not any("ilc" in n for n in cutting_names())
     with pytest.raises(MicrolatheError, match="learns over the periods"):
         ControllerSpec.parse("mod:Cls+ilc", cutting=True)
-    with pytest.raises(MicrolatheError, match="unknown controller 'rm_r1'"):
+    with pytest.raises(MicrolatheError, match="rm_r1 rejects a cut's forces"):
         ControllerSpec.parse("rm_r1")  # a trajectory has no cutting forces to reject
     assert ControllerSpec.parse("rm_r1", cutting=True).wrappers == ("r1",)
 
