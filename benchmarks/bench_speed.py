@@ -146,6 +146,9 @@ def main() -> None:
                 for name, tree in trees.items():
                     with tempfile.TemporaryDirectory() as out_dir:
                         runs[name]["reproduce_s"] = [wall(tree, "reproduce", "--out", out_dir)]
+                with tempfile.TemporaryDirectory() as out_dir:  # today's, one run per test
+                    runs["today"]["reproduce_seeds1_s"] = [
+                        wall(ROOT, "reproduce", "--out", out_dir, "--seeds", "1")]
             for spec in args.study:
                 for name, tree in trees.items():
                     with tempfile.TemporaryDirectory() as out_dir:
@@ -169,6 +172,8 @@ def main() -> None:
     }
     if args.reproduce:
         summary["reproduce_speedup"] = b["reproduce_s"] / t["reproduce_s"]
+        if "reproduce_seeds1_s" in t:
+            summary["reproduce_seeds1_speedup"] = b["reproduce_s"] / t["reproduce_seeds1_s"]
     for key in t:
         if key.startswith("study "):
             summary[f"{key} speedup"] = t[key] / b[key]
@@ -185,7 +190,11 @@ def main() -> None:
              f"| CPU s per simulated s | {b['cpu_per_sim_s']:.3f} | {t['cpu_per_sim_s']:.3f} |",
              f"| `--help` wall s | {b['help_s']:.3f} | {t['help_s']:.3f} |"]
     if args.reproduce:
-        lines.append(f"| `reproduce` wall s | {b['reproduce_s']:.1f} | {t['reproduce_s']:.1f} |")
+        lines.append(f"| `reproduce` wall s | {b['reproduce_s']:.1f} | {t['reproduce_s']:.1f} "
+                     "(its default seeds) |")
+        if "reproduce_seeds1_s" in t:
+            lines.append(f"| `reproduce --seeds 1` wall s (one run per test, as the baseline) "
+                         f"| | {t['reproduce_seeds1_s']:.1f} |")
     for key in t:
         if key.startswith("study "):
             lines.append(f"| {key} | {b[key]:.3f} | {t[key]:.3f} |")

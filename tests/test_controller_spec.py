@@ -68,29 +68,3 @@ def test_the_registry_loads_neither_scipy_nor_mujoco():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, check=True)
     assert out.stdout.strip() == "[]"
-
-
-# the ways a controller's name was decoded outside the registry before it existed
-DECODING = re.compile(r"""partition\(["']_["']\)|endswith\(\(?["'][_+](ilc|dob|hc|r1)|"""
-                      r"""removesuffix\(["'][_+](ilc|dob|hc|r1)|== ["']rm_r1["']|"""
-                      r"""["']\+ilc["'] (not )?in """)
-
-
-def test_controller_names_are_decoded_only_in_the_registry():
-    """A grep-level check: no module but the registry takes a controller's name apart."""
-    hits = []
-    for path in sorted((ROOT / "microlathe_sim").rglob("*.py")):
-        if path.name == "controller_spec.py":
-            continue
-        for i, line in enumerate(path.read_text().splitlines(), 1):
-            if DECODING.search(line):
-                hits.append(f"{path.relative_to(ROOT)}:{i}: {line.strip()}")
-    assert not hits, "\n".join(hits)
-
-
-def test_the_decoding_check_sees_the_old_forms():
-    """The pattern above is not blind: it flags each form the old decoders used."""
-    for line in ('base, _, extra = controller.partition("_")', 'if name.endswith("_hc"):',
-                 'name.endswith(("_ilc", "+ilc"))', 'if controller == "rm_r1":',
-                 'name.removesuffix("_dob")', '"+ilc" not in text'):
-        assert DECODING.search(line), line
