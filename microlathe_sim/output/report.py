@@ -333,38 +333,38 @@ def claims_table(summary) -> list[tuple[str, str, str, str, str]]:
     if v.startswith("missed") and pi_ref is not None:
         v += (f"; the same PI on the identified eq. 10 model, no friction, lags "
               f"{f3(pi_ref)} um along the ramps")
-    add("linear", "PI following error (read along the ramps)", "0.9 um", cell(pi_lin), v)
+    add("linear test", "PI following error (read along the ramps)", "0.9 um", cell(pi_lin), v)
     v = _below(*rm_lin, 0.5)
-    add("linear", "RM following error (read along the ramps)", "< 0.5 um", cell(rm_lin),
+    add("linear test", "RM following error (read along the ramps)", "< 0.5 um", cell(rm_lin),
         v + (rm_why if v.startswith("missed") else ""))
     pi_rms, rm_rms = (_val(summary, "linear", c, "rms_error_um") for c in ("pi", "rm"))
-    add("linear", "RM strongly reduces PI's oscillations (RMS error)", "RM < PI",
+    add("linear test", "RM strongly reduces PI's oscillations (RMS error)", "RM < PI",
         f"PI {cell(pi_rms)}, RM {cell(rm_rms)}", _less(rm_rms, pi_rms))
     pi_s, rm_s = (_val(summary, "sine", c, "rms_error_um") for c in ("pi", "rm"))
-    add("sine", "oscillation decreases with RM (RMS error)", "RM < PI",
+    add("sine test", "oscillation decreases with RM (RMS error)", "RM < PI",
         f"PI {cell(pi_s)}, RM {cell(rm_s)}", _less(rm_s, pi_s))
     rm_sine = _val(summary, "sine", "rm", "tracking_max_abs_error_um")
     v = _below(*rm_sine, 0.5)
-    add("sine", "RM following error", "< 0.5 um", cell(rm_sine),
+    add("sine test", "RM following error", "< 0.5 um", cell(rm_sine),
         v + (rm_why if v.startswith("missed") else ""))
     pi_pp, rm_pp = (_val(summary, "step", c, "oscillation_pp_um") for c in ("pi", "rm"))
-    add("step", "RM increases the steady-state oscillation", "RM > PI",
+    add("step test", "RM increases the steady-state oscillation", "RM > PI",
         f"PI {cell(pi_pp)}, RM {cell(rm_pp)} peak to peak", _less(pi_pp, rm_pp))
     rm_ss = _val(summary, "step", "rm", "steady_state_error_um")
-    add("step", "RM's error stays around zero", "< 0.1 um", cell(rm_ss), _below(*rm_ss, 0.1))
+    add("step test", "RM's error stays around zero", "< 0.1 um", cell(rm_ss), _below(*rm_ss, 0.1))
     pi_ss = _val(summary, "step", "pi", "steady_state_error_um")
     v = _about(*pi_ss, 0.3)
     if v.startswith("missed"):
         v += (f"; with a dead zone of {d['pi']['x']['dead_zone_um']:g} um (one count): "
               "`studies/pi_dead_zone.toml` grids larger ones")
-    add("step", "PI keeps a larger steady-state error", "close to 0.3 um", cell(pi_ss), v)
+    add("step test", "PI keeps a larger steady-state error", "close to 0.3 um", cell(pi_ss), v)
     pi_c, rm_c = (_val(summary, "circle", c, "radial_error_max_um", radial=True)
                   for c in ("pi", "rm"))
-    add("circle", "RM fits the circle better (max radial error)", "RM < PI",
+    add("circle test", "RM fits the circle better (max radial error)", "RM < PI",
         f"PI {cell(pi_c)}, RM {cell(rm_c)}", _less(rm_c, pi_c))
     pi_cr, rm_cr = (_val(summary, "circle", c, "radial_error_rms_um", radial=True)
                     for c in ("pi", "rm"))
-    add("circle", "RM fits the circle better (RMS radial error)", "RM < PI",
+    add("circle test", "RM fits the circle better (RMS radial error)", "RM < PI",
         f"PI {cell(pi_cr)}, RM {cell(rm_cr)}", _less(rm_cr, pi_cr))
     for f in summary.get("fine_positioning", []):
         if f["commanded_um"] == 0.1:
@@ -375,9 +375,10 @@ def claims_table(summary) -> list[tuple[str, str, str, str, str]]:
     add("machining", "1.5 um roughness in the feed direction (brass, diamond, PI)", "1.5 um",
         "MACHINING.md (`microlathe machine --compare`)", "not in this run")
     add("machining", "2.5 um roundness", "2.5 um", "MACHINING.md", "not in this run")
-    wins = sum(1 for r in rows if r[0] in ("linear", "sine", "step", "circle")
-               and "RM" in r[1] and r[4].startswith("reproduced"))
-    total = sum(1 for r in rows if r[0] in ("linear", "sine", "step", "circle") and "RM" in r[1])
+    tests = ("linear test", "sine test", "step test", "circle test")
+    wins = sum(1 for r in rows if r[0] in tests and "RM" in r[1]
+               and r[4].startswith("reproduced"))
+    total = sum(1 for r in rows if r[0] in tests and "RM" in r[1])
     add("conclusion", "motion accuracy improved by RM instead of PI", "",
         f"{wins} of the {total} RM claims above hold",
         "reproduced" if wins > total / 2 else "missed")
