@@ -130,6 +130,13 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
     other["design"]["rm"]["omega_n_best"] = 280.0
     table = [line for line in render(other).splitlines() if line.startswith("| linear |")]
     assert table and all(len(line.strip("|").split("|")) == 8 for line in table)
+    # the identification at the tests' operating point: the linear test's 0.5 um a period is
+    # the command 0.5 / gain; a model of its own, printed beside the paper's signal's
+    for axis in ("x", "z"):
+        op = summary["identification"][axis]["at_operating_point"]
+        assert op["command"] == pytest.approx(0.5 / summary["machine"]["command_gain_um"])
+        assert op["alpha2"] > 0 and op["alpha2"] != summary["identification"][axis]["alpha2"]
+    assert "At the tests' operating point" in report
     # the reference rows: the ideal Hd2 lags the 100 um/s ramp by 1.4 v / wn (analytic; its
     # transient has died by 0.1 s, wn t = 32), the ZOH eq. 10 loop of each controller is a
     # number of its own, the report prints both and the reversal's dv x T swing (1 um)

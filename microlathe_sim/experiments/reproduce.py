@@ -164,6 +164,17 @@ def _stability(ident: dict, omega_n: float, discretization: str) -> float:
                  .max_pole_magnitude)
 
 
+def operating_point_command(machine: Machine, run_fields: dict | None = None) -> float:
+    """The PRBS amplitude of the identification at the tests' operating point: the command of
+    the linear test's move per servo period (100 um/s x 5 ms = 0.5 um) with the machine's
+    command gain. The paper's identification signal (+-0.8) moves 0.8 x the gain a cycle, a
+    range the tests never visit."""
+    from microlathe_sim.experiments.trajectories import LINEAR_SPEED_UM_S
+
+    cfg = RunConfig(**(run_fields or {})).resolve(machine)
+    return LINEAR_SPEED_UM_S * cfg.servo_period_s / cfg.command_gain_um
+
+
 def seed_variant(ident: dict, seed: int, run_fields: dict) -> tuple[dict, dict]:
     """The identified models and run settings of variant ``seed``: seed 0 is the nominal run
     (the models as identified, the run's own settings); each further seed designs from alpha1
@@ -224,11 +235,15 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
     plan = Plan.quick() if quick else Plan.full()
     workers = workers or default_workers()
     n_runs = len(TRAJECTORY_ORDER) * len(CONTROLLER_LABELS) * seeds
-    bar = Progress(len(AXES) + 1 + 2 * len(plan.scan_omega_n) + n_runs, prefix="reproduce ",
+    bar = Progress(2 * len(AXES) + 1 + 2 * len(plan.scan_omega_n) + n_runs, prefix="reproduce ",
                    enabled=progress)
     with TaskPool(workers) as pool:
+        op_u = operating_point_command(machine, run_fields)
         idents = pool.run(task_identify, [
             (f"identify {a}", (xml, a, plan.identification_s, plan.prbs_amplitude, run_fields))
+            for a in AXES] + [
+            (f"identify {a} at the tests' speed", (xml, a, plan.identification_s, op_u,
+                                                   run_fields))
             for a in AXES], bar)
         fine = pool.run(task_fine, [("fine positioning", (xml, run_fields))], bar)[
             "fine positioning"]
@@ -314,6 +329,10 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
         identification[a]["alpha1_vs_paper"] = i["alpha1"] / PAPER_ALPHA1 - 1
         identification[a]["alpha2_vs_paper"] = i["alpha2"] / PAPER_ALPHA2 - 1
         identification[a]["calibrated"] = True  # the agreement is fitted (CALIBRATED)
+        op = idents[f"identify {a} at the tests' speed"]
+        identification[a]["at_operating_point"] = {
+            k: op[k] for k in ("alpha1", "alpha2", "fit_ratio", "signal")}
+        identification[a]["at_operating_point"]["command"] = op_u
     cfg = RunConfig(**run_fields).resolve(machine)
     des = machine.design
     stribeck = cfg.friction == "stribeck"

@@ -473,6 +473,19 @@ def render(summary, compared=()) -> str:
         lines.append(f"| {a} | {i['alpha1']:.4g} | {i['alpha2']:.4g} | 6.67e-06 | 0.0033 | "
                      f"{100 * i['alpha1_vs_paper']:+.1f} % | {100 * i['alpha2_vs_paper']:+.1f} % | "
                      f"{100 * i['fit_ratio']:.1f} % |")
+    ops = {a: i["at_operating_point"] for a, i in summary["identification"].items()
+           if "at_operating_point" in i}
+    if ops:
+        lines.append("\nAt the tests' operating point (the same PRBS with the command of the "
+                     "linear test's 0.5 um a period, +-"
+                     f"{next(iter(ops.values()))['command']:.3g}): the model a loop sees at "
+                     "test speed.\n")
+        lines.append("| axis | alpha1 | alpha2 | alpha2 there / alpha2 above | fit |")
+        lines.append("|---|---|---|---|---|")
+        for a, o in ops.items():
+            base = summary["identification"][a]
+            lines.append(f"| {a} | {o['alpha1']:.4g} | {o['alpha2']:.4g} | "
+                         f"{o['alpha2'] / base['alpha2']:.3g} | {100 * o['fit_ratio']:.1f} % |")
     sig = next(iter(summary["identification"].values()))["signal"]
     lines.append(f"\nSignal: {sig} on the command, open loop; least squares on the ZOH-sampled "
                  "eq. 10 (`controllers/identification.py`).\n")
