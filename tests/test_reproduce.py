@@ -136,7 +136,7 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
         op = summary["identification"][axis]["at_operating_point"]
         assert op["command"] == pytest.approx(0.5 / summary["machine"]["command_gain_um"])
         assert op["alpha2"] > 0 and op["alpha2"] != summary["identification"][axis]["alpha2"]
-    assert "At the tests' operating point" in report
+    assert "## The model at the tests' operating point" in report
     # the reference rows: the ideal Hd2 lags the 100 um/s ramp by 1.4 v / wn (analytic; its
     # transient has died by 0.1 s, wn t = 32), the ZOH eq. 10 loop of each controller is a
     # number of its own, the report prints both and the reversal's dv x T swing (1 um)

@@ -473,19 +473,6 @@ def render(summary, compared=()) -> str:
         lines.append(f"| {a} | {i['alpha1']:.4g} | {i['alpha2']:.4g} | 6.67e-06 | 0.0033 | "
                      f"{100 * i['alpha1_vs_paper']:+.1f} % | {100 * i['alpha2_vs_paper']:+.1f} % | "
                      f"{100 * i['fit_ratio']:.1f} % |")
-    ops = {a: i["at_operating_point"] for a, i in summary["identification"].items()
-           if "at_operating_point" in i}
-    if ops:
-        lines.append("\nAt the tests' operating point (the same PRBS with the command of the "
-                     "linear test's 0.5 um a period, +-"
-                     f"{next(iter(ops.values()))['command']:.3g}): the model a loop sees at "
-                     "test speed.\n")
-        lines.append("| axis | alpha1 | alpha2 | alpha2 there / alpha2 above | fit |")
-        lines.append("|---|---|---|---|---|")
-        for a, o in ops.items():
-            base = summary["identification"][a]
-            lines.append(f"| {a} | {o['alpha1']:.4g} | {o['alpha2']:.4g} | "
-                         f"{o['alpha2'] / base['alpha2']:.3g} | {100 * o['fit_ratio']:.1f} % |")
     sig = next(iter(summary["identification"].values()))["signal"]
     lines.append(f"\nSignal: {sig} on the command, open loop; least squares on the ZOH-sampled "
                  "eq. 10 (`controllers/identification.py`).\n")
@@ -496,6 +483,21 @@ def render(summary, compared=()) -> str:
                                  for k, v in cal["values"].items())
                      + " (model/README.md gives the procedure). The agreement of alpha1 and "
                        "alpha2 with the paper is what these values were fitted for.\n")
+    ops = {a: i["at_operating_point"] for a, i in summary["identification"].items()
+           if "at_operating_point" in i}
+    if ops:
+        lines.append("## The model at the tests' operating point\n")
+        lines.append("The same PRBS with the command of the linear test's 0.5 um a period (+-"
+                     f"{next(iter(ops.values()))['command']:.3g}): the plant a loop sees at the "
+                     "tests' speed, beside the one above (the paper's signal, +-0.8, moves "
+                     "0.8 x the command gain a cycle: a range the tests never visit).\n")
+        lines.append("| axis | alpha2 | alpha2 there / alpha2 above | fit |")
+        lines.append("|---|---|---|---|")
+        for a, o in ops.items():
+            base = summary["identification"][a]
+            lines.append(f"| {a} | {o['alpha2']:.4g} | {o['alpha2'] / base['alpha2']:.3g} | "
+                         f"{100 * o['fit_ratio']:.1f} % |")
+        lines.append("")
     lines.append("## Controllers designed from the identified models\n")
     d = summary["design"]
     for a, g in d["pi"].items():
