@@ -125,3 +125,16 @@ def test_the_claims_table_judges_each_claim_by_its_number():
     wins = int(count["motion accuracy improved by RM instead of PI"].split()[0])
     assert wins == int({r[1]: r[3] for r in rows}[
         "motion accuracy improved by RM instead of PI"].split()[0]) + 1
+
+
+def test_the_peak_to_peak_reading_of_the_sine_is_half_its_swing():
+    """sine_pp: the paper's "20 um of amplitude" read as peak to peak: a 10 um peak, the same
+    period, so half the speed (an ideal loop's lag halves with it)."""
+    t = np.linspace(0, 1, 1001)
+    pp = TRAJECTORIES["sine_pp"].references("x")["x"](t)
+    full = TRAJECTORIES["sine"].references("x")["x"](t)
+    assert np.ptp(pp) == pytest.approx(20.0, rel=1e-6) and np.ptp(full) == pytest.approx(40.0)
+    assert TRAJECTORIES["sine_pp"].period_s == TRAJECTORIES["sine"].period_s
+    lag = ideal_error_um(pp, t, omega_n=320.0)[t > 0.2]
+    assert np.max(np.abs(lag)) == pytest.approx(
+        0.5 * np.max(np.abs(ideal_error_um(full, t, omega_n=320.0)[t > 0.2])), rel=1e-6)

@@ -137,6 +137,11 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
         assert op["command"] == pytest.approx(0.5 / summary["machine"]["command_gain_um"])
         assert op["alpha2"] > 0 and op["alpha2"] != summary["identification"][axis]["alpha2"]
     assert "## The model at the tests' operating point" in report
+    # the sine read as peak to peak: PI and RM on the 10 um peak, in the claims table
+    spp = summary["sine_peak_to_peak"]
+    assert set(spp) == {"pi", "rm"} and all(v["tracking_max_abs_error_um"] > 0
+                                           for v in spp.values())
+    assert "the 20 um read as peak to peak" in report
     # the reference rows: the ideal Hd2 lags the 100 um/s ramp by 1.4 v / wn (analytic; its
     # transient has died by 0.1 s, wn t = 32), the ZOH eq. 10 loop of each controller is a
     # number of its own, the report prints both and the reversal's dv x T swing (1 um)

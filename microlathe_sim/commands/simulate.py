@@ -125,8 +125,9 @@ def run_drive_curve(args, outcome) -> dict:
 
 def _run_arguments(p) -> None:
     p.add_argument("--trajectory", choices=TRAJECTORY_NAMES, default=None,
-                   help="linear (100 um/s, reversal at 1.25 s), sine (20 um, 1 s), step "
-                        "(100 um), circle (20 um radius, both axes)")
+                   help="linear (100 um/s, reversal at 1.25 s), sine (20 um, 1 s), sine_pp "
+                        "(the paper's 20 um read as peak to peak: 10 um, 1 s), step (100 um), "
+                        "circle (20 um radius, both axes)")
     p.add_argument("--program", metavar="FILE.ngc", default=None,
                    help="an NC part program (RS274/NGC lathe subset) instead of a trajectory: "
                         "both axes and the spindle follow it")

@@ -15,8 +15,9 @@ a user's own (add ``+ilc``, ``module:Name+ilc``, to learn around it on a periodi
 CUTTING_CONTROLLERS = cutting_names()
 """The controllers of a cut (``microlathe machine``): no learning, and ``rm_r1`` (eq. 4)."""
 
-TRAJECTORY_NAMES = ("linear", "sine", "step", "circle")
-"""The paper's four test trajectories, the keys of ``trajectories.TRAJECTORIES``."""
+TRAJECTORY_NAMES = ("linear", "sine", "sine_pp", "step", "circle")
+"""The paper's four test trajectories (and the sine with its amplitude read as peak to peak),
+the keys of ``trajectories.TRAJECTORIES``."""
 
 AXES = ("x", "z")
 """The machine's two slides, as ``microlathe_sim.machine.AXES`` (the model's) names them."""

@@ -234,7 +234,7 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
     xml = machine.xml
     plan = Plan.quick() if quick else Plan.full()
     workers = workers or default_workers()
-    n_runs = len(TRAJECTORY_ORDER) * len(CONTROLLER_LABELS) * seeds
+    n_runs = len(TRAJECTORY_ORDER) * len(CONTROLLER_LABELS) * seeds + 2  # + sine_pp pi, rm
     bar = Progress(2 * len(AXES) + 1 + 2 * len(plan.scan_omega_n) + n_runs, prefix="reproduce ",
                    enabled=progress)
     with TaskPool(workers) as pool:
@@ -278,6 +278,10 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                                                 False, run_fields)))
         for c in ("pi", "rm", "rm_tustin"):
             tasks += run_tasks(c)
+        # the sine with the paper's amplitude read as peak to peak (10 um peak), nominal runs
+        for c in ("pi", "rm"):
+            tasks.append((f"sine_pp {c}", (xml, "sine_pp", c, designs(c, 0), d["sine"], False,
+                                           run_fields)))
         done = pool.run_batched(task_runs, tasks, bar)
         scan = []
         for wn in plan.scan_omega_n:
@@ -355,6 +359,7 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
         },
         "runs": runs,
         "reference_rows": references,
+        "sine_peak_to_peak": {c: done[f"sine_pp {c}"].metrics["axes"]["x"] for c in ("pi", "rm")},
         "calibration": {"calibrated": True,
                         "values": {k: getattr(des, k) for k in CALIBRATED},
                         "fitted_to": CALIBRATED},

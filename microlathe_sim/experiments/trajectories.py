@@ -4,6 +4,7 @@
 * ``sine``: 20 um amplitude, 1 s period. The paper's "20 um of amplitude" is read as the peak
   (+-20 um, 40 um peak to peak); read as peak to peak it would be a 10 um peak, half the speed
   and so half the lag of an ideal loop.
+* ``sine_pp``: the same sine with the paper's amplitude read as peak to peak: 10 um peak.
 * ``step``: 100 um, applied at t = 0.
 * ``circle``: 20 um radius in the plane of the two slides, both axes servoed at once, starting at
   the origin: x = R sin(w t), z = R (1 - cos(w t)), centre (0, R). The paper does not give the
@@ -50,6 +51,11 @@ def sine(t: np.ndarray) -> np.ndarray:
     return SINE_AMPLITUDE_UM * np.sin(2 * np.pi * np.asarray(t, dtype=float) / SINE_PERIOD_S)
 
 
+def sine_pp(t: np.ndarray) -> np.ndarray:
+    """The sine with the paper's "20 um of amplitude" read as peak to peak (10 um peak)."""
+    return 0.5 * sine(t)
+
+
 def step(t: np.ndarray) -> np.ndarray:
     return np.full(np.shape(t), STEP_UM)
 
@@ -72,6 +78,9 @@ TRAJECTORIES = {
     "sine": Trajectory("sine", 2.0, lambda axis: {axis: sine},
                        description="20 um amplitude, 1 s period", period_s=SINE_PERIOD_S,
                        ramps=True),
+    "sine_pp": Trajectory("sine_pp", 2.0, lambda axis: {axis: sine_pp},
+                          description="10 um peak (20 um peak to peak), 1 s period",
+                          period_s=SINE_PERIOD_S, ramps=True),
     "step": Trajectory("step", 1.5, lambda axis: {axis: step}, description="100 um step"),
     "circle": Trajectory("circle", CIRCLE_PERIOD_S, lambda axis: {"x": circle_x, "z": circle_z},
                          two_axis=True, description="20 um radius, 2 s per turn, x-z plane",

@@ -347,6 +347,12 @@ def claims_table(summary) -> list[tuple[str, str, str, str, str]]:
     v = _below(*rm_sine, 0.5)
     add("sine test", "RM following error", "< 0.5 um", cell(rm_sine),
         v + (rm_why if v.startswith("missed") else ""))
+    spp = summary.get("sine_peak_to_peak")
+    if spp:
+        v = (spp["rm"]["tracking_max_abs_error_um"], None)
+        add("sine test", "RM following error, the 20 um read as peak to peak (10 um peak)",
+            "< 0.5 um", f"{cell(v)} (PI {f3(spp['pi']['tracking_max_abs_error_um'])})",
+            _below(*v, 0.5))
     pi_pp, rm_pp = (_val(summary, "step", c, "oscillation_pp_um") for c in ("pi", "rm"))
     add("step test", "RM increases the steady-state oscillation", "RM > PI",
         f"PI {cell(pi_pp)}, RM {cell(rm_pp)} peak to peak", _less(pi_pp, rm_pp))
