@@ -25,7 +25,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from microlathe_sim import Machine, Settings  # noqa: E402
-from microlathe_sim.cli import _bounded, build_parser, check_outputs  # noqa: E402
+from microlathe_sim.cli import build_parser, check_outputs  # noqa: E402
+from microlathe_sim.commands.base import bounded  # noqa: E402
 from microlathe_sim.study import load_spec, sample_matrix  # noqa: E402
 
 SETS = ["guide.friction=0.3", "pi.kp=0.5", "sim.timestep_s=5e-6", "guide.presliding_um=0.5"]
@@ -56,7 +57,7 @@ def main() -> int:
         check_outputs(args)
         settings = Settings.parse(args.set, seed=args.seed)
         settings.check_controller(args.controller)
-        _bounded(1.0, args, "--duration", settings.machine.timestep_s)
+        bounded(1.0, args, "--duration", settings.machine.timestep_s)
 
     def study_checks():
         args = parser.parse_args(["study", str(ROOT / "studies" / "friction_preload_pi.toml"),

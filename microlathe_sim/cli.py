@@ -14,7 +14,6 @@ import sys
 from collections.abc import Sequence
 
 from microlathe_sim.commands import COMMANDS, Outcome
-from microlathe_sim.commands.base import bounded as _bounded  # noqa: F401 - benchmarks use it
 from microlathe_sim.commands.base import print_table
 from microlathe_sim.errors import MicrolatheError
 

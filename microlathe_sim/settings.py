@@ -57,13 +57,6 @@ def _run_config(**fields) -> RunConfig:
 CONTROLLER_TARGETS = ("pi", "rm", "ilc", "dob", "ctl")
 
 
-def controller_targets(controller) -> set[str]:
-    """The setting families a controller (a name or a spec) uses: its base's (``pi``, ``rm``;
-    ``ctl`` for a user's ``module:Name``) and its wrappers' (``ilc``, ``dob``); ``none`` none
-    (:attr:`~microlathe_sim.controller_spec.ControllerSpec.families`)."""
-    return set(controller_spec.parse(controller).families)
-
-
 @dataclass(frozen=True)
 class Settings:
     """Every setting of a run, checked and sorted once by where it goes.

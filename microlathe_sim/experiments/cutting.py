@@ -155,14 +155,10 @@ def _feed_per_rev_um(result, engaged) -> float:
     """The feed per revolution the cut made [um]: the z slide's travel over the spindle's
     turns while the tool cut (median of the servo periods), from the true motion."""
     z = result.axes["z"].true_um
-    turns = result.qpos[:, result_spindle_qpos(result)] / (2 * np.pi)
+    turns = result.qpos[:, int(result.meta["spindle_qpos"])] / (2 * np.pi)
     dz, dturn = np.abs(np.diff(z)), np.abs(np.diff(turns))
     cut = (engaged[1:] > 0.5) & (dturn > 1e-9)
     return float(np.median(dz[cut] / dturn[cut])) if cut.any() else 0.0
-
-
-def result_spindle_qpos(result) -> int:
-    return int(result.meta["spindle_qpos"])
 
 
 def nose_radius_um(program, tool_table=None, scale: float = 1.0) -> float:

@@ -164,8 +164,8 @@ class Design:
     guide_presliding_m: float
     guide_static_ratio: float
     guide_stribeck_velocity_m_s: float
-    feed_limit_m_s: float = 4e-4
-    command_pulse_m: float = 1e-7
+    feed_limit_m_s: float
+    command_pulse_m: float
 
     @property
     def main_friction_n(self) -> float:

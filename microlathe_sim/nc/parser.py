@@ -104,8 +104,8 @@ def parse(text: str, where: str = "program", *, scale: float = 1.0,
     file); default ``LATHE_ZERO_MM``. With ``problems`` (a list), a line in error is noted
     there and skipped, and the rest is read on (``microlathe check``); without it the first
     error is raised. ``limits``: the machine's travel, feed, spindle and pulse
-    (:class:`MachineLimits`); None for the defaults (the experiments layer is to build it
-    from the machine's design; until then every caller gets the defaults)."""
+    (:class:`MachineLimits`); None for the defaults (a run builds them from its machine:
+    ``experiments.closed_loop.machine_limits``)."""
     if not (math.isfinite(scale) and 1e-3 <= scale <= 1e3):
         raise ProgramError(f"--scale must be between 0.001 and 1000, got {scale!r}")
     tools = dict(tool_table) if isinstance(tool_table, dict) else load_table(tool_table)

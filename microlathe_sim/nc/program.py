@@ -21,10 +21,11 @@ class MachineLimits:
     The defaults are this simulator's assumptions for the paper's lathe: +/- 2.5 mm of travel
     from the start pose (the paper does not give it), 0.4 mm/s on each slide, a 15000 rpm
     spindle and the 0.1 um pulse of the system's resolution [paper]. ``parse``, ``load`` and
-    ``plan`` take ``limits=None`` for these defaults. Building a ``MachineLimits`` from the
-    machine's design (the MJCF's joint ranges, the drive's step and rate, the spindle's rating)
-    is the experiments layer's job (it knows the machine; ``nc`` may not import it): it is not
-    done yet, so every caller gets the defaults today."""
+    ``plan`` take ``limits=None`` for these defaults (``microlathe check``, which compiles no
+    machine). A run builds them from its machine's design (``nc`` may not import the machine):
+    ``experiments.closed_loop.machine_limits`` reads the slide joints' range, the model's
+    ``feed_limit_m_s`` and ``command_pulse_m`` and the motor's rated speed; for the shipped
+    model they equal these defaults (``tests/test_nc_limits.py``)."""
 
     travel_um: float = 2500.0
     """Each slide's travel either side of the start pose [um]; a program that leaves it is

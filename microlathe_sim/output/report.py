@@ -372,12 +372,16 @@ def claims_table(summary) -> list[tuple[str, str, str, str, str]]:
                     for c in ("pi", "rm"))
     add("circle test", "RM fits the circle better (RMS radial error)", "RM < PI",
         f"PI {cell(pi_cr)}, RM {cell(rm_cr)}", _less(rm_cr, pi_cr))
+    fr = summary.get("friction", {})
     for f in summary.get("fine_positioning", []):
         if f["commanded_um"] == 0.1:
             add("servo", "a 0.1 um command is made (system resolution)", "0.1 um",
                 f"{f3(f['moved_um'])} um from rest",
                 "reproduced" if f["made_fraction"] > 0.5 else
-                "missed (the pre-sliding contacts take part of a fine move)")
+                f"missed: {100 * f['made_fraction']:.0f} % of it made, "
+                + (f"the {fr['presliding_um']:g} um pre-sliding contacts deflect first"
+                   if fr.get("presliding_um") else
+                   f"below the rigid dead band F/k = {f3(fr['rigid_dead_band_um'])} um"))
     add("machining", "1.5 um roughness in the feed direction (brass, diamond, PI)", "1.5 um",
         "MACHINING.md (`microlathe machine --compare`)", "not in this run")
     add("machining", "2.5 um roundness", "2.5 um", "MACHINING.md", "not in this run")
