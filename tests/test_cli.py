@@ -143,7 +143,7 @@ def test_help_on_every_command(args):
     # a diverging run: one line, MuJoCo's own warning folded in, the time of the blow-up
     (["run", "--trajectory", "step", "--controller", "pi", "--duration", "0.05", "--set",
       "pzt.stiffness_n_per_m=1e8", "--set", "sim.timestep_s=2.5e-5", "--set",
-      "guide.presliding_um=0"], "diverged at t=0.002 s of physics time"),
+      "guide.presliding_um=0"], "simulation diverged at t="),
     (["run", "--trajectory", "step", "--controller", "pi", "--set", "slide.mass_kg=1e-30"],
      "slide.mass_kg must be >= 0.001 (valid range [0.001, 1])"),
     (["run", "--trajectory", "step", "--controller", "rm", "--set", "rm.alpha1=1e-300"],

@@ -52,25 +52,26 @@ def refined():
             for n in (2, 4)}
 
 
-def test_the_friction_time_constant_follows_the_timestep_and_the_implicit_damping(
-        shipped, refined):
-    """A sticking friction row stops its dof in one step: tc = 2 dt with semi-implicit Euler
-    (the shipped integrator: the feed PZT's damping is explicit, the rows see the bare mass),
-    tc = 2 dt m/(m + dt c) with implicitfast (the ``fast`` preset: the damping is implicit), m
-    the dof's mass (what the slide or stage carries), c the feed PZT's damping, both read from
-    the design, not from the code that sets tc."""
+def test_a_sticking_friction_row_stops_its_dof_in_one_step(shipped, refined):
+    """The friction time constant is set so that a sticking row stops its dof in one step,
+    whatever MuJoCo integrates implicitly: semi-implicit Euler (the shipped integrator) and
+    implicitfast (the ``fast`` preset; MuJoCo 4.2 integrates the feed PZT's cross-branch
+    damping explicitly there, earlier releases partly implicitly). The oracle is the step
+    itself: a slide or stage given a velocity far below what its friction can stop keeps
+    only 1 - dmax = 1e-4 of it (solimpfriction's dmax 0.9999); a time constant 10 % long
+    leaves about 9 %, so the bound 1e-3 separates the two by two orders of magnitude."""
     fast = Machine.load(params=MachineParams(pzt_hysteresis=False, preset="fast"))
     assert fast.model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     for mach in (shipped, *refined.values(), fast):
-        m, dt = mach.model, mach.timestep_s
-        implicit = m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        m = mach.model
         for axis in ("x", "z"):
             ids = mach.axis[axis]
-            c = -float(m.actuator_biasprm[ids.feed_actuator, 2]) if implicit else 0.0
-            for dof, body in ((ids.main_dof, f"{axis}_main"), (ids.clamp_dof, f"{axis}_clamp")):
-                mass = float(m.body_subtreemass[m.body(body).id] + m.dof_armature[dof])
-                assert m.dof_solref[dof, 0] == pytest.approx(2 * dt * mass / (mass + dt * c),
-                                                             rel=1e-9)
+            for dof in (ids.main_dof, ids.clamp_dof):
+                d = mujoco.MjData(m)
+                mujoco.mj_forward(m, d)
+                d.qvel[dof] = 1e-5  # m/s: m v / dt is under 0.2 N, far below the friction
+                mujoco.mj_step(m, d)
+                assert abs(d.qvel[dof]) < 1e-3 * 1e-5, (axis, dof, mach.timestep_s)
 
 
 @pytest.mark.parametrize("axis", ["x", "z"])

@@ -68,7 +68,10 @@ def exact_friction_rows(model: mujoco.MjModel, dofs) -> np.ndarray:
     came out 0.4-0.6 % long. A friction row's reference acceleration is -b v with
     b = 2/(d_max tc); tc = 2 dt r asks for 1/r times more, which the implicit update brings
     back to -v/dt. MuJoCo's floor tc >= 2 dt (refsafe) must be off for this; the model
-    disables it. Returns the time constants set [s].
+    disables it. The damping is read from what MuJoCo integrates (``qDeriv`` after a step):
+    MuJoCo 4.2 integrates cross-branch tendon and actuator damping (the feed PZT's, between
+    slide and clamping stage) explicitly, so there r = 1 and tc = 2 dt; earlier releases kept
+    part of it implicit. Returns the time constants set [s].
     """
     dofs = list(dofs)
     dt = float(model.opt.timestep)
