@@ -76,10 +76,14 @@ class Settings:
 
     @classmethod
     def parse(cls, items: Iterable[str], *, machine: MachineParams | None = None,
-              **run_fields) -> Settings:
+              params_file=None, **run_fields) -> Settings:
         """From ``NAME=VALUE`` strings (``--set``); ``machine`` and ``run_fields`` are the
-        command's own options (``--timestep``, ``--seed``, ...), under the ``--set`` values."""
-        return cls.from_values(parse_assignments(items), machine=machine, **run_fields)
+        command's own options (``--timestep``, ``--seed``, ...), under the ``--set`` values.
+        ``params_file``: a TOML file of settings (:func:`read_params_file`), applied before
+        ``--set``, which wins."""
+        values = read_params_file(params_file) if params_file else {}
+        values.update(parse_assignments(items))
+        return cls.from_values(values, machine=machine, **run_fields)
 
     @classmethod
     def from_values(cls, values: Mapping[str, object], *, where: str = "",
@@ -159,6 +163,67 @@ class Settings:
             return dict(self.controllers[name])
         family = controller_spec.parse(name).base_family
         return dict(self.controllers.get(family, {})) if family else {}
+
+
+def read_params_file(path) -> dict[str, object]:
+    """The settings of a ``--params-file``: a TOML file whose keys are the registry's names,
+    either quoted flat keys (``"guide.friction" = 0.25``) or tables (``[guide]`` then
+    ``friction = 0.25``; dotted keys ``guide.friction = 0.25`` are the same table), both
+    forms in one file if wished. A name given twice, an unknown name or a bad value is one
+    error naming the file, the line and the name."""
+    import re
+    import tomllib
+    from pathlib import Path
+
+    from microlathe_sim.errors import decode_text
+
+    where = f"--params-file {path}"
+    try:
+        data = Path(path).read_bytes()
+    except OSError as err:
+        raise MicrolatheError(f"{where}: cannot read it ({err.strerror or err})") from None
+    text = decode_text(data, where)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        m = re.search(r"\(at line (\d+), column (\d+)\)", str(err))
+        msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(err))
+        at = f":{m.group(1)}:{m.group(2)}" if m else ""
+        raise MicrolatheError(f"{where}{at}: not TOML: {msg}") from None
+    lines = text.splitlines()
+
+    def line_of(name: str) -> str:
+        """``:LINE`` of ``name``'s key (flat, dotted or under its table), or ``""``."""
+        table, _, leaf = name.rpartition(".")
+        flat = re.compile(r"""^\s*(["']?)%s\1\s*=""" % re.escape(name))
+        header = re.compile(r"^\s*\[\s*%s\s*\]" % re.escape(table)) if table else None
+        key = re.compile(r"""^\s*(["']?)%s\1\s*=""" % re.escape(leaf))
+        inside = False
+        for i, line in enumerate(lines, 1):
+            if flat.match(line):
+                return f":{i}"
+            if line.lstrip().startswith("["):
+                inside = bool(header and header.match(line))
+            elif inside and key.match(line):
+                return f":{i}"
+        return ""
+
+    out: dict[str, object] = {}
+
+    def walk(table: dict, prefix: str) -> None:
+        for key, value in table.items():
+            name = f"{prefix}{key}"
+            if isinstance(value, dict):
+                walk(value, name + ".")
+                continue
+            if name in out:
+                raise MicrolatheError(f"{where}{line_of(name)}: {name} is given twice (as a "
+                                      "quoted key and in a table); give it once")
+            at = f"{where}{line_of(name)}: "
+            out[name] = lookup(name, at).parse(value, at)
+
+    walk(doc, "")
+    return out
 
 
 def as_settings(settings: Settings | Mapping[str, object] | None) -> Settings:

@@ -89,6 +89,9 @@ class Command:
             wanted += ["rerun", "microlathe_sim.output.recording"]
         if getattr(args, "json", False):
             wanted.append("microlathe_sim.servo")  # its dumps prints the JSON
+        if "trace" in self.outputs and (getattr(args, "trace", None) or
+                                        getattr(args, "trace_physics", None)):
+            wanted += ["microlathe_sim.output.trace", "pyarrow.parquet"]
         return list(dict.fromkeys(wanted))
 
     def check_outputs(self, args) -> None:
@@ -97,6 +100,12 @@ class Command:
             writable_at(Path(args.rrd), "--rrd", folder=False)
         if "out" in self.outputs and getattr(args, "out", None):
             writable_at(Path(args.out), "--out", folder=True)
+        if "trace" in self.outputs:
+            for option in ("--trace", "--trace-physics"):
+                target = getattr(args, option[2:].replace("-", "_"), None)
+                if target:
+                    trace_file(target, option)
+                    writable_at(Path(target), option, folder=False)
 
 
 SIMULATION = ("numpy", "mujoco", "controllers", "microlathe_sim.machine", "microlathe_sim.servo")
@@ -180,6 +189,135 @@ def machine_set_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="a machine or drive parameter, e.g. guide.presliding_um=0, "
                         "sim.friction=stribeck (repeatable; controller ones do not apply)")
+    params_file_option(p)
+
+
+def params_file_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--params-file", metavar="FILE.toml", default=None,
+                   help="a TOML file of --set values (\"guide.friction\" = 0.25, or [guide] "
+                        "friction = 0.25), applied before --set, which wins")
+
+
+TRACE_FORMATS = (".parquet", ".csv")
+PHYSICS_WINDOW_MAX_S = 0.2
+"""The longest --trace-window (one row per physics step: 0.2 s is some 320 000 rows)."""
+
+
+def trace_file(text: str, option: str = "--trace") -> str:
+    """``text`` if its extension names a trace format, else one error line."""
+    if Path(text).suffix.lower() not in TRACE_FORMATS:
+        raise MicrolatheError(f"{option} {text}: unknown format "
+                              f"'{Path(text).suffix or '(none)'}'; give a .parquet or .csv file")
+    return text
+
+
+def _window(text: str) -> tuple[float, float]:
+    start, sep, stop = text.partition(":")
+    try:
+        window = (float(start), float(stop)) if sep else None
+    except ValueError:
+        window = None
+    if window is None or not (0 <= window[0] < window[1] and math.isfinite(window[1])):
+        raise argparse.ArgumentTypeError(f"--trace-window expects START:STOP in seconds with "
+                                         f"0 <= START < STOP, got '{text}'")
+    if window[1] - window[0] > PHYSICS_WINDOW_MAX_S:
+        raise argparse.ArgumentTypeError(f"--trace-window {text} is longer than "
+                                         f"{PHYSICS_WINDOW_MAX_S:g} s (a row per physics step)")
+    return window
+
+
+def trace_options(p: argparse.ArgumentParser, *, physics: bool = True) -> None:
+    """--trace FILE (and --trace-physics FILE, --trace-window START:STOP)."""
+    p.add_argument("--trace", metavar="FILE", default=None,
+                   help="write the run's servo-rate time series to FILE, .parquet or .csv "
+                        "(columns and metadata: docs/data.md)")
+    if physics:
+        p.add_argument("--trace-physics", metavar="FILE", default=None,
+                       help="write the physics-rate record of a short window (--trace-window) "
+                            "to FILE, .parquet or .csv")
+        p.add_argument("--trace-window", metavar="START:STOP", type=_window, default=None,
+                       help="the physics-rate window in simulated seconds, at most "
+                            f"{PHYSICS_WINDOW_MAX_S:g} s long (default 20 ms from 0.1 s, as a "
+                            "recording's cycle view)")
+
+
+def folder_trace_option(p: argparse.ArgumentParser) -> None:
+    """--trace [FORMAT] of the commands that write many runs into an --out folder."""
+    p.add_argument("--trace", nargs="?", const="parquet", default=None,
+                   choices=("parquet", "csv"), metavar="FORMAT",
+                   help="also write each run's servo-rate time series into "
+                        "DIR/traces/<test>_<controller>.parquet (or .csv with --trace csv; "
+                        "columns: docs/data.md)")
+
+
+def physics_window(args, duration_s: float, start_s: float = 0.1):
+    """The physics-rate window of a run: --trace-window, else a recording's; ``None`` when
+    neither --rrd nor --trace-physics asks for one."""
+    if not (getattr(args, "rrd", None) or getattr(args, "trace_physics", None)):
+        return None
+    window = getattr(args, "trace_window", None) or trace_window(duration_s, start_s)
+    if window[0] >= duration_s:
+        raise MicrolatheError(f"--trace-window starts at {window[0]:g} s, after the run's end "
+                              f"({duration_s:g} s)")
+    return (window[0], min(window[1], duration_s))
+
+
+def trace_meta(args, settings: Settings | None) -> dict:
+    """A trace's metadata of the command: its name, options and settings."""
+    def plain(v):
+        return v if v is None or isinstance(v, bool | int | float | str) else \
+            [plain(x) for x in v] if isinstance(v, list | tuple) else str(v)
+
+    return {"command": args.command,
+            "options": {k: plain(v) for k, v in sorted(vars(args).items()) if k != "command"},
+            "settings": dict(settings.values) if settings is not None else {}}
+
+
+def write_traces(args, outcome: Outcome, result, settings: Settings | None, *,
+                 forces: dict | None = None, columns: dict | None = None,
+                 meta: dict | None = None) -> None:
+    """The --trace and --trace-physics files of ``result``, if asked for."""
+    if not (getattr(args, "trace", None) or getattr(args, "trace_physics", None)):
+        return
+    from microlathe_sim.output import trace
+
+    info = {**trace_meta(args, settings), "run": trace.run_info(result), **(meta or {})}
+    files = []
+    if args.trace:
+        cols = columns if columns is not None else trace.trace_columns(result, forces)
+        files.append(("--trace", args.trace, lambda p: trace.write_trace(p, cols, info)))
+    if getattr(args, "trace_physics", None) and result.trace is not None:
+        cols_p = trace.physics_columns(result.trace)
+        window = {"window_s": [float(result.trace.time_s[0]), float(result.trace.time_s[-1])]
+                  if result.trace.time_s.size else []}
+        files.append(("--trace-physics", args.trace_physics,
+                      lambda p: trace.write_trace(p, cols_p, {**info, **window},
+                                                  trace.PHYSICS_COLUMNS)))
+    for option, target, write in files:
+        path = outcome.save(write, target, option, folder=False)
+        if str(target) not in outcome.rescued:
+            print(f"wrote {path}", file=sys.stderr)
+
+
+def write_folder_traces(args, outcome: Outcome, out_dir: Path, runs: dict,
+                        settings: Settings | None) -> list[Path]:
+    """``DIR/traces/<test>_<controller>.<format>``, one per run of ``runs``
+    (``(test, controller) -> RunResult``), when --trace asks for them."""
+    if not getattr(args, "trace", None):
+        return []
+    from microlathe_sim.output import trace
+
+    base = trace_meta(args, settings)
+
+    def write(folder: Path) -> list[Path]:
+        paths = []
+        for (test, ctrl), result in runs.items():
+            meta = {**base, "test": test, "controller": ctrl, "run": trace.run_info(result)}
+            paths.append(trace.write_trace(folder / "traces" / f"{test}_{ctrl}.{args.trace}",
+                                           trace.trace_columns(result), meta))
+        return paths
+
+    return outcome.save(write, out_dir, "--out", folder=True)
 
 
 def bounded(duration_s: float, args, what: str, timestep_s: float | None = None,
@@ -226,7 +364,8 @@ def machine_settings(args, **run_fields) -> Settings:
     from microlathe_sim.machine import MachineParams
 
     params = MachineParams(pzt_hysteresis=not args.no_hysteresis, timestep_s=args.timestep)
-    settings = Settings.parse(args.set, machine=params, **run_fields)
+    settings = Settings.parse(args.set, machine=params, params_file=args.params_file,
+                              **run_fields)
     settings.refuse_controller_settings(f"{args.command} runs no controller")
     return settings
 

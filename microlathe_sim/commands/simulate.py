@@ -18,11 +18,15 @@ from microlathe_sim.commands.base import (
     machine_settings,
     nc_arguments,
     nc_options,
+    params_file_option,
+    physics_window,
     positive_float,
     record,
     recorded,
     rrd_options,
+    trace_options,
     trace_window,
+    write_traces,
 )
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.names import AXES, CONTROLLERS, TRAJECTORY_NAMES
@@ -39,6 +43,7 @@ def _feed_arguments(p) -> None:
     common_options(p)
     machine_set_option(p)
     rrd_options(p)
+    trace_options(p)
     limit_options(p)
 
 
@@ -48,11 +53,11 @@ def run_feed(args, outcome) -> dict:
     if args.stroke > 1.0:
         raise MicrolatheError(f"--stroke must be at most 1 (full stroke), got {args.stroke:g}")
     bounded(args.duration, args, "--duration", args.timestep)
-    settings = machine_settings(args, trace_window_s=trace_window(args.duration)
-                                if args.rrd else None)
+    settings = machine_settings(args, trace_window_s=physics_window(args, args.duration))
     machine = settings.load_machine(args.model)
     out, result = feed(machine, settings.run_config(machine, args.duration), args.axis,
                        stroke=args.stroke, reverse=args.reverse)
+    write_traces(args, outcome, result, settings)
     if args.rrd:
         record(args, outcome, recorded(machine, result))
     return out
@@ -72,6 +77,7 @@ def _hold_arguments(p) -> None:
     common_options(p)
     machine_set_option(p)
     rrd_options(p)
+    trace_options(p)
     limit_options(p)
 
 
@@ -80,10 +86,11 @@ def run_hold(args, outcome) -> dict:
 
     plan = HoldPlan.make(args.duration, args.feed_first, args.settle)
     bounded(plan.total_s, args, "--duration plus --feed-first cycles", args.timestep)
-    settings = machine_settings(args, trace_window_s=trace_window(
-        plan.total_s, plan.lead * plan.period_s) if args.rrd else None)
+    settings = machine_settings(args, trace_window_s=physics_window(
+        args, plan.total_s, plan.lead * plan.period_s))
     machine = settings.load_machine(args.model)
     out, result = hold(machine, settings.run_config(machine, plan.total_s), args.axis, plan)
+    write_traces(args, outcome, result, settings)
     if args.rrd:
         record(args, outcome, recorded(machine, result))
     return out
@@ -95,15 +102,25 @@ def _drive_curve_arguments(p) -> None:
                    help="write drive_curve.json and drive_curve.png there")
     common_options(p)
     machine_set_option(p)
+    trace_options(p, physics=False)
 
 
 def run_drive_curve(args, outcome) -> dict:
     from microlathe_sim.experiments.drive_curve import identify_drive
 
+    from microlathe_sim.servo import collect_results
+
     settings = machine_settings(args)
     machine = settings.load_machine(args.model)
-    model = identify_drive(machine, args.axis, settings.run_config(machine, 1.0))
+    with collect_results() as runs:
+        model = identify_drive(machine, args.axis, settings.run_config(machine, 1.0))
     d, moves = model.ladder["d_um"], model.ladder["move_um"]
+    if args.trace:
+        from microlathe_sim.output.trace import concatenated
+
+        write_traces(args, outcome, runs[0], settings, columns=concatenated(runs),
+                     meta={"runs": [{"run": i, "commanded_move_um": v}
+                                    for i, v in enumerate(d)]})
     out = {"axis": args.axis, "commanded_move_um": d, "move_um": moves,
            "model_move_um": [model.move_um(v) for v in d],
            "compensated_gain": model.target_gain, "model": model.to_dict()}
@@ -147,11 +164,13 @@ def _run_arguments(p) -> None:
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="a controller, drive or machine parameter, e.g. pi.kp=0.4, "
                         "rm.omega_n=280, rm.discretization=tustin (repeatable)")
+    params_file_option(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the encoder noise")
     p.add_argument("--model", metavar="PATH", default=None,
                    help="MJCF of the machine (default: the shipped model/microlathe.xml)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     rrd_options(p)
+    trace_options(p)
     limit_options(p)
 
 
@@ -164,7 +183,7 @@ def run_run(args, outcome) -> dict:
         raise MicrolatheError("give either --trajectory or --program")
     if args.seed < 0:
         raise MicrolatheError(f"--seed must be >= 0, got {args.seed}")
-    settings = Settings.parse(args.set, seed=args.seed)
+    settings = Settings.parse(args.set, seed=args.seed, params_file=args.params_file)
     settings.check_controller(args.controller)
     if args.program:
         return _run_program(args, outcome, settings)
@@ -173,10 +192,12 @@ def run_run(args, outcome) -> dict:
     if args.scale != 1.0:
         raise MicrolatheError(f"--scale {args.scale:g} applies to --program only; the built-in "
                               f"trajectory {args.trajectory} has its own size")
-    if args.rrd:
-        settings = settings.with_run(trace_window_s=trace_window(duration))
+    window = physics_window(args, duration)
+    if window:
+        settings = settings.with_run(trace_window_s=window)
     ex = run_trajectory(args.trajectory, args.controller, axis=args.axis,
                         duration_s=args.duration, settings=settings, model_path=args.model)
+    write_traces(args, outcome, ex.result, settings, meta={"trajectory": args.trajectory})
     if args.rrd:
         record(args, outcome, recorded(ex.machine, ex.result,
                                        circle=args.trajectory == "circle",
@@ -191,9 +212,12 @@ def _run_program(args, outcome, settings) -> dict:
     if args.duration is not None:
         raise MicrolatheError("--duration applies to --trajectory; a program runs for its own "
                               "duration (see --max-duration)")
+    if args.trace_physics:  # (a program's recording has no cycle view)
+        settings = settings.with_run(trace_window_s=args.trace_window or trace_window(1.0))
     ex = run_program(args.program, args.controller, scale=args.scale, settings=settings,
                      model_path=args.model, max_duration_s=args.max_duration,
                      nc_options=nc_options(args))
+    write_traces(args, outcome, ex.result, settings, meta={"program": args.program})
     if args.rrd:
         record(args, outcome, recorded(ex.machine, ex.result, program=ex.program,
                                        controller=ex.controller, error_percentile=95.0))
@@ -237,11 +261,11 @@ def run_check(args, outcome) -> dict:
 FEED = Command(
     "feed", "open-loop step feed of one axis",
     "Run the open-loop clamp/push cycle at 200 Hz on one axis and report travel, velocity and "
-    "step size.", _feed_arguments, run_feed, outputs=("rrd",), preload=SIMULATION)
+    "step size.", _feed_arguments, run_feed, outputs=("rrd", "trace"), preload=SIMULATION)
 HOLD = Command(
     "hold", "hold under the preload with the drive idle",
     "Clamp engaged, no drive: report the drift of the true position (end minus start).",
-    _hold_arguments, run_hold, outputs=("rrd",), preload=SIMULATION)
+    _hold_arguments, run_hold, outputs=("rrd", "trace"), preload=SIMULATION)
 CHECK = Command(
     "check", "interpret and plan a part program without running it",
     "Read a part program as the run would, plan its motion, and report its duration, extents, "
@@ -253,13 +277,13 @@ DRIVE_CURVE = Command(
     "Hold a ladder of steady commands on one axis, open loop, read each one's mean move per "
     "cycle off the encoder, and fit the per-cycle model that pi_hc and rm_hc invert (fine "
     "gain, steps as a PI loading curve).", _drive_curve_arguments, run_drive_curve,
-    outputs=("out",), preload=(*SIMULATION, "microlathe_sim.experiments.drive_curve"),
+    outputs=("out", "trace"), preload=(*SIMULATION, "microlathe_sim.experiments.drive_curve"),
     preload_more=lambda args: [*FIGURES, "microlathe_sim.output.figures"] if args.out else [])
 RUN = Command(
     "run", "closed loop: a controller on one of the paper's trajectories",
     "Servo the simulated machine along one of the paper's four test trajectories with PI, RM "
     "or no control, and report the following errors (on the true position; the encoder's "
-    "beside them).", _run_arguments, run_run, outputs=("rrd",),
+    "beside them).", _run_arguments, run_run, outputs=("rrd", "trace"),
     preload=(*SIMULATION, "microlathe_sim.experiments.closed_loop",
              "microlathe_sim.experiments.trajectories", "microlathe_sim.output.palette"),
     epilog=lambda: "Parameters for --set, with their valid ranges: " + registry_help() + ".")

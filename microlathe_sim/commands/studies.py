@@ -13,11 +13,14 @@ from microlathe_sim.commands.base import (
     SIMULATION,
     Command,
     bounded,
+    folder_trace_option,
     limit_options,
+    params_file_option,
     positive_float,
     positive_workers,
     record,
     rrd_options,
+    write_folder_traces,
 )
 from microlathe_sim.errors import MicrolatheError, decode_text
 from microlathe_sim.settings import REGISTRY, Settings, registry_help
@@ -36,6 +39,7 @@ def _reproduce_arguments(p) -> None:
                    help="a machine or run parameter for every simulation, e.g. "
                         "guide.presliding_um=0, sim.friction=stribeck (repeatable; the "
                         "controllers are designed by the experiment itself)")
+    params_file_option(p)
     p.add_argument("--compare", action="append", default=[], metavar="DIR",
                    help="an earlier reproduce output folder: REPORT.md shows its figures "
                         "beside this run's (repeatable)")
@@ -52,6 +56,7 @@ def _reproduce_arguments(p) -> None:
                    help="MJCF of the machine (default: the shipped model/microlathe.xml)")
     p.add_argument("--no-progress", action="store_true", help="no progress display")
     rrd_options(p)
+    folder_trace_option(p)
 
 
 def run_reproduce(args, outcome) -> dict:
@@ -61,7 +66,7 @@ def run_reproduce(args, outcome) -> dict:
     positive_workers(args)
     t0 = time.perf_counter()
     out_dir = Path(args.out)
-    settings = Settings.parse(args.set)
+    settings = Settings.parse(args.set, params_file=args.params_file)
     settings.refuse_controller_settings(
         "reproduce designs its controllers from the identified models")
     compared = [_load_summary(d) for d in args.compare]
@@ -73,6 +78,8 @@ def run_reproduce(args, outcome) -> dict:
     summary["wall_s"] = time.perf_counter() - t0
     paths = outcome.save(lambda d: write_reproduce_outputs(summary, data, d, compared=compared),
                          out_dir, "--out", folder=True)
+    paths += write_folder_traces(args, outcome, out_dir, {
+        key: ex.result for key, ex in data["experiments"].items()}, settings)
     if args.rrd:
         paths.append(record(args, outcome, _reproduce_runs(machine, summary, data)))
     if not args.json:  # REPORT.md's wall time is the runs'; writing the outputs comes after
@@ -119,6 +126,7 @@ def _compare_arguments(p) -> None:
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="a machine or run parameter for every run (controllers keep their "
                         "defaults)")
+    params_file_option(p)
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="parallel worker processes (default: all cores)")
     p.add_argument("--robustness", action="store_true",
@@ -127,6 +135,7 @@ def _compare_arguments(p) -> None:
                         "noise 0-20 nm): one study per controller in DIR/robustness/")
     p.add_argument("--json", action="store_true", help="print compare.json to stdout")
     p.add_argument("--no-progress", action="store_true", help="no progress display")
+    folder_trace_option(p)
     limit_options(p)
 
 
@@ -140,7 +149,7 @@ def run_compare(args, outcome) -> dict:
     if not ctrls:
         raise MicrolatheError("--controllers names no controller")
     experiment.check_controllers(ctrls)
-    settings = Settings.parse(args.set)
+    settings = Settings.parse(args.set, params_file=args.params_file)
     settings.refuse_controller_settings("compare runs each controller with its defaults")
     sim_s = experiment.simulated_seconds(ctrls, args.periods)
     if args.robustness:
@@ -152,7 +161,9 @@ def run_compare(args, outcome) -> dict:
             settings.machine.timestep_s, "--set sim.timestep_s")
     machine = settings.load_machine(None)
     result = experiment.compare(machine, ctrls, periods=args.periods, workers=args.workers,
-                                progress=not args.no_progress, run_fields=_run_fields(settings))
+                                progress=not args.no_progress, run_fields=_run_fields(settings),
+                                keep_results=bool(args.trace))
+    results = result.pop("results", {})
     result["settings"] = dict(settings.values)
 
     def write(folder):
@@ -170,6 +181,7 @@ def run_compare(args, outcome) -> dict:
             outcome.save(write, Path(args.out), "--out", folder=True)
             raise
     paths = outcome.save(write, Path(args.out), "--out", folder=True)
+    paths += write_folder_traces(args, outcome, Path(args.out), results, settings)
     if not args.json:
         print("\n".join(line for line in compare_out.render(result).splitlines()
                         if line.startswith(("|", "- "))))  # the table and who is best

@@ -34,16 +34,21 @@ FIGURES = {  # (test, metric key, where) shown in COMPARE.md, in this order
 
 
 def _tasks(many: list[tuple]) -> list:
-    """Runs ``(xml, trajectory, controller, duration_s, run_fields, drives)`` stepped together
-    (``run_trajectories``), each on its own machine; a run that failed raises its error, as it
-    would alone. Returns each run's metrics and controller reprs."""
+    """Runs ``(xml, trajectory, controller, duration_s, run_fields, drives, keep)`` stepped
+    together (``run_trajectories``), each on its own machine; a run that failed raises its
+    error, as it would alone. Returns each run's metrics, controller reprs and, with ``keep``,
+    its result (without the poses)."""
+    import dataclasses
+
     from microlathe_sim.machine import Machine
 
     jobs = [{"trajectory": t, "controller": c, "duration_s": d, "config_overrides": f,
              "machine": Machine.from_xml(xml), "drives": drives}
-            for xml, t, c, d, f, drives in many]
-    return [(ex.metrics, ex.controller_repr)
-            for ex in run_trajectories(jobs, raise_errors=True)]
+            for xml, t, c, d, f, drives, _ in many]
+    return [(ex.metrics, ex.controller_repr,
+             dataclasses.replace(ex.result, qpos=ex.result.qpos[:, :0]) if keep else None)
+            for ex, (*_, keep) in zip(run_trajectories(jobs, raise_errors=True), many,
+                                      strict=True)]
 
 
 def applies(controller, trajectory: str) -> bool:
@@ -88,9 +93,10 @@ def _drives(machine, controllers, run_fields) -> dict:
 
 def compare(machine, controllers=DEFAULT_CONTROLLERS, *, periods: int = 10,
             workers: int | None = None, progress: bool = True,
-            run_fields: dict | None = None) -> dict:
+            run_fields: dict | None = None, keep_results: bool = False) -> dict:
     """Run ``controllers`` on the four tests; return ``{"runs": {test: {controller: metrics}},
-    "figures": {controller: {figure: value or None}}, ...}``."""
+    "figures": {controller: {figure: value or None}}, ...}``; with ``keep_results`` also
+    ``"results": {(test, controller): RunResult}`` (the poses left out)."""
     check_controllers(controllers)
     if not 1 <= periods <= 100:
         raise MicrolatheError(f"--periods must be between 1 and 100, got {periods}")
@@ -98,17 +104,20 @@ def compare(machine, controllers=DEFAULT_CONTROLLERS, *, periods: int = 10,
                      else TRAJECTORIES[t].default_duration_s) for t in TESTS}
     drives = _drives(machine, controllers, run_fields)
     tasks = [(f"{t} {c}", (machine.xml, t, c, durations[t], dict(run_fields or {}),
-                           drives.get(c, {})))
+                           drives.get(c, {}), keep_results))
              for c in controllers for t in TESTS if applies(c, t)]
     bar = Progress(len(tasks), prefix="compare ", enabled=progress)
     with TaskPool(workers or default_workers()) as pool:
         done = pool.run_batched(_tasks, tasks, bar)
     runs: dict = {t: {} for t in TESTS}
     reprs: dict = {}
-    for key, (metrics, rep) in done.items():
+    results: dict = {}
+    for key, (metrics, rep, result) in done.items():
         t, c = key.split(" ", 1)
         runs[t][c] = metrics
         reprs[c] = rep.get("x", "")
+        if result is not None:
+            results[(t, c)] = result
     figures = {}
     for c in controllers:
         row = {}
@@ -119,6 +128,9 @@ def compare(machine, controllers=DEFAULT_CONTROLLERS, *, periods: int = 10,
             else:
                 row[name] = float(m["axes"][axis][key] if axis else m[key])
         figures[c] = row
-    return {"controllers": list(controllers), "periods": periods, "durations_s": durations,
-            "runs": runs, "figures": figures, "controller_repr": reprs}
+    out = {"controllers": list(controllers), "periods": periods, "durations_s": durations,
+           "runs": runs, "figures": figures, "controller_repr": reprs}
+    if keep_results:
+        out["results"] = results
+    return out
 

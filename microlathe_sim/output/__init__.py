@@ -3,7 +3,8 @@
 Holds ``palette`` (controller colours shared by figures and recordings), ``figures`` (the
 reproduce figures, after the paper's Figs. 6-9), ``report`` (REPORT.md), ``compare``
 (COMPARE.md, compare.json and compare.png of ``microlathe compare``), ``machining`` (a cut's
-figures, machining.json and MACHINING.md) and ``recording`` (rerun recordings and their
+figures, machining.json and MACHINING.md), ``trace`` (a run's arrays as a Parquet or CSV
+trace, the column schema) and ``recording`` (rerun recordings and their
 blueprints), and :func:`write_reproduce_outputs`. It sits above the experiments: it may import
 ``microlathe_sim.experiments``, ``servo``, ``machine`` and ``errors``, never the study engine
 or the command line.

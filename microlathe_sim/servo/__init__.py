@@ -15,10 +15,11 @@ from microlathe_sim.servo.loop import (
     RunConfig,
     ServoLoop,
     StribeckFriction,
+    collect_results,
     full_stroke_command,
 )
 from microlathe_sim.servo.result import AxisTrace, CycleTrace, RunResult, dumps, jsonable, strict
 
 __all__ = ["AxisTrace", "BatchRun", "batch_key", "Controller", "CycleTrace", "Process", "Reference",
-           "RunConfig", "RunResult", "ServoLoop", "StribeckFriction", "dumps",
+           "RunConfig", "RunResult", "ServoLoop", "StribeckFriction", "collect_results", "dumps",
            "full_stroke_command", "jsonable", "strict"]

@@ -11,11 +11,13 @@ chunks of steps.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import math
 import re
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -56,6 +58,20 @@ class Process(Protocol):
 
 
 Reference = Callable[[np.ndarray], np.ndarray] | np.ndarray | float
+_COLLECTED: contextvars.ContextVar[list | None] = contextvars.ContextVar("collected",
+                                                                         default=None)
+
+
+@contextlib.contextmanager
+def collect_results() -> Iterator[list[RunResult]]:
+    """Collect every :class:`RunResult` a :class:`ServoLoop` returns inside the ``with``
+    block, in order (e.g. the ladder of runs an experiment makes, to trace them all)."""
+    runs: list[RunResult] = []
+    token = _COLLECTED.set(runs)
+    try:
+        yield runs
+    finally:
+        _COLLECTED.reset(token)
 _BAD_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 FRICTION_MODES = ("native", "stribeck")
 
@@ -445,6 +461,13 @@ class ServoLoop:
     def result(self) -> RunResult:
         """The run's arrays (the samples taken so far, if it stopped early)."""
         self._close()
+        result = self._result()
+        collected = _COLLECTED.get()
+        if collected is not None:
+            collected.append(result)
+        return result
+
+    def _result(self) -> RunResult:
         n = self.k
         cfg, t = self.config, self.time_s[:n]
         rec = self._rec
