@@ -195,9 +195,10 @@ def read_params_file(path) -> dict[str, object]:
     def line_of(name: str) -> str:
         """``:LINE`` of ``name``'s key (flat, dotted or under its table), or ``""``."""
         table, _, leaf = name.rpartition(".")
-        flat = re.compile(r"""^\s*(["']?)%s\1\s*=""" % re.escape(name))
-        header = re.compile(r"^\s*\[\s*%s\s*\]" % re.escape(table)) if table else None
-        key = re.compile(r"""^\s*(["']?)%s\1\s*=""" % re.escape(leaf))
+        quoted = r"""^\s*(["']?)NAME\1\s*="""
+        flat = re.compile(quoted.replace("NAME", re.escape(name)))
+        header = re.compile(r"^\s*\[\s*" + re.escape(table) + r"\s*\]") if table else None
+        key = re.compile(quoted.replace("NAME", re.escape(leaf)))
         inside = False
         for i, line in enumerate(lines, 1):
             if flat.match(line):

@@ -19,7 +19,7 @@ PACKAGE = ROOT / "microlathe_sim"
 
 LAYERS = [
     ("errors", "lazy"),
-    ("parameters", "controller_spec"),
+    ("parameters", "controller_spec", "logs"),
     ("machine", "nc"),
     ("servo", "machining"),
     ("settings",),

@@ -107,7 +107,6 @@ def _drive_curve_arguments(p) -> None:
 
 def run_drive_curve(args, outcome) -> dict:
     from microlathe_sim.experiments.drive_curve import identify_drive
-
     from microlathe_sim.servo import collect_results
 
     settings = machine_settings(args)
