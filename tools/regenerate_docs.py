@@ -532,6 +532,17 @@ def write_rendered(names) -> None:
             print(f"wrote {path.relative_to(ROOT)}")
 
 
+def write_schema() -> None:
+    """docs/data.md's tables of the trace files' columns, from the code's schema constants."""
+    from readme_blocks import write_block
+
+    from microlathe_sim.output.trace import PHYSICS_COLUMNS, TRACE_COLUMNS, schema_markdown
+
+    for tag, schema in (("trace_columns", TRACE_COLUMNS), ("physics_columns", PHYSICS_COLUMNS)):
+        write_block(ROOT / "docs" / "data.md", tag, schema_markdown(schema).split("\n"),
+                    "tools/regenerate_docs.py from microlathe_sim/output/trace.py")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--only", action="append", choices=list(RESULTS), metavar="NAME",
@@ -551,6 +562,7 @@ def main() -> None:
                 RESULTS[name].run()
     write_rendered(names if args.only else list(RESULTS))
     write_quotes()
+    write_schema()
 
 
 if __name__ == "__main__":

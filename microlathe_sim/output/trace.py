@@ -7,8 +7,8 @@
 the run's settings and the versions of microlathe_sim, MuJoCo and numpy go into its metadata:
 Parquet key-value metadata (JSON under the key ``microlathe``), or a CSV's first line
 ``# microlathe: {json}``. Floats are written exactly: Parquet keeps the float64 bits, the CSV
-holds each value's ``repr`` (the shortest text that reads back as the same double; pandas
-needs ``float_precision="round_trip"`` to read it so).
+holds each value's ``repr`` (the shortest text that reads back as the same double; pandas 3
+reads it so, older pandas with ``float_precision="round_trip"``).
 """
 
 from __future__ import annotations
