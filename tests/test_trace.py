@@ -179,3 +179,14 @@ def test_compare_writes_one_trace_per_run(tmp_path):
     fig = summary["runs"]["step"]["pi"]["axes"]["x"]
     assert any(np.isclose(err, v, rtol=0, atol=1e-12) for v in fig.values()
                if isinstance(v, float))
+
+
+@pytest.mark.parametrize("command", ["feed", "hold", "run", "machine", "drive-curve",
+                                     "reproduce", "compare"])
+def test_every_simulating_command_takes_trace(command):
+    from microlathe_sim.cli import build_parser
+
+    sub = build_parser()._subparsers._group_actions[0].choices[command]
+    options = {o for a in sub._actions for o in a.option_strings}
+    assert "--trace" in options
+    assert ("--trace-physics" in options) == (command in ("feed", "hold", "run", "machine"))

@@ -5,8 +5,9 @@ alone.
 
 Modules: ``base`` (the Command and Outcome records, the shared options and up-front checks),
 ``simulate`` (feed, hold, check, drive-curve, run), ``studies`` (reproduce, compare, study),
-``cut`` (machine), ``view`` (view), ``log_check`` (log-check). Light at import: each command imports what it runs inside
-its function, so that ``--help`` loads neither MuJoCo nor scipy nor matplotlib nor rerun.
+``cut`` (machine), ``view`` (view), ``log_check`` (log-check). Light at import: each command
+imports what it runs inside its function, so that ``--help`` loads neither MuJoCo nor scipy
+nor matplotlib nor rerun.
 """
 
 from microlathe_sim.commands.base import Command, Outcome
