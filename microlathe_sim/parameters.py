@@ -168,6 +168,15 @@ REGISTRY: dict[str, Param] = {p.name: p for p in [
        upper=5.0, doc="breakaway over kinetic friction [-] (needs sim.friction=stribeck)"),
     _P("guide.stribeck_velocity_mm_s", "machine", "guide_stribeck_velocity_mm_s", upper=100.0,
        doc="Stribeck velocity of the fall to kinetic friction [mm/s] (sim.friction=stribeck)"),
+    _P("guide.presliding_law", "machine", "guide_presliding_law", kind="str", lower=None,
+       choices=("maxwell2", "maxwell8"),
+       doc="form of the pre-sliding curve: maxwell2 (two Maxwell-slip elements, shipped), "
+           "maxwell8 (eight on a smooth curve); same distance and initial stiffness"),
+    _P("drive.sequence", "run", "drive_sequence", kind="str", lower=None,
+       choices=("smooth", "threshold"),
+       doc="step sequence: smooth (feed PZT first, steps sized for the spring-back: a "
+           "monotone move curve) or threshold (fine below drive.fine_threshold_um, else a "
+           "step of the commanded swing: the earlier drive, a hole near 0.5 um)"),
     _P("sim.friction", "run", "friction", kind="str", lower=None,
        choices=("native", "stribeck"),
        doc="native: MuJoCo friction rows, static = kinetic; stribeck: per-step breakaway"),
@@ -176,7 +185,9 @@ REGISTRY: dict[str, Param] = {p.name: p for p in [
     _P("servo.period_s", "run", "servo_period_s", upper=1.0,
        doc="servo period [s], a whole number of 5 ms cycles"),
     _P("drive.command_gain_um", "run", "command_gain_um", upper=100.0,
-       doc="commanded move per unit of u [um]"),
+       doc="commanded move per unit of u [um], both axes (default: each axis's calibrated)"),
+    _P("drive.command_gain_z_um", "run", "command_gain_z_um", upper=100.0,
+       doc="the z axis's commanded move per unit of u [um] (over drive.command_gain_um)"),
     _P("drive.fine_threshold_um", "run", "fine_threshold_um", lower_open=False, upper=6.5,
        doc="moves below this use the feed PZT alone [um] (at most the PZT's range)"),
     _P("spindle.speed_loop", "run", "spindle_speed_loop", kind="bool", lower=None,

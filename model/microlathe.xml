@@ -34,7 +34,7 @@
     <numeric name="guide_presliding_m" data="0.5e-6"/>
     <numeric name="guide_static_ratio" data="1.3"/>
     <numeric name="guide_stribeck_velocity_m_s" data="1.0e-3"/>
-    <numeric name="pzt_stroke_m" data="2.532e-6"/>         <!-- full-step swing: calibrated, README -->
+    <numeric name="pzt_stroke_m" data="2.604e-6"/>         <!-- full-step swing: calibrated, README -->
     <numeric name="pzt_range_m" data="6.5e-6"/>           <!-- PICMA P-882.11 nominal travel -->
     <numeric name="feed_limit_m_s" data="4e-4"/>          <!-- the drive's top speed [paper: 0.4 mm/s] -->
     <numeric name="command_pulse_m" data="1e-7"/>         <!-- a command pulse [paper: 0.1 um] -->
@@ -43,8 +43,9 @@
     <numeric name="cycle_hz" data="200"/>                 <!-- [paper] step-feed cycle -->
     <numeric name="spindle_voltage_v" data="6.0"/>        <!-- motor nominal voltage -->
     <!-- the drive electronics: servo command u to PZT moves (calibrated, see README) -->
-    <numeric name="drive_command_gain_um" data="2.22"/>   <!-- commanded move per unit u -->
-    <numeric name="drive_command_latency_s" data="1.75e-3"/> <!-- encoder sample to cycle start -->
+    <numeric name="drive_command_gain_um" data="1.32"/>   <!-- commanded move per unit u, x -->
+    <numeric name="drive_command_gain_z_um" data="1.41"/> <!-- the same, z -->
+    <numeric name="drive_command_latency_s" data="1.35e-3"/> <!-- encoder sample to cycle start -->
     <numeric name="drive_fine_threshold_um" data="0.4"/>  <!-- below: feed PZT alone -->
   </custom>
 

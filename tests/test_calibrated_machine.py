@@ -17,8 +17,9 @@ PAPER_ALPHA1, PAPER_ALPHA2 = 6.67e-6, 0.0033  # the calibration target (model/RE
 
 def steady_step_um(machine, fraction, *, hysteresis, axis="x"):
     """Mean slide step of repeated partial steps, after the first 4 cycles (the hysteresis
-    operator starts demagnetised; by then every play operator runs on the periodic loop)."""
-    cfg = RunConfig(duration_s=0.1, hysteresis=hysteresis)
+    operator starts demagnetised; by then every play operator runs on the periodic loop). The
+    threshold sequence: every cycle a step of the commanded swing, centred on the PZT's zero."""
+    cfg = RunConfig(duration_s=0.1, hysteresis=hysteresis, drive_sequence="threshold")
     u = fraction * full_stroke_command(machine, cfg)
     tr = ServoLoop(machine, cfg).run({axis: OpenLoop(command=u)}).axes[axis]
     steps = np.diff(tr.true_um)[4:-1]
@@ -81,18 +82,18 @@ def identify(machine, axis, duration_s=2.0):
 
 @pytest.mark.slow
 def test_identification_of_the_shipped_machine_lands_on_the_calibration_target(machine):
-    """The drive's gain and latency were calibrated (tools/calibrate_drive.py) so that the
-    reproduce identification gives the paper's alpha1, alpha2 on x; 5 % is the issue's
-    acceptance band (a 10 % gain error moves alpha2 by 9 %; measured on x 6.365e-6, -4.6 %, and
-    0.00325, -1.5 %). z is not calibrated separately: its lighter slide loses more of each move
-    to the pre-sliding spring-back (measured with the undamped elasto-plastic elements alpha1
-    5.40e-6, -19 %; alpha2 0.00418, +27 %), so its bands are 25 % and 35 %."""
+    """The drive's gains (one per axis) and its latency (one: one servo computer) were
+    calibrated (tools/calibrate_drive.py) so that the reproduce identification gives the
+    paper's alpha1, alpha2; 5 % is the acceptance band where a value was fitted (a 10 % gain
+    error moves alpha2 by 9 %; measured on x alpha1 +4.9 %, alpha2 0.0 %, on z alpha2 +0.6 %).
+    z's alpha1 follows from x's latency: its lighter slide settles sooner (measured -14.8 %),
+    so its band is 25 %."""
     fx = identify(machine, "x")
     assert fx.alpha1 == pytest.approx(PAPER_ALPHA1, rel=0.05)
     assert fx.alpha2 == pytest.approx(PAPER_ALPHA2, rel=0.05)
     fz = identify(machine, "z")
     assert fz.alpha1 == pytest.approx(PAPER_ALPHA1, rel=0.25)
-    assert fz.alpha2 == pytest.approx(PAPER_ALPHA2, rel=0.35)
+    assert fz.alpha2 == pytest.approx(PAPER_ALPHA2, rel=0.05)
     # the README quotes reproduce's identification (tools/readme_results.py copies REPORT.md's
     # table, which prints 4 significant digits): it must be this machine's
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()

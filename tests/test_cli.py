@@ -28,7 +28,7 @@ def _heavy(names: set[str]) -> list[str]:
 @pytest.mark.cli
 @pytest.mark.parametrize("args, code, needle", [
     (["--help"], 0, "usage: microlathe"),
-    (["run", "--help"], 0, "sim.friction {native,stribeck}"),  # the registry's help
+    (["run", "--help"], 0, "drive.sequence {smooth,threshold}"),  # the registry's help
     (["run", "--trajectory", "step", "--controller", "pid"], 2, "unknown controller 'pid'"),
     (["feed", "--axis", "y"], 2, "invalid choice: 'y'"),
 ])
@@ -77,16 +77,18 @@ def test_feed_json_reports_the_papers_feed_rate():
     out = strict_loads(microlathe("feed", "--axis", "x", "--duration", "0.5", "--json").stdout)
     for key in ("travel_um", "velocity_mm_s", "step_um_mean", "sim_s", "wall_s", "rtf"):
         assert key in out
-    # the paper: 0.4 mm/s at 200 Hz full stroke, so 2 um a step; 6 %: the swing was
+    # the paper: 0.4 mm/s at 200 Hz full stroke, so 2 um a cycle; 6 %: the swing was
     # calibrated to it as the mean of both axes (model/README.md), and their spring-back differs
-    # (x measured 4.2 % fast, z 4.7 % slow); the remainder is the last cycle's latency
+    # (x measured 4.4 % fast, z 5.2 % slow); the remainder is the last cycle's latency
     assert out["velocity_mm_s"] == pytest.approx(0.4, rel=0.06)
-    assert out["step_um_mean"] == pytest.approx(0.4e3 / 200, rel=0.06)
+    assert out["move_um_mean"] == pytest.approx(0.4e3 / 200, rel=0.06)
     assert out["sim_s"] == pytest.approx(0.5)
-    # 100 cycles were commanded; the last push is cut off by the 1.75 ms command latency, so
-    # the travel lies between 99 and 100 full steps
-    assert out["cycles"] == 100
-    steps = out["travel_um"] / out["step_um_mean"]
+    # 100 cycles were commanded, steps and fine moves in turn (the PZT's range holds one full
+    # fine move after a step); the last push is cut off by the command latency, so the travel
+    # lies between 99 and 100 mean moves
+    assert out["cycles"] + out["fine_cycles"] == 100
+    assert out["cycles"] == 50
+    steps = out["travel_um"] / out["move_um_mean"]
     assert 99.0 < steps < 100.0
     assert out["wall_s"] > 0 and out["rtf"] > 0
 

@@ -5,7 +5,7 @@ import pytest
 
 from controllers import OpenLoop, Playback
 from microlathe_sim import AXES, RunConfig, ServoLoop
-from microlathe_sim.machine.drive import STEP
+from microlathe_sim.machine.drive import FINE, STEP
 from microlathe_sim.servo import full_stroke_command
 
 PAPER_FEED_MM_S = 0.4  # [paper] 200 Hz cycle, 0.4 mm/s
@@ -41,14 +41,23 @@ def test_holding_drift_below_one_nanometre(machine, friction):
 
 @pytest.mark.parametrize("axis", AXES)
 @pytest.mark.parametrize("sign", [1, -1])
-def test_full_stroke_feeds_at_the_papers_rate(machine, axis, sign):
-    cfg = RunConfig(duration_s=0.5)
-    r = ServoLoop(machine, cfg).run({axis: OpenLoop(command=sign * _full_command(machine, cfg))})
+@pytest.mark.parametrize("sequence", ["smooth", "threshold"])
+def test_full_stroke_feeds_at_the_papers_rate(machine, axis, sign, sequence):
+    cfg = RunConfig(duration_s=0.5, drive_sequence=sequence)
+    u = sign * full_stroke_command(machine, cfg, axis)
+    r = ServoLoop(machine, cfg).run({axis: OpenLoop(command=u)})
     x = r.axes[axis].true_um
     velocity_mm_s = (x[-1] - x[0]) * 1e-3 / r.sim_s
-    # 6 %: calibrated as the mean of both axes; x runs 5.3 % fast, z 5.3 % slow (model/README)
-    assert sign * velocity_mm_s == pytest.approx(PAPER_FEED_MM_S, rel=0.06)
-    assert np.all(r.axes[axis].mode[:-1] == STEP)
+    # 6 %: the swing is calibrated to the paper's feed as the mean of both axes under the
+    # smooth sequence (model/README: x 4.8 % fast, z 4.8 % slow); the threshold sequence's full
+    # step is the same swing, one step a cycle, not calibrated: 12 % (measured x +8.9 %)
+    band = 0.06 if sequence == "smooth" else 0.12
+    assert sign * velocity_mm_s == pytest.approx(PAPER_FEED_MM_S, rel=band)
+    modes = r.axes[axis].mode[:-1]
+    if sequence == "threshold":
+        assert np.all(modes == STEP)
+    else:  # a fine move of the full move fits in the PZT's range after each step
+        assert set(modes) == {FINE, STEP} and np.all(modes[1:] != modes[:-1])
     # no back-slip: the slide never moves against the feed direction between samples
     assert np.all(sign * np.diff(x) > 0)
     other = r.axes["z" if axis == "x" else "x"].true_um
@@ -77,7 +86,7 @@ def test_shorter_commands_give_proportionally_shorter_steps(machine_rigid):
     offset -F/k (the spring-back of the PZT). With pre-sliding the offset grows by the
     contacts' spring-back (tests/test_presliding.py)."""
     mach = machine_rigid
-    cfg = RunConfig(duration_s=0.1, hysteresis=False)
+    cfg = RunConfig(duration_s=0.1, hysteresis=False, drive_sequence="threshold")
     full = _full_command(mach, cfg)
     moves, steps = [], []
     for fraction in (0.3, 0.5, 0.75, 1.0):

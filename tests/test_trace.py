@@ -129,14 +129,16 @@ def test_feed_writes_its_trace_and_settings(tmp_path):
 def test_a_physics_trace_covers_its_window(tmp_path):
     out = tmp_path / "p.csv"
     microlathe("feed", "--duration", "0.03", "--trace-physics", out, "--trace-window",
-               "0.01:0.015")
+               "0.01:0.02")
     df = pd.read_csv(out, comment="#")
     assert list(df.columns) == list(PHYSICS_COLUMNS)
     dt = trace.read_meta(out)["run"]["timestep_s"]
-    # one row per physics step of the 5 ms window (the bounds within a step)
-    assert abs(len(df) - 0.005 / dt) <= 1
-    assert 0.01 <= df["time_s"].min() and df["time_s"].max() <= 0.015 + dt
-    assert set(df["x_clamp_engaged"]) == {0, 1}  # a full-stroke step releases the clamp
+    # one row per physics step of the 10 ms window (the bounds within a step)
+    assert abs(len(df) - 0.01 / dt) <= 1
+    assert 0.01 <= df["time_s"].min() and df["time_s"].max() <= 0.02 + dt
+    # at full stroke the drive steps every other cycle (a fine move fits between): the step
+    # releases the clamp
+    assert set(df["x_clamp_engaged"]) == {0, 1}
 
 
 @pytest.mark.parametrize("args, needle", [

@@ -101,7 +101,7 @@ def test_the_controller_gets_the_encoders_counts_not_the_true_position(machine):
 
 def test_drive_plans_the_four_phase_cycle(machine):
     drive = StepFeedDrive(machine.design, phase_s=1.25e-3, command_gain_um=1.0,
-                          fine_threshold_um=0.4, hysteresis=False)
+                          fine_threshold_um=0.4, hysteresis=False, sequence="threshold")
     stroke = machine.design.pzt_stroke_m
     p = drive.plan(100.0)  # saturates at the full step
     assert p.mode == STEP and p.move_m == pytest.approx(stroke)
@@ -145,10 +145,14 @@ def test_result_arrays_have_servo_rate_shapes(machine):
     steps = int(round(0.01 / machine.timestep_s))
     assert tr.time_s.shape == (steps,)
     np.testing.assert_allclose(np.diff(tr.time_s), machine.timestep_s, rtol=1e-6)
-    # the clamp is released in phase 0 of a step cycle and engaged otherwise: the flags are
-    # the clamping stage's friction MuJoCo integrated with, not the plan's intention
-    assert not np.any(tr.clamp_engaged["x"][tr.phase == 0])
-    assert np.all(tr.clamp_engaged["x"][tr.phase > 0])
+    # the clamp is released in phase 0 of a step cycle and engaged otherwise (a fine cycle,
+    # every other one at full stroke): the flags are the clamping stage's friction MuJoCo
+    # integrated with, not the plan's intention
+    cycle = np.floor((tr.time_s - 1e-9) / 0.005).astype(int)  # cycle k plans at sample k
+    stepping = ax.mode[cycle] == STEP
+    released = ~tr.clamp_engaged["x"]
+    assert np.any(stepping) and np.any(~stepping)
+    np.testing.assert_array_equal(released, stepping & (tr.phase == 0))
     assert np.all(tr.clamp_engaged["z"])  # the idle axis never releases
 
 
@@ -193,7 +197,7 @@ def test_drive_saturates_both_ways_and_keeps_fine_moves_inside_the_pzt_range(mac
     """Surviving mutants of the mutation run: the negative saturation and the PZT's range in
     fine mode were never exercised."""
     drive = StepFeedDrive(machine.design, phase_s=1.25e-3, command_gain_um=1.0,
-                          fine_threshold_um=0.4, hysteresis=False)
+                          fine_threshold_um=0.4, hysteresis=False, sequence="threshold")
     stroke = machine.design.pzt_stroke_m
     assert drive.plan(-100.0).move_m == pytest.approx(-stroke)
     assert drive.move_for(-100.0) == pytest.approx(-stroke)
@@ -222,3 +226,65 @@ def test_drive_starts_demagnetised_and_idles_with_no_move(machine):
     idle = drive.plan(0.0)
     assert idle.mode == IDLE and idle.move_m == 0.0 and idle.clamp == (True,) * 4
     assert len(p.clamp) == 4 and len(p.rates_m_s) == 4
+
+
+def _spring_back_m(design) -> float:
+    """The smooth steps' added swing for the shipped two-element contacts, by hand: the PZT
+    force swings by F + F_r; the main contact unloads on Masing's rule, twice its virgin
+    displacement at (F + F_r)/2, on the first piece of the curve (stiffness 1.5 F / delta,
+    valid below 0.75 F); the engaged clamp's contact takes F + F_r on its first piece too."""
+    f, fr, fc = (design.main_friction_n, design.clamp_released_friction_n,
+                 design.clamp_engaged_friction_n)
+    delta = design.guide_presliding_m
+    swing = f + fr
+    assert swing / 2 <= 0.75 * f and swing <= 0.75 * fc  # the first pieces
+    return (swing / design.pzt_stiffness_n_per_m + 2 * (swing / 2) / (1.5 * f / delta)
+            + swing / (1.5 * fc / delta))
+
+
+def test_smooth_drive_moves_with_the_pzt_first_and_sizes_its_steps_for_the_spring_back(machine):
+    """The smooth sequence: a move the PZT has the range for is a fine move of any size; the
+    step that re-centres the PZT swings by the move plus the spring-back (computed here by
+    hand from the design) and starts at 80 % of the range on the far side."""
+    design = machine.design
+    drive = StepFeedDrive(design, phase_s=1.25e-3, command_gain_um=1.0,
+                          fine_threshold_um=0.4, hysteresis=False, sequence="smooth")
+    loss = _spring_back_m(design)
+    assert drive.loss_m == pytest.approx(loss, rel=1e-9)
+    full = design.pzt_stroke_m - loss  # the full move: its step swings by the stroke
+    p = drive.plan(100.0)
+    assert p.mode == FINE and p.move_m == pytest.approx(full) and all(p.clamp)
+    assert p.rates_m_s[2] * 1.25e-3 == pytest.approx(full)
+    p = drive.plan(100.0)  # 2 full moves do not fit in the 3.25 um half range: a step
+    assert p.mode == STEP and p.clamp == (False, True, True, True)
+    start = full + p.rates_m_s[0] * 1.25e-3
+    assert start == pytest.approx(-0.8 * design.pzt_range_m / 2)
+    assert p.rates_m_s[2] * 1.25e-3 == pytest.approx(design.pzt_stroke_m)
+    # 40 small moves one way: fine until the range is used, the extension always inside it
+    drive.reset()
+    ext = 0.0
+    modes = []
+    for _ in range(40):
+        q = drive.plan(0.45)
+        modes.append(q.mode)
+        ext += sum(r * 1.25e-3 for r in q.rates_m_s)
+        assert abs(ext) <= design.pzt_range_m / 2 + 1e-12
+    assert modes[:7] == [FINE] * 7 and modes[7] == STEP  # 7 x 0.45 = 3.15 um of 3.25
+
+
+def test_smooth_steps_extend_the_pzt_by_its_rise_gain_times_the_move(machine):
+    """With hysteresis, the step's push must extend the PZT by what a fine move of the same
+    d would (its gain on a long rise, the PI model's weights summed) plus the spring-back: the
+    drive inverts the PI model for the input swing; the forward model, evaluated here on the
+    push's input, must give that extension."""
+    design = machine.design
+    drive = StepFeedDrive(design, phase_s=1.25e-3, command_gain_um=1.0,
+                          fine_threshold_um=0.4, hysteresis=True, sequence="smooth")
+    pi = PrandtlIshlinskii.for_loop(design.pzt_stroke_m / 2, design.pzt_hysteresis_ratio)
+    gain = float(pi.w.sum())
+    assert gain > 1.05  # the hysteresis really changes the swing
+    d = 1.2e-6
+    while (p := drive.plan(d / 1e-6)).mode != STEP:
+        pass
+    push = p.rates_m_s[2] * 1.25e-3
+    assert push == pytest.approx(gain * d + _spring_back_m(design), rel=1e-6)

@@ -100,13 +100,22 @@ def _drive_curve_arguments(p) -> None:
     p.add_argument("--axis", choices=AXES, default="x", help="slide to drive (default x)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="write drive_curve.json and drive_curve.png there")
+    p.add_argument("--band", action="store_true",
+                   help="also run the ladder under every pre-sliding law (guide.presliding_law) "
+                        "and, under the smooth sequence, the threshold sequence: the band the "
+                        "contact law's form leaves open, and the hole the smooth steps close")
     common_options(p)
     machine_set_option(p)
     trace_options(p, physics=False)
 
 
 def run_drive_curve(args, outcome) -> dict:
-    from microlathe_sim.experiments.drive_curve import identify_drive
+    from microlathe_sim.experiments.drive_curve import (
+        curve_band,
+        identify_drive,
+        measure_moves,
+        test_moves_um,
+    )
     from microlathe_sim.servo import collect_results
 
     settings = machine_settings(args)
@@ -120,9 +129,20 @@ def run_drive_curve(args, outcome) -> dict:
         write_traces(args, outcome, runs[0], settings, columns=concatenated(runs),
                      meta={"runs": [{"run": i, "commanded_move_um": v}
                                     for i, v in enumerate(d)]})
-    out = {"axis": args.axis, "commanded_move_um": d, "move_um": moves,
+    cfg = settings.run_config(machine, 1.0)
+    out = {"axis": args.axis, "sequence": cfg.drive_sequence,
+           "presliding_law": machine.design.guide_presliding_law,
+           "commanded_move_um": d, "move_um": moves,
            "model_move_um": [model.move_um(v) for v in d],
-           "compensated_gain": model.target_gain, "model": model.to_dict()}
+           "compensated_gain": model.target_gain, "model": model.to_dict(),
+           "test_moves_um": test_moves_um(args.axis, cfg.servo_period_s)}
+    if args.band:
+        out["band"] = curve_band(settings, args.axis, ladder_um=d, model_path=args.model)
+        if cfg.drive_sequence == "smooth":
+            old = settings.with_run(drive_sequence="threshold")
+            out["threshold_move_um"] = measure_moves(
+                machine, args.axis, old.run_config(machine, 1.0), ladder_um=d,
+                add_full=False)[1].tolist()
     if args.out:
         from microlathe_sim.output.figures import drive_curve_figure
 
@@ -132,7 +152,7 @@ def run_drive_curve(args, outcome) -> dict:
             folder.mkdir(parents=True, exist_ok=True)
             (folder / "drive_curve.json").write_text(dumps(out, indent=2))
             return [folder / "drive_curve.json",
-                    drive_curve_figure(model, folder / "drive_curve.png", args.axis)]
+                    drive_curve_figure(model, folder / "drive_curve.png", args.axis, out)]
 
         out["files"] = [str(p) for p in outcome.save(write, Path(args.out), "--out",
                                                       folder=True)]
@@ -272,10 +292,12 @@ CHECK = Command(
     "is a problem.", _check_arguments, run_check, prints="own",
     preload=("microlathe_sim.nc.check",))
 DRIVE_CURVE = Command(
-    "drive-curve", "identify the drive's move per cycle (for pi_hc, rm_hc)",
+    "drive-curve", "the drive's move per cycle against the command (and its model for pi_hc)",
     "Hold a ladder of steady commands on one axis, open loop, read each one's mean move per "
-    "cycle off the encoder, and fit the per-cycle model that pi_hc and rm_hc invert (fine "
-    "gain, steps as a PI loading curve).", _drive_curve_arguments, run_drive_curve,
+    "cycle off the encoder, mark the moves the paper's four tests ask for, and fit the "
+    "per-cycle model that pi_hc and rm_hc invert (fine gain, steps as a PI loading curve). "
+    "--band adds the curve under each pre-sliding law and the threshold sequence's.",
+    _drive_curve_arguments, run_drive_curve,
     outputs=("out", "trace"), preload=(*SIMULATION, "microlathe_sim.experiments.drive_curve"),
     preload_more=lambda args: [*FIGURES, "microlathe_sim.output.figures"] if args.out else [])
 RUN = Command(

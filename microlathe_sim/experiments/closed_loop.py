@@ -143,7 +143,7 @@ def make_controller(name, machine: Machine, config: RunConfig,
     if spec.learns and reference_period_s is None:
         raise MicrolatheError(f"--controller {spec.name} learns over the periods of a periodic "
                               "reference: use it with --trajectory sine or circle")
-    ctl = _make_base(spec, machine, config, kwargs)
+    ctl = _make_base(spec, machine, config, kwargs, axis)
     for wrapper in spec.wrappers:
         try:
             if wrapper == "hc":
@@ -167,11 +167,12 @@ def make_controller(name, machine: Machine, config: RunConfig,
     return ctl
 
 
-def _make_base(spec: ControllerSpec, machine: Machine, config: RunConfig, kwargs) -> object:
+def _make_base(spec: ControllerSpec, machine: Machine, config: RunConfig, kwargs,
+               axis: str = "x") -> object:
     """The innermost controller of ``spec``, from its family's keyword arguments."""
     kw = dict(kwargs or {})
     kw.setdefault("period_s", config.servo_period_s)
-    kw.setdefault("output_limit", full_stroke_command(machine, config))
+    kw.setdefault("output_limit", full_stroke_command(machine, config, axis))
     if spec.user:
         return _build_user(spec, kw)
     if spec.base == "none":

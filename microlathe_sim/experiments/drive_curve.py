@@ -23,6 +23,7 @@ import numpy as np
 
 from controllers import OpenLoop
 from controllers.hysteresis import StepFeedModel, fit_play_model
+from microlathe_sim.machine.drive import full_move_m
 from microlathe_sim.servo import RunConfig, ServoLoop
 
 LADDER_UM = (0.1, 0.2, 0.3, 0.38, 0.45, 0.6, 0.7, 0.8, 0.9, 1.0, 1.2, 1.5, 1.8, 2.1)
@@ -32,16 +33,20 @@ SETTLE_S = 0.05
 STEP_THRESHOLDS = 12
 
 def measure_moves(machine, axis: str, config: RunConfig, ladder_um=LADDER_UM,
-                  run_s: float = RUN_S,
-                  settle_s: float = SETTLE_S) -> tuple[np.ndarray, np.ndarray]:
+                  run_s: float = RUN_S, settle_s: float = SETTLE_S,
+                  add_full: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """The ladder's commanded moves d and the mean move per cycle each made [um], read off the
     encoder. ``config`` is the run's (servo period, latency, encoder noise); its duration is
-    replaced by ``run_s``."""
+    replaced by ``run_s``. ``add_full``: the full move is added and rungs above it dropped;
+    else the ladder is run as given (to compare machines on one ladder)."""
     cfg = dataclasses.replace(config.resolve(machine), duration_s=run_s, trace_window_s=None)
-    gain = cfg.command_gain_um
-    full = machine.design.pzt_stroke_m * 1e6
-    d = np.array(sorted({*ladder_um, full}))
-    d = d[d <= full]
+    gain = cfg.gain_um(axis)
+    full = full_move_m(machine.design, cfg.drive_sequence, cfg.hysteresis) * 1e6
+    if add_full:
+        d = np.array(sorted({*ladder_um, full}))
+        d = d[d <= full]
+    else:
+        d = np.asarray(ladder_um, dtype=float)
     moves = []
     for di in d:
         r = ServoLoop(machine, cfg).run({axis: OpenLoop(command=di / gain)},
@@ -75,8 +80,60 @@ def identify_drive(machine, axis: str, config: RunConfig) -> StepFeedModel:
     hand the model to every run that needs it."""
     cfg = config.resolve(machine)
     d, moves = measure_moves(machine, axis, cfg)
-    model = fit_drive(d, moves, command_gain_um=cfg.command_gain_um,
+    model = fit_drive(d, moves, command_gain_um=cfg.gain_um(axis),
                       fine_threshold_um=cfg.fine_threshold_um,
-                      full_step_um=machine.design.pzt_stroke_m * 1e6)
+                      full_step_um=full_move_m(machine.design, cfg.drive_sequence,
+                                               cfg.hysteresis) * 1e6)
     model.ladder = {"d_um": d.tolist(), "move_um": moves.tolist()}
     return model
+
+
+TEST_NAMES = ("linear", "sine", "step", "circle")
+
+
+def test_moves_um(axis: str, period_s: float = 0.005) -> dict[str, dict[str, float]]:
+    """The moves per servo period that the paper's four tests ask of ``axis`` [um]: the
+    reference's increments over each period, their median (of the moving periods) and
+    largest. The step's 100 um asks for the full move until it is made; its increment here is
+    the reference's own (one jump), so its row gives the jump."""
+    from microlathe_sim.experiments.trajectories import TRAJECTORIES
+
+    out = {}
+    for name in TEST_NAMES:
+        traj = TRAJECTORIES[name]
+        refs = traj.references(axis)
+        if axis not in refs:
+            continue
+        t = np.arange(0.0, traj.default_duration_s + period_s / 2, period_s)
+        inc = np.abs(np.diff(refs[axis](t)))
+        if name == "step":  # asks for the full move until it is nearly there
+            inc = np.r_[float(refs[axis](np.array([0.0]))[0]), inc]
+        moving = inc[inc > 1e-9]
+        out[name] = {"median_um": float(np.median(moving)), "max_um": float(moving.max())}
+    return out
+
+
+def curve_band(settings, axis: str, ladder_um=None, laws=None, model_path=None) -> dict:
+    """The drive's curve under each pre-sliding law (``guide.presliding_law``), the run's
+    sequence and settings otherwise: ``{law: {"d_um": [...], "move_um": [...]}}``, and the
+    band's lower and upper edge (the smallest and largest move over the laws at each d)."""
+    from microlathe_sim.machine.friction import PRESLIDING_LAWS
+
+    laws = tuple(laws or PRESLIDING_LAWS)
+    curves = {}
+    for law in laws:
+        machine = _machine_with_law(settings, law, model_path)
+        cfg = settings.run_config(machine, RUN_S)
+        d, moves = measure_moves(machine, axis, cfg, **(
+            {"ladder_um": ladder_um, "add_full": False} if ladder_um is not None else {}))
+        curves[law] = {"d_um": d.tolist(), "move_um": moves.tolist()}
+    stack = np.array([c["move_um"] for c in curves.values()])
+    return {"laws": curves, "lower_um": stack.min(axis=0).tolist(),
+            "upper_um": stack.max(axis=0).tolist(),
+            "d_um": next(iter(curves.values()))["d_um"]}
+
+
+def _machine_with_law(settings, law: str, model_path=None):
+    changed = dataclasses.replace(settings, machine=settings.machine.replace(
+        guide_presliding_law=law))
+    return changed.load_machine(model_path)

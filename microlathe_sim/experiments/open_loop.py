@@ -15,7 +15,7 @@ import numpy as np
 from controllers import OpenLoop, Playback
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.machine import AXES
-from microlathe_sim.machine.drive import STEP
+from microlathe_sim.machine.drive import FINE, STEP
 from microlathe_sim.servo import RunConfig, ServoLoop, full_stroke_command
 from microlathe_sim.servo.result import RunResult
 
@@ -24,14 +24,16 @@ def feed(machine, config: RunConfig, axis: str, *, stroke: float = 1.0,
          reverse: bool = False) -> tuple[dict, RunResult]:
     """``stroke`` (0 < stroke <= 1) of the full step on ``axis``, every cycle, open loop, for
     ``config.duration_s``: the figures (``travel_um``, ``velocity_mm_s``, ``step_um_mean`` of
-    the stepping cycles, ...) and the run."""
+    the stepping cycles, ``move_um_mean`` of all, ``cycles`` that stepped, ``fine_cycles``
+    that moved the PZT alone, ...) and the run."""
     if not 0 < stroke <= 1.0:
         raise MicrolatheError(f"--stroke must be at most 1 (full stroke), got {stroke:g}")
-    u = (-1.0 if reverse else 1.0) * stroke * full_stroke_command(machine, config)
+    u = (-1.0 if reverse else 1.0) * stroke * full_stroke_command(machine, config, axis)
     result = ServoLoop(machine, config).run({axis: OpenLoop(command=u)})
     tr = result.axes[axis]
     travel = float(tr.true_um[-1] - tr.true_um[0])
-    steps = np.diff(tr.true_um)[1:][tr.mode[:-1][1:] == STEP]
+    moves = np.diff(tr.true_um)[1:]
+    steps = moves[tr.mode[:-1][1:] == STEP]
     return {
         "axis": axis,
         "command": u,
@@ -40,7 +42,9 @@ def feed(machine, config: RunConfig, axis: str, *, stroke: float = 1.0,
         "velocity_mm_s": travel * 1e-3 / result.sim_s,
         "step_um_mean": float(np.mean(steps)) if steps.size else 0.0,
         "step_um_std": float(np.std(steps)) if steps.size else 0.0,
+        "move_um_mean": float(np.mean(moves)) if moves.size else 0.0,
         "cycles": int(np.count_nonzero(tr.mode[:-1] == STEP)),
+        "fine_cycles": int(np.count_nonzero(tr.mode[:-1] == FINE)),
         "sim_s": result.sim_s,
         "wall_s": result.wall_s,
         "rtf": result.rtf,
@@ -77,8 +81,9 @@ class HoldPlan:
 def hold(machine, config: RunConfig, axis: str, plan: HoldPlan) -> tuple[dict, RunResult]:
     """Push both axes ``plan.feed_first`` full cycles, settle, then hold with the drive idle:
     the drift, the largest excursion and the settling of each axis [nm], and the run."""
-    pushes = [full_stroke_command(machine, config)] * plan.feed_first
-    result = ServoLoop(machine, config).run({a: Playback(commands=pushes) for a in AXES})
+    result = ServoLoop(machine, config).run(
+        {a: Playback(commands=[full_stroke_command(machine, config, a)] * plan.feed_first)
+         for a in AXES})
     start = plan.lead  # first sample of the hold: the drive is idle from here on
     out = {"axis": axis, "feed_first_cycles": plan.feed_first,
            "settle_s": (plan.lead - plan.pushed) * plan.period_s}

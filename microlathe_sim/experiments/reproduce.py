@@ -41,8 +41,10 @@ PAPER = {
 }
 CALIBRATED = {
     "pzt_stroke_m": "the full step's feed to the paper's 0.4 mm/s at 200 Hz",
-    "drive_command_gain_um": "identified alpha2 to the paper's 0.0033",
-    "drive_command_latency_s": "identified alpha1 to the paper's 6.67e-6 (x axis)",
+    "drive_command_gain_um": "identified alpha2 to the paper's 0.0033 (x axis)",
+    "drive_command_gain_z_um": "identified alpha2 to the paper's 0.0033 (z axis)",
+    "drive_command_latency_s": "identified alpha1 to the paper's 6.67e-6 (x axis; one "
+                               "latency for both axes: one servo computer)",
 }
 """The machine's values calibrated to the paper's own numbers (model/README.md gives the
 procedure): what they were fitted to."""
@@ -138,7 +140,7 @@ def task_fine(xml: str, run_fields: dict | None = None) -> list[dict]:
 
     machine = worker_machine(xml)
     cfg = RunConfig(duration_s=0.03, **(run_fields or {}))
-    gain = cfg.resolve(machine).command_gain_um
+    gain = cfg.resolve(machine).gain_um("x")
     out = []
     for d_um in FINE_MOVES_UM:
         x = ServoLoop(machine, cfg).run({"x": Playback(commands=[d_um / gain])}).axes["x"].true_um
@@ -164,7 +166,8 @@ def _stability(ident: dict, omega_n: float, discretization: str) -> float:
                  .max_pole_magnitude)
 
 
-def operating_point_command(machine: Machine, run_fields: dict | None = None) -> float:
+def operating_point_command(machine: Machine, run_fields: dict | None = None,
+                            axis: str = "x") -> float:
     """The PRBS amplitude of the identification at the tests' operating point: the command of
     the linear test's move per servo period (100 um/s x 5 ms = 0.5 um) with the machine's
     command gain. The paper's identification signal (+-0.8) moves 0.8 x the gain a cycle, a
@@ -172,7 +175,7 @@ def operating_point_command(machine: Machine, run_fields: dict | None = None) ->
     from microlathe_sim.experiments.trajectories import LINEAR_SPEED_UM_S
 
     cfg = RunConfig(**(run_fields or {})).resolve(machine)
-    return LINEAR_SPEED_UM_S * cfg.servo_period_s / cfg.command_gain_um
+    return LINEAR_SPEED_UM_S * cfg.servo_period_s / cfg.gain_um(axis)
 
 
 def seed_variant(ident: dict, seed: int, run_fields: dict) -> tuple[dict, dict]:
@@ -238,12 +241,12 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
     bar = Progress(2 * len(AXES) + 1 + 2 * len(plan.scan_omega_n) + n_runs, prefix="reproduce ",
                    enabled=progress)
     with TaskPool(workers) as pool:
-        op_u = operating_point_command(machine, run_fields)
         idents = pool.run(task_identify, [
             (f"identify {a}", (xml, a, plan.identification_s, plan.prbs_amplitude, run_fields))
             for a in AXES] + [
-            (f"identify {a} at the tests' speed", (xml, a, plan.identification_s, op_u,
-                                                   run_fields))
+            (f"identify {a} at the tests' speed",
+             (xml, a, plan.identification_s, operating_point_command(machine, run_fields, a),
+              run_fields))
             for a in AXES], bar)
         fine = pool.run(task_fine, [("fine positioning", (xml, run_fields))], bar)[
             "fine positioning"]
@@ -336,7 +339,8 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
         op = idents[f"identify {a} at the tests' speed"]
         identification[a]["at_operating_point"] = {
             k: op[k] for k in ("alpha1", "alpha2", "fit_ratio", "signal")}
-        identification[a]["at_operating_point"]["command"] = op_u
+        identification[a]["at_operating_point"]["command"] = operating_point_command(
+            machine, run_fields, a)
     cfg = RunConfig(**run_fields).resolve(machine)
     des = machine.design
     stribeck = cfg.friction == "stribeck"
@@ -365,6 +369,9 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                         "fitted_to": CALIBRATED},
         "paper": PAPER,
         "machine": {"command_gain_um": cfg.command_gain_um,
+                    "command_gain_z_um": cfg.command_gain_z_um,
+                    "drive_sequence": cfg.drive_sequence,
+                    "presliding_law": des.guide_presliding_law,
                     "command_latency_s": cfg.command_latency_s,
                     "fine_threshold_um": cfg.fine_threshold_um,
                     "timestep_s": machine.timestep_s,

@@ -18,15 +18,31 @@ phase   step mode                   fine mode                  idle
 ======  ==========================  =========================  =========================
 
 Command mapping (the servo's ``u`` is the paper's eq. 10 input): the commanded move of a cycle is
-``d = u * command_gain_um`` micrometres, saturated at the full-step swing ``pzt_stroke`` (the
-model's ``pzt_stroke_m``, calibrated so that the full step feeds the paper's 0.4 mm/s at 200 Hz).
-The gain is the model's ``drive_command_gain_um`` (micrometres per unit of ``u``), calibrated so
-that identification on the machine gives the paper's alpha2; see model/README.md.
-Moves with ``|d|`` below ``fine_threshold_um`` are made by the feed PZT alone, clamp engaged
-(fine mode), as long as the PZT stays inside its range; otherwise the drive steps, which also
-re-centres the PZT. Friction gives fine positioning a dead band: the PZT must first change its
-force by up to twice the main slide's friction (on a reversal) before the slide moves, i.e. up to
+``d = u * command_gain_um`` micrometres (the PZT's nominal extension), saturated at the full
+move (:func:`full_move_m`; from the full-step swing ``pzt_stroke``, the model's
+``pzt_stroke_m``, calibrated so that the full command feeds the paper's 0.4 mm/s at 200 Hz).
+The gain is the model's ``drive_command_gain_um`` (x) and ``drive_command_gain_z_um`` (z),
+micrometres per unit of ``u``, calibrated so that identification on the machine gives the
+paper's alpha2; see model/README.md. Under ``threshold``, moves with ``|d|`` below
+``fine_threshold_um`` are made by the feed PZT alone, clamp engaged (fine mode), as long as
+the PZT stays inside its range; otherwise the drive steps, which also re-centres the PZT.
+Friction gives fine positioning a dead band: the PZT must first change its force by up to
+twice the main slide's friction (on a reversal) before the slide moves, i.e. up to
 ``2 F_friction / k`` of extension.
+
+Two step sequences (``drive.sequence``):
+
+* ``smooth`` (the default): the feed PZT makes every move it has the range for, clamp engaged
+  (fine mode, any size up to the full move); when the PZT would leave its range the drive
+  steps, and the step's swing is what a fine move of d extends the PZT by (its gain on a long
+  rise, every play operator of the hysteresis moving) plus the mechanism's spring-back
+  (:func:`step_loss_m`), starting near the end of the PZT's range so that the fine moves
+  after it have room. The move per cycle is then the commanded one, step or fine, and the
+  command-to-move curve is monotone from 0 to the full move (``pzt_stroke`` minus the
+  spring-back, the same top speed).
+* ``threshold`` (the earlier drive): fine mode below ``fine_threshold_um``, else a step of swing
+  d centred on the PZT's zero. A step loses the spring-back, so commands of 0.45-0.7 um a cycle
+  make no move at all (docs/machine.md, "The drive's curve").
 
 The PZT amplifier is slew-rate limited (current-limited): the feed actuator's activation is its
 extension and the control its rate, so each phase is a linear ramp computed here once per phase;
@@ -39,11 +55,45 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from microlathe_sim.machine.friction import presliding_elements, virgin_displacement_m
 from microlathe_sim.machine.hysteresis import NoHysteresis, PrandtlIshlinskii
 from microlathe_sim.machine.model import Design
 
 IDLE, FINE, STEP = 0, 1, 2
 PHASES = 4
+SEQUENCES = ("smooth", "threshold")
+RANGE_MARGIN = 0.8
+"""A ``smooth`` step starts at this fraction of the PZT's half range on the side it pushes
+from, so that the push ends low in the range and the fine moves after it have room."""
+
+
+def step_loss_m(design: Design) -> float:
+    """The move a step cycle loses to the mechanism's compliance [m], from the design alone.
+
+    Between the push (clamp engaged, the main slide sliding at its friction F) and the next
+    release (clamp open, the clamping stage retracting against its released friction F_r), the
+    feed PZT's force on the main slide swings by F + F_r; three compliances take that swing
+    out of the PZT's extension:
+
+    * the main contact's spring-back when the push ends: on Masing's rule (the Maxwell-slip
+      contacts obey it) twice its virgin displacement at (F + F_r)/2;
+    * the engaged clamp contact's pre-sliding under the push, its virgin displacement at F + F_r
+      (it engages fresh each cycle);
+    * the feed PZT's own compression, (F + F_r)/k.
+
+    Rigid contacts (no pre-sliding) leave the PZT's term alone.
+    """
+    f_main, f_rel = design.main_friction_n, design.clamp_released_friction_n
+    swing = f_main + f_rel
+    loss = swing / design.pzt_stiffness_n_per_m
+    delta = design.guide_presliding_m
+    if delta > 0:
+        law = design.guide_presliding_law
+        main = presliding_elements(law, f_main, delta)
+        loss += 2 * virgin_displacement_m(main, f_main, swing / 2)
+        f_clamp = design.clamp_engaged_friction_n
+        loss += virgin_displacement_m(presliding_elements(law, f_clamp, delta), f_clamp, swing)
+    return float(loss)
 
 
 @dataclass(frozen=True)
@@ -74,14 +124,20 @@ class StepFeedDrive:
         design: the machine's resolved design values.
         phase_s: duration of one phase [s] (a quarter of the cycle).
         command_gain_um: commanded move per unit of ``u`` [um].
-        fine_threshold_um: moves below this are made in fine mode [um].
+        fine_threshold_um: under ``threshold``, moves below this are made in fine mode [um].
         hysteresis: model the feed PZT's hysteresis (ratio from the design).
+        sequence: ``smooth`` or ``threshold`` (:data:`SEQUENCES`).
     """
 
     def __init__(self, design: Design, *, phase_s: float, command_gain_um: float,
-                 fine_threshold_um: float, hysteresis: bool = True) -> None:
+                 fine_threshold_um: float, hysteresis: bool = True,
+                 sequence: str = "smooth") -> None:
+        if sequence not in SEQUENCES:
+            raise ValueError(f"drive sequence must be one of {', '.join(SEQUENCES)}, "
+                             f"got {sequence!r}")
         self.design = design
         self.phase_s = phase_s
+        self.sequence = sequence
         self.gain_m = command_gain_um * 1e-6
         self.fine_threshold_m = fine_threshold_um * 1e-6
         self.stroke_m = design.pzt_stroke_m
@@ -91,6 +147,9 @@ class StepFeedDrive:
             self.hysteresis = PrandtlIshlinskii.for_loop(self.stroke_m / 2, ratio)
         else:
             self.hysteresis = NoHysteresis()
+        self.loss_m = step_loss_m(design) if sequence == "smooth" else 0.0
+        self.rise_gain = rise_gain(design, hysteresis)
+        self.full_move_m = full_move_m(design, sequence, hysteresis)
         self.reset()
 
     def reset(self) -> None:
@@ -99,11 +158,36 @@ class StepFeedDrive:
         self.hysteresis.reset(0.0)
 
     def move_for(self, command: float) -> float:
-        """The commanded move d of a cycle for command ``u`` [m], saturated at the stroke."""
-        return float(np.clip(command * self.gain_m, -self.stroke_m, self.stroke_m))
+        """The commanded move d of a cycle for command ``u`` [m], saturated at the full move."""
+        return float(np.clip(command * self.gain_m, -self.full_move_m, self.full_move_m))
 
     def _extension(self, v: float) -> float:
         return float(np.clip(self.hysteresis.update(v), -self.half_range_m, self.half_range_m))
+
+    def _voltage_swing(self, swing_m: float) -> float:
+        """The input swing whose rise, after a fall of at least twice the largest play, extends
+        the PZT by ``swing_m``: each play operator of radius r rises by max(0, w - 2r)."""
+        h = self.hysteresis
+        if isinstance(h, NoHysteresis):
+            return swing_m
+        corners = np.sort(2 * h.r)
+        for j, c in enumerate(corners):  # the rise is piecewise linear in w, corners at 2 r_i
+            nxt = corners[j + 1] if j + 1 < len(corners) else np.inf
+            active = h.w[2 * h.r <= c + 1e-18]
+            rise_c = float(np.sum(h.w * np.maximum(0.0, c - 2 * h.r)))
+            slope = float(active.sum())
+            if slope > 0 and rise_c + slope * (nxt - c) >= swing_m:
+                return float(c + (swing_m - rise_c) / slope)
+        raise ValueError("swing beyond the hysteresis model")  # pragma: no cover
+
+    def _input_for(self, extension_m: float) -> float:
+        """The input that moves the PZT from its state to ``extension_m`` in one monotone
+        move (bisection: the extension is monotone in the end point of one move)."""
+        lo, hi = -4 * self.half_range_m, 4 * self.half_range_m
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self.hysteresis.peek(mid) < extension_m else (lo, mid)
+        return 0.5 * (lo + hi)
 
     def plan(self, command: float) -> PhasePlan:
         """Plan the next cycle for the servo command ``u`` (dimensionless, eq. 10 input)."""
@@ -113,15 +197,43 @@ class StepFeedDrive:
         t = self.phase_s
         if abs(d) < 1e-12:
             return PhasePlan((0.0, 0.0, 0.0, 0.0), (True,) * 4, IDLE, 0.0)
-        if abs(d) < self.fine_threshold_m and abs(self.v + d) <= self.half_range_m:
+        if self.sequence == "smooth":  # the extension itself must stay in range
+            fine_ok = abs(self.hysteresis.peek(self.v + d)) <= self.half_range_m
+        else:
+            fine_ok = abs(self.v + d) <= self.half_range_m
+        if fine_ok and (self.sequence == "smooth" or abs(d) < self.fine_threshold_m):
             self.v += d
             e_new = self._extension(self.v)
             rate = (e_new - self.e) / t
             self.e = e_new
             return PhasePlan((0.0, 0.0, rate, 0.0), (True,) * 4, FINE, d)
-        v_start, v_end = -d / 2, d / 2
+        if self.sequence == "smooth":
+            w = self._voltage_swing(self.rise_gain * abs(d) + self.loss_m)
+            v_start = self._input_for(-np.sign(d) * RANGE_MARGIN * self.half_range_m)
+            v_end = v_start + np.sign(d) * w
+        else:
+            v_start, v_end = -d / 2, d / 2
         e_start = self._extension(v_start)
         e_end = self._extension(v_end)
         rates = ((e_start - self.e) / t, 0.0, (e_end - e_start) / t, 0.0)
         self.v, self.e = v_end, e_end
         return PhasePlan(rates, (False, True, True, True), STEP, d)
+
+
+def rise_gain(design: Design, hysteresis: bool = True) -> float:
+    """What a fine move of d extends the feed PZT by, per unit d, on a long rise (every play
+    operator of its hysteresis moving): the sum of the PI model's weights, 1 without it."""
+    ratio = design.pzt_hysteresis_ratio if hysteresis else 0.0
+    if ratio <= 0:
+        return 1.0
+    return float(PrandtlIshlinskii.for_loop(design.pzt_stroke_m / 2, ratio).w.sum())
+
+
+def full_move_m(design: Design, sequence: str = "smooth", hysteresis: bool = True) -> float:
+    """The largest commanded move d of a cycle [m]. ``threshold``: the full-step swing
+    ``pzt_stroke``. ``smooth``: the d whose step swing (the PZT's rise gain times d plus the
+    spring-back) is the full-step swing, so both sequences share the full step's top speed."""
+    if sequence == "smooth":
+        return float((design.pzt_stroke_m - step_loss_m(design))
+                     / rise_gain(design, hysteresis))
+    return float(design.pzt_stroke_m)

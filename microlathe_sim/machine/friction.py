@@ -20,9 +20,61 @@ import mujoco
 import numpy as np
 
 PRESLIDING_ELEMENTS = 2
-"""Maxwell-slip elements per contact: element i of N carries F/N and slips at i/N of the
-pre-sliding distance, so the contact's force-displacement curve stiffens back on reversal
-(memory) and reaches the breakaway force F at the pre-sliding distance."""
+"""Maxwell-slip elements per contact under the shipped law ``maxwell2``: element i of N carries
+F/N and slips at i/N of the pre-sliding distance, so the contact's force-displacement curve
+stiffens back on reversal (memory) and reaches the breakaway force F at the pre-sliding
+distance."""
+
+PRESLIDING_LAWS = ("maxwell2", "maxwell8")
+"""``guide.presliding_law``: the form of the contacts' pre-sliding curve, both generalised
+Maxwell-slip (GMS) models with Masing memory, the same pre-sliding distance delta and breakaway
+force F:
+
+* ``maxwell2`` (shipped): two elements, F/2 each, slipping at delta/2 and delta: a virgin curve
+  of two straight pieces, initial stiffness 1.5 F/delta;
+* ``maxwell8``: eight elements fitted to the smooth virgin curve
+  f(x) = F (1 - (1 - x/delta)^1.5) (initial stiffness 1.5 F/delta, tangent at breakaway), the
+  piecewise-linear interpolant at x = j delta/8.
+
+A GMS model fits a measured virgin curve with N elements (Al-Bender, Lampaert and Swevers,
+IEEE Trans. Autom. Control 50 (2005) 1883); the two laws bracket how the curve's form, not
+its end points, decides the small steps (docs/machine.md, "The drive's curve")."""
+
+_SMOOTH_POWER = 1.5
+_SMOOTH_ELEMENTS = 8
+
+
+def presliding_elements(law: str, force_n: float, presliding_m: float):
+    """The contact's Maxwell-slip elements under ``law``: (force share, stiffness [N/m]) of each,
+    element i slipping at ``share_i F / k_i``."""
+    if law not in PRESLIDING_LAWS:
+        raise ValueError(f"guide.presliding_law must be one of {', '.join(PRESLIDING_LAWS)}, "
+                         f"got {law!r}")
+    if law == "maxwell2":
+        n = PRESLIDING_ELEMENTS
+        return [(1.0 / n, (force_n / n) / (presliding_m * i / n)) for i in range(1, n + 1)]
+    n = _SMOOTH_ELEMENTS
+    x = presliding_m * np.arange(n + 1) / n
+    f = force_n * (1.0 - (1.0 - x / presliding_m) ** _SMOOTH_POWER)
+    slope = np.diff(f) / np.diff(x)  # of each piece
+    k = slope - np.append(slope[1:], 0.0)  # element j slips at x[j]: the slope drops by k_j
+    return [(float(kj * xj / force_n), float(kj)) for kj, xj in zip(k, x[1:], strict=True)]
+
+
+def virgin_displacement_m(elements, force_n: float, load_n: float) -> float:
+    """Displacement of a contact at rest to carry ``load_n`` on its virgin curve [m]: the
+    elements (``presliding_elements``) of a contact of breakaway force ``force_n``. A load at or
+    above breakaway returns the pre-sliding distance (the contact slides on)."""
+    load = min(abs(load_n), force_n)
+    slips = sorted((share * force_n / k, share, k) for share, k in elements)
+    carried, x = 0.0, 0.0
+    stiff = sum(k for _, _, k in slips)
+    for x_slip, share, k in slips:  # the curve's pieces, one element slipping at each corner
+        at_corner = carried + stiff * (x_slip - x)
+        if load <= at_corner:
+            return x + (load - carried) / stiff
+        carried, x, stiff = at_corner, x_slip, stiff - k
+    return x
 
 
 @dataclass(frozen=True)
@@ -103,16 +155,15 @@ def exact_friction_rows(model: mujoco.MjModel, dofs) -> np.ndarray:
     return np.array(out)
 
 
-def element_stiffness(force_n: float, presliding_m: float) -> list[float]:
-    """The Maxwell-slip elements' stiffnesses: element i of N carries F/N, slips at i delta / N,
-    so k_i = F / (i delta) [N/m]."""
-    n = PRESLIDING_ELEMENTS
-    return [(force_n / n) / (presliding_m * i / n) for i in range(1, n + 1)]
+def element_stiffness(force_n: float, presliding_m: float, law: str = "maxwell2") -> list[float]:
+    """The Maxwell-slip elements' stiffnesses under ``law`` [N/m] (``maxwell2``: element i of N
+    carries F/N, slips at i delta / N, so k_i = F / (i delta))."""
+    return [k for _, k in presliding_elements(law, force_n, presliding_m)]
 
 
-def add_presliding(spec, joint, presliding_m: float) -> None:
+def add_presliding(spec, joint, presliding_m: float, law: str = "maxwell2") -> None:
     """Replace the rigid friction of the slide ``joint`` (an MjSpec joint) by Maxwell-slip
-    elements.
+    elements of ``law`` (:data:`PRESLIDING_LAWS`).
 
     Each element is a fixed tendon on the slide joint with MuJoCo's elasto-plastic spring
     (``stiffness`` k_i, ``springyield`` f_i / k_i): a massless spring in series with a Coulomb
@@ -124,11 +175,10 @@ def add_presliding(spec, joint, presliding_m: float) -> None:
     """
     name = joint.name
     force = float(joint.frictionloss)
-    n = PRESLIDING_ELEMENTS
-    for i, k_i in enumerate(element_stiffness(force, presliding_m), start=1):
+    for i, (share, k_i) in enumerate(presliding_elements(law, force, presliding_m), start=1):
         ten = spec.add_tendon(name=f"{name}_contact{i}")
         ten.stiffness = [k_i, 0.0, 0.0]
-        ten.springyield = (force / n) / k_i
+        ten.springyield = share * force / k_i
         ten.wrap_joint(name, 1.0)
     joint.frictionloss = 0.0
 

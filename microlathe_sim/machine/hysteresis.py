@@ -69,6 +69,10 @@ class PrandtlIshlinskii:
         self.v = v_m
         return float(self.w @ self.z)
 
+    def peek(self, v_m: float) -> float:
+        """The extension a move of the input to ``v_m`` would give, the state unchanged."""
+        return float(self.w @ np.maximum(v_m - self.r, np.minimum(v_m + self.r, self.z)))
+
 
 
 class NoHysteresis:
@@ -79,4 +83,7 @@ class NoHysteresis:
 
     def update(self, v_m: float) -> float:
         self.v = v_m
+        return v_m
+
+    def peek(self, v_m: float) -> float:
         return v_m

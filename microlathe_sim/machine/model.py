@@ -20,6 +20,7 @@ import numpy as np
 from microlathe_sim.errors import MicrolatheError, ModelError
 from microlathe_sim.machine.friction import (  # noqa: F401 - re-exported
     PRESLIDING_ELEMENTS,
+    PRESLIDING_LAWS,
     FrictionSlots,
     add_presliding,
     element_stiffness,
@@ -66,6 +67,8 @@ class MachineParams:
             Simulated by the per-step Stribeck friction mode only (``RunConfig.friction``).
         guide_stribeck_velocity_mm_s: Stribeck velocity of the friction's fall from the
             breakaway to the kinetic level [mm/s].
+        guide_presliding_law: the pre-sliding curve's form (``guide.presliding_law``,
+            :data:`~microlathe_sim.machine.friction.PRESLIDING_LAWS`); ``None`` = ``maxwell2``.
         preset: ``sim.preset``, the stepping choices (:data:`PRESETS`): ``default``,
             ``reference``, ``coarse`` or ``fast``; ``timestep_s`` and ``guide_presliding_um``
             override it.
@@ -86,9 +89,13 @@ class MachineParams:
     guide_presliding_um: float | None = None
     guide_static_ratio: float | None = None
     guide_stribeck_velocity_mm_s: float | None = None
+    guide_presliding_law: str | None = None
     preset: str = "default"
 
     def __post_init__(self) -> None:
+        if self.guide_presliding_law not in (None, *PRESLIDING_LAWS):
+            raise ModelError(f"parameter guide_presliding_law must be one of "
+                             f"{', '.join(PRESLIDING_LAWS)}, got {self.guide_presliding_law!r}")
         if self.preset not in PRESETS:
             raise ModelError(f"parameter preset must be one of {', '.join(PRESETS)}, "
                              f"got {self.preset!r}")
@@ -166,6 +173,12 @@ class Design:
     guide_stribeck_velocity_m_s: float
     feed_limit_m_s: float
     command_pulse_m: float
+    drive_command_gain_z_um: float
+    guide_presliding_law: str = "maxwell2"
+
+    def command_gain_um(self, axis: str) -> float:
+        """The calibrated commanded move per unit of u of ``axis``'s drive [um]."""
+        return self.drive_command_gain_z_um if axis == "z" else self.drive_command_gain_um
 
     @property
     def main_friction_n(self) -> float:
@@ -196,6 +209,7 @@ _OPTIONAL_NUMERICS = {  # absent from a model file: rigid Coulomb contacts, stat
     # the paper's 0.4 mm/s drive speed and 0.1 um command pulse
     "guide_presliding_m": 0.0, "guide_static_ratio": 1.0, "guide_stribeck_velocity_m_s": 1e-3,
     "feed_limit_m_s": 4e-4, "command_pulse_m": 1e-7,
+    "drive_command_gain_z_um": None,  # absent: the z drive has x's gain
 }
 
 
@@ -275,6 +289,8 @@ class Machine:
         for name, default in _OPTIONAL_NUMERICS.items():
             num = spec.numeric(name)
             values[name] = float(num.data[0]) if num is not None and len(num.data) else default
+        if values["drive_command_gain_z_um"] is None:
+            values["drive_command_gain_z_um"] = values["drive_command_gain_um"]
         mapping = {
             "guide_friction": params.guide_friction,
             "guide_preload_n": params.guide_preload_n,
@@ -345,13 +361,14 @@ class Machine:
             integrator = RIGID_INTEGRATOR
         if integrator is not None:
             spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
+        law = params.guide_presliding_law or "maxwell2"
         xml = spec.to_xml()  # before the elements: a worker's rebuild adds them again
         if values["guide_presliding_m"] > 0:
             for axis in AXES:
                 for role in ("main", "clamp"):
                     name = f"{axis}_{role}"
                     add_presliding(spec, _need(spec.joint(name), f"joint {name}", where),
-                                   values["guide_presliding_m"])
+                                   values["guide_presliding_m"], law)
         try:
             model = spec.compile()
         except ValueError as err:
@@ -359,7 +376,7 @@ class Machine:
         dofs = [model.jnt_dofadr[model.joint(n).id] for n in following
                 if model.dof_frictionloss[model.jnt_dofadr[model.joint(n).id]] > 0]
         exact_friction_rows(model, dofs)
-        design = Design(pzt_stiffness_n_per_m=stiffness, **values)
+        design = Design(pzt_stiffness_n_per_m=stiffness, guide_presliding_law=law, **values)
         return cls(model, design, given, xml, path)
 
     # -- lookup -------------------------------------------------------------------------------

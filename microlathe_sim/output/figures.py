@@ -165,22 +165,50 @@ def free_run_um(alpha1: float, alpha2: float, u: np.ndarray, y0: float,
     return y0 + np.r_[0.0, np.cumsum(dy)]
 
 
-def drive_curve_figure(model, path: Path, axis: str = "x") -> Path:
+def drive_curve_figure(model, path: Path, axis: str = "x", curve: dict | None = None) -> Path:
     """The drive's move per cycle against the commanded move: the ladder's measurements, the
-    fitted per-cycle model, and what the compensation (pi_hc, rm_hc) asks for and makes."""
+    fitted per-cycle model, and what the compensation (pi_hc, rm_hc) asks for and makes.
+    ``curve`` (the drive-curve command's output) adds the band over the pre-sliding laws, the
+    threshold sequence's curve and the moves the paper's tests ask for."""
+    curve = curve or {}
     d = np.asarray(model.ladder["d_um"])
     moves = np.asarray(model.ladder["move_um"])
     grid = np.linspace(0.0, model.full_step_um, 400)
     fig, (ax, ax_c) = plt.subplots(1, 2, figsize=(11, 4.2))
     ax.plot(grid, grid, color=palette.REFERENCE_COLOR, lw=1.0, ls="--", label="move = d")
+    if "band" in curve:
+        band = curve["band"]
+        ax.fill_between(band["d_um"], band["lower_um"], band["upper_um"], color="#9467bd",
+                        alpha=0.25, lw=0,
+                        label="band over the pre-sliding laws (" + ", ".join(band["laws"])
+                        + ")")
+    if "threshold_move_um" in curve:
+        ax.plot(d, curve["threshold_move_um"], "s-", color="#ff7f0e", ms=3, lw=1.0,
+                label="threshold sequence (the earlier drive)")
     ax.plot(grid, model.target_gain * grid, color="#2ca02c", lw=1.2, ls=":",
             label=f"compensated: {model.target_gain:.3f} d (the full step's secant)")
     ax.plot(grid, [model.move_um(v) for v in grid], color="#d62728", lw=1.5,
             label="fitted model (fine gain, steps as a PI loading curve)")
-    ax.plot(d, moves, "ko", ms=4, label="measured (encoder, mean per cycle)")
-    ax.axvline(model.fine_threshold_um, color="0.6", lw=0.8)
-    ax.text(model.fine_threshold_um, ax.get_ylim()[1] * 0.5, "fine | step ", fontsize=8,
-            ha="center", va="bottom", rotation=90, color="0.4")
+    sequence = curve.get("sequence", "threshold")
+    ax.plot(d, moves, "ko", ms=4, label=f"measured, {sequence} sequence (encoder, mean "
+            "per cycle)")
+    if sequence == "threshold":
+        ax.axvline(model.fine_threshold_um, color="0.6", lw=0.8)
+        ax.text(model.fine_threshold_um, ax.get_ylim()[1] * 0.5, "fine | step ", fontsize=8,
+                ha="center", va="bottom", rotation=90, color="0.4")
+    tests = curve.get("test_moves_um", {})
+    if tests:  # below the curves: the commands that make the moves the tests ask for
+        top = ax.get_ylim()[1]
+        strip = 0.06 * top
+        order = np.argsort(moves)
+        for i, (name, mv) in enumerate(tests.items()):
+            y = -strip * (i + 1)
+            lo, hi = (float(np.interp(v, moves[order], d[order]))
+                      for v in (mv["median_um"], mv["max_um"]))
+            ax.plot([lo, hi], [y, y], "-|", color="0.35", lw=2, ms=6)
+            ax.text(hi + 0.03, y, f"{name}: its moves per cycle, median to largest"
+                    if i == 0 else name, fontsize=7, va="center", color="0.25")
+        ax.set_ylim(-strip * (len(tests) + 1), top)
     ax.set_xlabel("commanded move d = u x command gain [um]")
     ax.set_ylabel("move per cycle [um]")
     ax.set_title(f"{axis} axis: the drive's move per 5 ms cycle, steady commands", fontsize=10)

@@ -26,7 +26,13 @@ import numpy as np
 
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.machine import AXES, Machine
-from microlathe_sim.machine.drive import IDLE_PLAN, PHASES, StepFeedDrive
+from microlathe_sim.machine.drive import (
+    IDLE_PLAN,
+    PHASES,
+    SEQUENCES,
+    StepFeedDrive,
+    full_move_m,
+)
 from microlathe_sim.machine.encoder import Encoder
 from microlathe_sim.machine.friction import StribeckFriction  # noqa: F401 - servo re-exports it
 from microlathe_sim.servo.result import AxisTrace, CycleTrace, RunResult
@@ -83,8 +89,9 @@ class RunConfig:
     Attributes:
         duration_s: simulated time [s].
         servo_period_s: servo cycle [s]; a whole number of drive cycles (paper: 5 ms = 1 cycle).
-        command_gain_um: commanded move per unit of the servo command u [um]; ``None`` = the
-            model's calibrated ``drive_command_gain_um``.
+        command_gain_um: commanded move per unit of the servo command u [um], both axes;
+            ``None`` = the model's calibrated gains, ``drive_command_gain_um`` (x) and
+            ``drive_command_gain_z_um`` (z); :meth:`gain_um` gives an axis's.
         fine_threshold_um: moves below this use the feed PZT alone, clamp engaged [um];
             ``None`` = the model's ``drive_fine_threshold_um``.
         hysteresis: feed PZT hysteresis on (the ratio is a model value).
@@ -105,6 +112,8 @@ class RunConfig:
             measured speed that holds the programmed speed under the cutting torque
             (:class:`~microlathe_sim.servo.spindle.SpindleSpeedLoop`); off: the voltages
             alone, the motor slowing under load.
+        drive_sequence: the drive's step sequence, ``smooth`` (monotone move curve) or
+            ``threshold`` (the earlier one); :mod:`microlathe_sim.machine.drive`.
     """
 
     duration_s: float = 1.0
@@ -119,12 +128,15 @@ class RunConfig:
     command_latency_s: float | None = None
     friction: str = "native"
     spindle_speed_loop: bool = True
+    drive_sequence: str = "smooth"
+    command_gain_z_um: float | None = None
 
     def __post_init__(self) -> None:
         checks = {
             "duration_s": self.duration_s > 0,
             "servo_period_s": self.servo_period_s > 0,
             "command_gain_um": self.command_gain_um is None or self.command_gain_um > 0,
+            "command_gain_z_um": self.command_gain_z_um is None or self.command_gain_z_um > 0,
             "fine_threshold_um": self.fine_threshold_um is None or self.fine_threshold_um >= 0,
             "encoder_noise_um": self.encoder_noise_um >= 0,
             "command_latency_s": self.command_latency_s is None or self.command_latency_s >= 0,
@@ -136,28 +148,43 @@ class RunConfig:
         if self.friction not in FRICTION_MODES:
             raise MicrolatheError(f"run setting friction must be one of "
                                   f"{', '.join(FRICTION_MODES)}, got {self.friction!r}")
+        if self.drive_sequence not in SEQUENCES:
+            raise MicrolatheError(f"run setting drive_sequence must be one of "
+                                  f"{', '.join(SEQUENCES)}, got {self.drive_sequence!r}")
         if self.spindle_voltage_v is not None and not self.spindle_voltage_v >= 0:
             raise MicrolatheError(
                 f"run setting spindle_voltage_v must be >= 0, got {self.spindle_voltage_v!r}")
 
 
+    def gain_um(self, axis: str) -> float:
+        """``axis``'s commanded move per unit of u [um] (on a resolved config)."""
+        gain = self.command_gain_z_um if axis == "z" else self.command_gain_um
+        if gain is None:
+            raise ValueError("gain_um needs a resolved RunConfig (RunConfig.resolve)")
+        return gain
+
     def resolve(self, machine: Machine) -> RunConfig:
         """A copy with every ``None`` drive setting taken from the machine's model."""
         d = machine.design
+        given = self.command_gain_um is not None
         return dataclasses.replace(
             self,
-            command_gain_um=d.drive_command_gain_um if self.command_gain_um is None
-            else self.command_gain_um,
+            command_gain_um=self.command_gain_um if given else d.drive_command_gain_um,
+            command_gain_z_um=(self.command_gain_z_um if self.command_gain_z_um is not None
+                               else self.command_gain_um if given
+                               else d.drive_command_gain_z_um),
             fine_threshold_um=d.drive_fine_threshold_um if self.fine_threshold_um is None
             else self.fine_threshold_um,
             command_latency_s=d.drive_command_latency_s if self.command_latency_s is None
             else self.command_latency_s)
 
 
-def full_stroke_command(machine: Machine, config: RunConfig | None = None) -> float:
-    """The command |u| at which the drive saturates (a full step)."""
+def full_stroke_command(machine: Machine, config: RunConfig | None = None,
+                        axis: str = "x") -> float:
+    """The command |u| at which ``axis``'s drive saturates (a full step)."""
     cfg = (config or RunConfig()).resolve(machine)
-    return machine.design.pzt_stroke_m * 1e6 / cfg.command_gain_um
+    return (full_move_m(machine.design, cfg.drive_sequence, cfg.hysteresis) * 1e6
+            / cfg.gain_um(axis))
 
 
 class ServoLoop:
@@ -239,9 +266,10 @@ class ServoLoop:
                                      rng=rng) for a in AXES}
         phase_s = mach.cycle_period_s / PHASES
         self._drives = {a: StepFeedDrive(mach.design, phase_s=phase_s,
-                                         command_gain_um=cfg.command_gain_um,
+                                         command_gain_um=cfg.gain_um(a),
                                          fine_threshold_um=cfg.fine_threshold_um,
-                                         hysteresis=cfg.hysteresis) for a in AXES}
+                                         hysteresis=cfg.hysteresis,
+                                         sequence=cfg.drive_sequence) for a in AXES}
         self._ids = {a: mach.axis[a] for a in AXES}
         for a in AXES:
             d.act[self._ids[a].feed_act] = 0.0
