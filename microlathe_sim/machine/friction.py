@@ -69,7 +69,7 @@ def virgin_displacement_m(elements, force_n: float, load_n: float) -> float:
     slips = sorted((share * force_n / k, share, k) for share, k in elements)
     carried, x = 0.0, 0.0
     stiff = sum(k for _, _, k in slips)
-    for x_slip, share, k in slips:  # the curve's pieces, one element slipping at each corner
+    for x_slip, _share, k in slips:  # the curve's pieces, one element slipping at each corner
         at_corner = carried + stiff * (x_slip - x)
         if load <= at_corner:
             return x + (load - carried) / stiff
