@@ -164,10 +164,9 @@ DESIGN = {
     "62.5",  # encoder count, nm
     "0.0625",  # the same in um
     "6.67e-6", "6.67e-06", "0.0033",  # the paper's alpha1, alpha2
-    "2.532",  # the PZT swing (calibrated, model/README.md)
-    "2.22",  # drive_command_gain_um (calibrated)
-    "1.14",  # |u| at full stroke: 2.532 / 2.22
-    "1.75",  # drive_command_latency_s, ms
+    "2.604",  # the PZT swing (calibrated, model/README.md)
+    "1.32", "1.41",  # drive_command_gain_um, drive_command_gain_z_um (calibrated)
+    "1.35",  # drive_command_latency_s, ms
     "0.625", "0.125",  # preset timestep (us), tool sampling (ms)
     "12.5",  # the edge's minimum chip, nm
     "0.235", "35.6", "7.02",  # PI's defaults: the symmetric optimum of the paper's model

@@ -1,6 +1,7 @@
 """Hysteresis compensation on the machine: the drive's per-cycle curve identified by a ladder
 of steady commands (microlathe_sim/experiments/drive_curve.py), then checked at commands the
-ladder never ran."""
+ladder never ran. On the threshold sequence, whose curve has the dead zone the compensation
+was built for (the smooth sequence's curve is nearly linear: tests/test_drive_sequence.py)."""
 
 import numpy as np
 import pytest
@@ -11,13 +12,16 @@ from microlathe_sim.experiments.drive_curve import identify_drive, measure_moves
 from microlathe_sim.servo import RunConfig, ServoLoop
 
 
+OLD = "threshold"
+
+
 @pytest.fixture(scope="module")
 def drive(machine):
-    return identify_drive(machine, "x", RunConfig())
+    return identify_drive(machine, "x", RunConfig(drive_sequence=OLD))
 
 
 def _move_per_cycle(machine, controller, run_s=0.25, settle_s=0.05):
-    r = ServoLoop(machine, RunConfig(duration_s=run_s)).run(
+    r = ServoLoop(machine, RunConfig(duration_s=run_s, drive_sequence=OLD)).run(
         {"x": controller}, references={"x": lambda t: 0.0 * t})
     late = r.time_s >= settle_s
     return np.polyfit(r.time_s[late], r.axes["x"].measured_um[late], 1)[0] * 0.005
@@ -62,8 +66,8 @@ def test_hysteresis_off_lengthens_the_mid_steps_by_the_pzt_models_deficit(machin
 
     off = Machine.load(params=MachineParams(pzt_hysteresis=False))
     d = 1.0
-    _, on_moves = measure_moves(machine, "x", RunConfig(), ladder_um=(d,))
-    _, off_moves = measure_moves(off, "x", RunConfig(), ladder_um=(d,))
+    _, on_moves = measure_moves(machine, "x", RunConfig(drive_sequence=OLD), ladder_um=(d,))
+    _, off_moves = measure_moves(off, "x", RunConfig(drive_sequence=OLD), ladder_um=(d,))
     pzt = PrandtlIshlinskii.for_loop(machine.design.pzt_stroke_m * 1e6 / 2,
                                      machine.design.pzt_hysteresis_ratio)
     deficit = d - 2 * PlayModel(pzt.r, pzt.w).loading(d / 2)

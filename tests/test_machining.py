@@ -428,10 +428,12 @@ def test_r1_rejects_a_known_force_on_the_machine():
     from microlathe_sim import Machine, MachineParams, RunConfig, ServoLoop
     from microlathe_sim.experiments import TRAJECTORIES, make_controller
 
-    # the fast preset: rigid contacts at 10 us (the force balance does not depend on the step)
+    # the fast preset: rigid contacts at 10 us (the force balance does not depend on the step);
+    # the threshold sequence: every cycle of the ramp a step (the smooth sequence makes most
+    # of them fine moves, clamp engaged, which do not feel the force: measured a tenth of it)
     machine = Machine.load(params=MachineParams(preset="fast"))
     assert machine.design.guide_presliding_m == 0
-    cfg = RunConfig(duration_s=2.5).resolve(machine)
+    cfg = RunConfig(duration_s=2.5, drive_sequence="threshold").resolve(machine)
     ref = TRAJECTORIES["linear"].references("z")
     k_um = machine.design.pzt_stiffness_n_per_m * 1e-6  # N/um
 
@@ -451,7 +453,7 @@ def test_r1_rejects_a_known_force_on_the_machine():
     with_r1 = np.concatenate([ramp_means(f, True) - base for f in (force, -force)])
     rm = ReferenceModel(discretization="tustin", warn=False)
     num, den = rm.tf()
-    predicted = force / k_um / (cfg.command_gain_um * 1.03) / (np.sum(num) / np.sum(den))
+    predicted = force / k_um / (cfg.gain_um("z") * 1.03) / (np.sum(num) / np.sum(den))
     # 30 %: fine-mode cycles (clamp engaged) do not feel the force, the rest does
     assert np.mean(np.abs(without)) == pytest.approx(predicted, rel=0.30)
     assert np.all(np.sign(without) == [-1, -1, 1, 1])  # a push in +z: the slide runs ahead

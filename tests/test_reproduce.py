@@ -131,10 +131,13 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
     table = [line for line in render(other).splitlines() if line.startswith("| linear |")]
     assert table and all(len(line.strip("|").split("|")) == 8 for line in table)
     # the identification at the tests' operating point: the linear test's 0.5 um a period is
-    # the command 0.5 / gain; a model of its own, printed beside the paper's signal's
+    # the command 0.5 / gain (each axis its own); a model of its own, printed beside the
+    # paper's signal's
+    gains = {"x": summary["machine"]["command_gain_um"],
+             "z": summary["machine"]["command_gain_z_um"]}
     for axis in ("x", "z"):
         op = summary["identification"][axis]["at_operating_point"]
-        assert op["command"] == pytest.approx(0.5 / summary["machine"]["command_gain_um"])
+        assert op["command"] == pytest.approx(0.5 / gains[axis])
         assert op["alpha2"] > 0 and op["alpha2"] != summary["identification"][axis]["alpha2"]
     assert "## The model at the tests' operating point" in report
     # the sine read as peak to peak: PI and RM on the 10 um peak, in the claims table

@@ -205,15 +205,15 @@ def test_failed_samples_are_recorded_and_the_study_goes_on(tmp_path, monkeypatch
                       .replace('"rm.omega_n" = [200.0, 320.0]',
                                '"pzt.stiffness_n_per_m" = [1e7, 1e8]')
                       .replace("duration_s = 0.3", "duration_s = 0.05")
-                      + '[settings]\n"guide.presliding_um" = 0.0\n"sim.timestep_s" = 2.5e-5\n',
+                      + '[settings]\n"guide.presliding_um" = 0.0\n"sim.timestep_s" = 1.25e-5\n',
                       "fail.toml")
     monkeypatch.setenv("MICROLATHE_STUDY_CRASH_SAMPLE", "0")  # sample 0's worker dies
     summary = run_study(spec, tmp_path / "o", workers=2, progress=False)
     rows = {int(r["sample"]): r for r in _rows(tmp_path / "o" / "results.csv")}
     assert sorted(rows) == [0, 1, 2, 3]
     assert rows[0]["status"] == "failed" and "worker died" in rows[0]["error"]
-    # 1e8 N/m at dt = 25 us (rigid contacts): omega dt = 5.9, far beyond the explicit
-    # stability limit 2 of the PZT mode
+    # 1e8 N/m at dt = 12.5 us (rigid contacts): omega dt = 3, beyond the explicit stability
+    # limit 2 of the PZT mode on the 1.8 g clamping stage (1e7 N/m: 0.93, stable)
     stiff = [i for i in (1, 3) if float(rows[i]["pzt.stiffness_n_per_m"]) == 1e8]
     assert stiff and all(rows[i]["status"] == "failed" and "diverged" in rows[i]["error"]
                          for i in stiff)

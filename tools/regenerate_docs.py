@@ -135,8 +135,8 @@ def run_drive() -> None:
 
 
 def run_drive_curve() -> None:
-    microlathe("drive-curve", "--axis", "x", "--out", "docs/results/drive_curve", "--json",
-               json_out=RUNS / "drive_curve.json")
+    microlathe("drive-curve", "--axis", "x", "--band", "--out", "docs/results/drive_curve",
+               "--json", json_out=RUNS / "drive_curve.json")
 
 
 def run_studies() -> None:
@@ -229,21 +229,55 @@ def render_drive() -> dict[Path, str]:
 def render_drive_curve() -> dict[Path, str]:
     d = _load(RESULTS_DIR / "drive_curve" / "drive_curve.json")
     m = d["model"]
+    band, old = d.get("band"), d.get("threshold_move_um")
     lines = [
-        "# The drive's mean move per cycle (the hysteresis-compensation experiment)",
+        "# The drive's mean move per cycle: its curve, the band over the contact laws, the "
+        "earlier drive's hole",
         "",
         "Rendered by `python tools/regenerate_docs.py --only drive_curve` from "
         "`drive_curve/drive_curve.json`, written by `microlathe drive-curve --axis "
-        f"{d['axis']} --out docs/results/drive_curve` (with `drive_curve.png`). A ladder of "
-        "steady open-loop commands, each held for a while; the move per cycle is the slope of "
-        "the encoder's reading. `model_move_um` is the fitted per-cycle model "
-        "(`controllers/hysteresis.py`, `StepFeedModel`) that `pi_hc` and `rm_hc` invert.",
+        f"{d['axis']} --band --out docs/results/drive_curve` (with `drive_curve.png`). A ladder "
+        "of steady open-loop commands, each held for a while; the move per cycle is the slope of "
+        "the encoder's reading. The drive's sequence here: "
+        f"`{d.get('sequence', 'threshold')}`; the contacts' pre-sliding law: "
+        f"`{d.get('presliding_law', 'maxwell2')}`. `model_move_um` is the fitted per-cycle "
+        "model (`controllers/hysteresis.py`, `StepFeedModel`) that `pi_hc` and `rm_hc` invert.",
         "",
-        "| commanded move d [um] | measured move per cycle [um] | model [um] |",
-        "|---|---|---|",
     ]
-    for c, mv, mm in zip(d["commanded_move_um"], d["move_um"], d["model_move_um"], strict=True):
-        lines.append(f"| {c:.3f} | {0.0 if abs(mv) < 5e-7 else mv:.3f} | {mm:.3f} |")
+    head = "| commanded move d [um] | measured move per cycle [um] | model [um] |"
+    rule = "|---|---|---|"
+    if band:
+        head += " band over the laws [um] |"
+        rule += "---|"
+    if old:
+        head += " threshold sequence [um] |"
+        rule += "---|"
+    lines += [head, rule]
+
+    def um(v):
+        return f"{0.0 if abs(v) < 5e-7 else v:.3f}"
+
+    for i, (c, mv, mm) in enumerate(zip(d["commanded_move_um"], d["move_um"],
+                                        d["model_move_um"], strict=True)):
+        row = f"| {c:.3f} | {um(mv)} | {um(mm)} |"
+        if band:
+            row += f" {um(band['lower_um'][i])} - {um(band['upper_um'][i])} |"
+        if old:
+            row += f" {um(old[i])} |"
+        lines.append(row)
+    if "design" in d:
+        g = d["design"]
+        lines += ["", "The smooth sequence's design (`microlathe_sim/machine/drive.py`): a step "
+                  f"adds the mechanism's spring-back, {g['spring_back_um']:.3f} um, to the PZT's "
+                  f"rise gain ({g['rise_gain']:.3f}) times d; the full move is "
+                  f"{g['full_move_um']:.3f} um, the d whose step swings by the full-step swing "
+                  f"({g['pzt_stroke_um']:.3f} um)."]
+    if "test_moves_um" in d:
+        lines += ["", "The moves per cycle the paper's tests ask of this axis (the reference's "
+                  "increments over each servo period):", "",
+                  "| test | median [um] | largest [um] |", "|---|---|---|"]
+        for name, mv in d["test_moves_um"].items():
+            lines.append(f"| {name} | {mv['median_um']:.3f} | {mv['max_um']:.3f} |")
     lines += ["", "| model | value |", "|---|---|"]
     for k, v in m.items():
         if isinstance(v, list):

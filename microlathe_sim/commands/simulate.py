@@ -112,6 +112,7 @@ def _drive_curve_arguments(p) -> None:
 def run_drive_curve(args, outcome) -> dict:
     from microlathe_sim.experiments.drive_curve import (
         curve_band,
+        drive_design,
         identify_drive,
         measure_moves,
         test_moves_um,
@@ -135,7 +136,8 @@ def run_drive_curve(args, outcome) -> dict:
            "commanded_move_um": d, "move_um": moves,
            "model_move_um": [model.move_um(v) for v in d],
            "compensated_gain": model.target_gain, "model": model.to_dict(),
-           "test_moves_um": test_moves_um(args.axis, cfg.servo_period_s)}
+           "test_moves_um": test_moves_um(args.axis, cfg.servo_period_s),
+           "design": drive_design(machine, cfg)}
     if args.band:
         out["band"] = curve_band(settings, args.axis, ladder_um=d, model_path=args.model)
         if cfg.drive_sequence == "smooth":

@@ -153,12 +153,14 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
 
 def _feed_per_rev_um(result, engaged) -> float:
     """The feed per revolution the cut made [um]: the z slide's travel over the spindle's
-    turns while the tool cut (median of the servo periods), from the true motion."""
+    turns while the tool cut (both summed over the servo periods of the cut: the drive's
+    moves per period alternate between steps and fine moves, so a per-period median would
+    take one kind), from the true motion."""
     z = result.axes["z"].true_um
     turns = result.qpos[:, int(result.meta["spindle_qpos"])] / (2 * np.pi)
     dz, dturn = np.abs(np.diff(z)), np.abs(np.diff(turns))
     cut = (engaged[1:] > 0.5) & (dturn > 1e-9)
-    return float(np.median(dz[cut] / dturn[cut])) if cut.any() else 0.0
+    return float(np.sum(dz[cut]) / np.sum(dturn[cut])) if cut.any() else 0.0
 
 
 def nose_radius_um(program, tool_table=None, scale: float = 1.0) -> float:

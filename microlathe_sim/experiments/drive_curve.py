@@ -91,6 +91,19 @@ def identify_drive(machine, axis: str, config: RunConfig) -> StepFeedModel:
 TEST_NAMES = ("linear", "sine", "step", "circle")
 
 
+def drive_design(machine, config: RunConfig) -> dict:
+    """The smooth sequence's design values for ``machine`` (machine/drive.py): the
+    spring-back a step adds to its swing, the PZT's rise gain, the full move [um]."""
+    from microlathe_sim.machine.drive import rise_gain, step_loss_m
+
+    cfg = config.resolve(machine)
+    return {"spring_back_um": step_loss_m(machine.design) * 1e6,
+            "rise_gain": rise_gain(machine.design, cfg.hysteresis),
+            "full_move_um": full_move_m(machine.design, cfg.drive_sequence,
+                                        cfg.hysteresis) * 1e6,
+            "pzt_stroke_um": machine.design.pzt_stroke_m * 1e6}
+
+
 def test_moves_um(axis: str, period_s: float = 0.005) -> dict[str, dict[str, float]]:
     """The moves per servo period that the paper's four tests ask of ``axis`` [um]: the
     reference's increments over each period, their median (of the moving periods) and

@@ -22,6 +22,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numpy as np
+
 from controllers import closed_loop
 from controllers.identification import fit_eq10, prbs
 from controllers.pi import symmetric_optimum
@@ -133,12 +135,28 @@ def task_runs(many: list[tuple]) -> list:
 FINE_MOVES_UM = (0.05, 0.1, 0.2, 0.3)
 
 
-def task_fine(xml: str, run_fields: dict | None = None) -> list[dict]:
+CURVE_RUNGS = 12
+
+
+def task_fine(xml: str, run_fields: dict | None = None, what: str = "fine"):
     """The fine-positioning dead band: from rest, one fine move d (feed PZT alone, clamp
-    engaged) on x; how far the slide went, after the ringing has settled."""
+    engaged) on x; how far the slide went, after the ringing has settled. ``what="curve"``:
+    the drive's curve on x instead, :data:`CURVE_RUNGS` steady commands from 0 to the full
+    move (``experiments.drive_curve.measure_moves``) and whether it is monotone."""
     from controllers import Playback
 
     machine = worker_machine(xml)
+    if what == "curve":
+        from microlathe_sim.experiments.drive_curve import measure_moves
+        from microlathe_sim.machine.drive import full_move_m
+
+        cfg = RunConfig(**(run_fields or {})).resolve(machine)
+        full = full_move_m(machine.design, cfg.drive_sequence, cfg.hysteresis) * 1e6
+        d, moves = measure_moves(machine, "x", cfg, ladder_um=np.linspace(
+            full / CURVE_RUNGS, full, CURVE_RUNGS), add_full=False)
+        return {"sequence": cfg.drive_sequence, "d_um": d.tolist(), "move_um": moves.tolist(),
+                "monotone": bool(np.all(np.diff(moves) > 0)),
+                "smallest_move_um": float(moves.min())}
     cfg = RunConfig(duration_s=0.03, **(run_fields or {}))
     gain = cfg.resolve(machine).gain_um("x")
     out = []
@@ -238,7 +256,7 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
     plan = Plan.quick() if quick else Plan.full()
     workers = workers or default_workers()
     n_runs = len(TRAJECTORY_ORDER) * len(CONTROLLER_LABELS) * seeds + 2  # + sine_pp pi, rm
-    bar = Progress(2 * len(AXES) + 1 + 2 * len(plan.scan_omega_n) + n_runs, prefix="reproduce ",
+    bar = Progress(2 * len(AXES) + 2 + 2 * len(plan.scan_omega_n) + n_runs, prefix="reproduce ",
                    enabled=progress)
     with TaskPool(workers) as pool:
         idents = pool.run(task_identify, [
@@ -248,8 +266,9 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
              (xml, a, plan.identification_s, operating_point_command(machine, run_fields, a),
               run_fields))
             for a in AXES], bar)
-        fine = pool.run(task_fine, [("fine positioning", (xml, run_fields))], bar)[
-            "fine positioning"]
+        opened = pool.run(task_fine, [("fine positioning", (xml, run_fields)),
+                                      ("drive curve", (xml, run_fields, "curve"))], bar)
+        fine, curve = opened["fine positioning"], opened["drive curve"]
         ident = {a: idents[f"identify {a}"] for a in AXES}
         pi_kw = {a: _pi_kwargs(ident[a], plan.pi_dead_zone_um) for a in AXES}
         rm320 = {a: _rm_kwargs(ident[a], PAPER_OMEGA_N, "paper") for a in AXES}
@@ -391,6 +410,7 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                      "main_friction_n": des.main_friction_n,
                      "rigid_dead_band_um": des.dead_band_m * 1e6},
         "fine_positioning": fine,
+        "drive_curve": curve,
         "seeds": {"count": seeds, "noise_um": SEED_NOISE_UM if seeds > 1 else None,
                   "alpha_spread": SEED_ALPHA_SPREAD if seeds > 1 else None,
                   "variants": [{"seed": k,

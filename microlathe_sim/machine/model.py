@@ -130,8 +130,9 @@ the same law at 5 us (half the steps, about twice the error); ``fast``: rigid Co
 
 RIGID_INTEGRATOR = "implicitfast"
 """Rigid Coulomb contacts (``guide.presliding_um=0``) are stepped with ``implicitfast``: its
-implicit PZT damping keeps the light clamping stages stable up to 25 us (semi-implicit Euler,
-the pre-sliding machine's, diverges there), and the friction rows are corrected for it
+implicit PZT damping kept the light clamping stages stable up to 25 us before MuJoCo 4.2, which
+integrates that cross-branch damping explicitly (12.5 us runs there; semi-implicit Euler, the
+pre-sliding machine's, diverges at 25 us), and the friction rows are corrected for it
 (:func:`exact_friction_rows`); model/README.md, "Timestep and solver"."""
 
 

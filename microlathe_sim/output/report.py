@@ -301,9 +301,15 @@ def claims_table(summary) -> list[tuple[str, str, str, str, str]]:
         add("drive", "feed rate 0.4 mm/s at 200 Hz", "0.4 mm/s",
             f"full step {m['pzt_stroke_um']:.3f} um swing (`microlathe feed`: docs)",
             "matched by calibration")
-        add("drive", "step sequence optimised for smooth feed motion", "",
-            "the drive's move per cycle has a dead band between fine moves and steps "
-            "(`microlathe drive-curve`)", "not modelled")
+        curve = summary.get("drive_curve")
+        if curve:
+            mono = curve["monotone"]
+            add("drive", "step sequence optimised for smooth feed motion", "",
+                f"`{curve['sequence']}` sequence: the move per cycle over "
+                f"{len(curve['d_um'])} steady commands from 0 to the full move is "
+                + ("monotone" if mono else "not monotone (a hole)")
+                + f", smallest {f3(curve['smallest_move_um'])} um (`microlathe drive-curve`)",
+                "modelled as given" if mono else "missed")
         add("drive", "PI considers the PZTs' hysteresis", "",
             f"Prandtl-Ishlinskii loop, ratio {m['pzt_hysteresis_ratio']:g}", "modelled as given")
         add("servo", "servo cycle 5 ms, system resolution 0.1 um", "5 ms, 0.1 um",
@@ -312,12 +318,10 @@ def claims_table(summary) -> list[tuple[str, str, str, str, str]]:
     for a, i in summary["identification"].items():
         cal = "matched by calibration" if a == "x" else (
             "reproduced" if abs(i["alpha1_vs_paper"]) < 0.1 else
-            "missed (the latency is calibrated on x alone)")
+            "missed (one latency for both axes, calibrated on x)")
         add("identification", f"alpha1, {a} axis", "6.67e-06",
             f"{i['alpha1']:.4g} ({100 * i['alpha1_vs_paper']:+.1f} %)", cal)
-        cal2 = "matched by calibration" if a == "x" else (
-            "reproduced" if abs(i["alpha2_vs_paper"]) < 0.1 else
-            "missed (the command gain is calibrated on the mean of the axes)")
+        cal2 = "matched by calibration"  # each axis's command gain
         add("identification", f"alpha2, {a} axis", "0.0033",
             f"{i['alpha2']:.4g} ({100 * i['alpha2_vs_paper']:+.1f} %)", cal2)
     best = d["rm"]["omega_n_best"]
