@@ -177,6 +177,10 @@ REGISTRY: dict[str, Param] = {p.name: p for p in [
        doc="servo period [s], a whole number of 5 ms cycles"),
     _P("drive.command_gain_um", "run", "command_gain_um", upper=100.0,
        doc="commanded move per unit of u [um]"),
+    _P("drive.command_latency_s", "run", "command_latency_s", lower_open=False,
+       upper=4.9975e-3, doc="delay from the encoder sample to the start of the drive cycle "
+                            "executing its command [s] (a whole number of timesteps below "
+                            "the 5 ms cycle; model: 1.75e-3)"),
     _P("drive.fine_threshold_um", "run", "fine_threshold_um", lower_open=False, upper=6.5,
        doc="moves below this use the feed PZT alone [um] (at most the PZT's range)"),
     _P("spindle.speed_loop", "run", "spindle_speed_loop", kind="bool", lower=None,

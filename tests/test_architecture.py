@@ -25,7 +25,7 @@ LAYERS = [
     ("settings",),
     ("experiments",),
     ("output",),
-    ("study",),
+    ("study", "fit"),
     ("commands",),
     ("cli", "__init__"),
     ("__main__",),

@@ -1,0 +1,156 @@
+"""Replaying an encoder log on the simulator: the log's commands ``u`` fed open loop, one per
+servo tick, to a machine built with candidate registry values, and the simulated encoder
+positions that come back; many such rollouts at once on the studies' process pool.
+
+This is the one module that imports the log reader (the stand-in ``_log_stub`` until
+``microlathe_sim.logs`` lands: then only the import below changes).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.fit._log_stub import Log, LogAxis, log_from_run, read_log, write_csv
+
+__all__ = ["Log", "LogAxis", "Replay", "ReplayController", "log_from_run", "read_log",
+           "rollout", "rollouts", "write_csv"]
+
+
+class ReplayController:
+    """The logged command of each servo tick, in order (the servo loop's Controller)."""
+
+    def __init__(self, command: np.ndarray) -> None:
+        self.command = np.asarray(command, dtype=float)
+        self.k = 0
+
+    def reset(self) -> None:
+        self.k = 0
+
+    def update(self, reference_um: float, measured_um: float) -> float:
+        u = self.command[self.k] if self.k < self.command.size else 0.0
+        self.k += 1
+        return float(u)
+
+
+@dataclass(frozen=True)
+class Replay:
+    """What a rollout needs of one log, in plain arrays (sent to worker processes).
+
+    Attributes:
+        name: the log's label (its file name).
+        period_s: its servo period [s].
+        commands: axis -> logged command per tick (open-loop replay), or
+        references: axis -> logged reference [um], replayed through ``controller`` (when the
+            log has no commands).
+        controller: the log's controller name from its metadata (references only).
+        measured_um: axis -> logged encoder position, from 0 at the first sample [um].
+    """
+
+    name: str
+    period_s: float
+    measured_um: Mapping[str, np.ndarray]
+    commands: Mapping[str, np.ndarray]
+    references: Mapping[str, np.ndarray]
+    controller: str | None = None
+
+    @property
+    def n(self) -> int:
+        return len(next(iter(self.measured_um.values())))
+
+    @property
+    def duration_s(self) -> float:
+        return (self.n - 1) * self.period_s
+
+    @classmethod
+    def of(cls, log: Log, name: str | None = None) -> Replay:
+        """The axes of ``log`` that moved, with commands (or references and a controller)."""
+        name = name or log.path or "log"
+        measured, commands, references = {}, {}, {}
+        for a, ax in log.axes.items():
+            enc = np.asarray(ax.encoder_um, dtype=float)
+            if enc.size < 3 or not np.all(np.isfinite(enc)):
+                raise MicrolatheError(f"{name}: axis {a}'s encoder_um has fewer than 3 finite "
+                                      "samples")
+            if ax.command is not None and np.any(np.asarray(ax.command) != 0):
+                commands[a] = np.asarray(ax.command, dtype=float)
+            elif ax.reference_um is not None and np.ptp(ax.reference_um) > 0:
+                references[a] = np.asarray(ax.reference_um, dtype=float)
+            else:
+                continue
+            measured[a] = enc - enc[0]
+        if not measured:
+            raise MicrolatheError(f"{name}: no axis with commands (or references) to replay")
+        controller = log.meta.get("controller") if references else None
+        if references and not controller:
+            raise MicrolatheError(f"{name}: axis {', '.join(references)} has no commands, and "
+                                  "the metadata names no controller to replay its references")
+        return cls(name, float(log.servo_period_s), measured, commands, references, controller)
+
+
+def rollout(model: str | None, values: Mapping[str, float], replay: Replay) -> dict:
+    """Simulate ``replay`` on the machine with registry ``values``: axis -> simulated
+    position [um] at each logged sample (the slide's true position: the log's encoder holds
+    the quantisation that the residual's statistics account for)."""
+    from microlathe_sim.servo import ServoLoop
+    from microlathe_sim.settings import Settings
+
+    values = dict(values)
+    settings = Settings.from_values(values, where="fit: ")
+    machine = settings.load_machine(model)
+    if "drive.command_latency_s" in values:  # whole timesteps (the loop's rule)
+        dt = machine.timestep_s
+        lat = round(float(values["drive.command_latency_s"]) / dt) * dt
+        settings = settings.with_run(command_latency_s=min(lat, machine.cycle_period_s - dt))
+    cfg = settings.run_config(machine, replay.duration_s)
+    cfg = dataclasses.replace(cfg, servo_period_s=replay.period_s, encoder_noise_um=0.0)
+    controllers = {a: ReplayController(u) for a, u in replay.commands.items()}
+    references = {}
+    if replay.references:
+        from microlathe_sim.experiments.closed_loop import make_controller
+
+        for a, r in replay.references.items():
+            controllers[a] = make_controller(replay.controller, machine, cfg, axis=a)
+            references[a] = r
+    result = ServoLoop(machine, cfg).run(controllers, references)
+    return {a: result.axes[a].true_um - result.axes[a].true_um[0] for a in replay.measured_um}
+
+
+def _rollout_task(model, values, replay):
+    try:
+        return rollout(model, values, replay)
+    except MicrolatheError as err:
+        return err
+
+
+def rollouts(pool, model: str | None, jobs: Sequence[tuple[dict, Replay]]) -> list[dict]:
+    """Every ``(values, replay)`` of ``jobs`` simulated on ``pool``
+    (:class:`~microlathe_sim.experiments.parallel.TaskPool`), in order."""
+    got = pool.run(_rollout_task, [(str(i), (model, v, r)) for i, (v, r) in enumerate(jobs)])
+    out = []
+    for i in range(len(jobs)):
+        res = got[str(i)]
+        if isinstance(res, Exception):
+            raise res
+        out.append(res)
+    return out
+
+
+def nominal_values(model: str | None = None) -> dict[str, float]:
+    """The model's own value of every fittable registry name (and the fine threshold): the
+    fit's default start."""
+    from microlathe_sim.machine import Machine
+
+    d = Machine.load(model).design
+    return {"drive.command_gain_um": d.drive_command_gain_um,
+            "pzt.stroke_um": d.pzt_stroke_m * 1e6,
+            "drive.command_latency_s": d.drive_command_latency_s,
+            "drive.fine_threshold_um": d.drive_fine_threshold_um,
+            "guide.friction": d.guide_friction, "guide.preload_n": d.guide_preload_n,
+            "guide.presliding_um": d.guide_presliding_m * 1e6,
+            "pzt.hysteresis_ratio": d.pzt_hysteresis_ratio,
+            "pzt.stiffness_n_per_m": d.pzt_stiffness_n_per_m}
