@@ -5,8 +5,9 @@ alone.
 
 Modules: ``base`` (the Command and Outcome records, the shared options and up-front checks),
 ``simulate`` (feed, hold, check, drive-curve, run), ``studies`` (reproduce, compare, study),
-``fit`` (fit), ``cut`` (machine), ``view`` (view). Light at import: each command imports what it runs inside
-its function, so that ``--help`` loads neither MuJoCo nor scipy nor matplotlib nor rerun.
+``fit`` (fit), ``cut`` (machine), ``view`` (view). Light at import: each command imports
+what it runs inside its function, so that ``--help`` loads neither MuJoCo nor scipy nor
+matplotlib nor rerun.
 """
 
 from microlathe_sim.commands.base import Command, Outcome

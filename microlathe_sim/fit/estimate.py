@@ -24,7 +24,10 @@ noise is at least the quantisation ``q / sqrt(12)`` (18 nm at the 62.5 nm count)
 logged noise. The residual of a position is autocorrelated, so J'J intervals (``sigma^2
 (J'J)^-1``, independent errors) are too narrow; the interval reported is the wider of those and
 a moving-block bootstrap of the residuals through the linearised fit (``dtheta* = J^+ e*``,
-blocks as long as the residuals' autocorrelation), at 95 %.
+blocks as long as the residuals' autocorrelation), widened in quadrature by the residual's
+grain: the residual is not differentiable below the scale at which one cycle's breakaway flips,
+so the fit resolves a parameter only to its finite-difference step (the secant the Jacobian
+is), which enters as one more standard deviation; at 95 %.
 """
 
 from __future__ import annotations
@@ -255,7 +258,9 @@ def uncertainty(names: Sequence[str], values: Mapping[str, float], r: np.ndarray
     cov_boot = np.cov(draws, rowvar=False).reshape(p, p)
     sd_j = np.sqrt(np.maximum(np.diag(cov_jtj), 0))
     sd_b = np.sqrt(np.maximum(np.diag(cov_boot), 0))
-    sd = np.maximum(sd_j, sd_b)
+    grain = np.abs(np.array(_steps(names, np.array([values[n] for n in names]),
+                                   *np.array([fit_bounds(n) for n in names]).T)))
+    sd = np.sqrt(np.maximum(sd_j, sd_b) ** 2 + grain ** 2)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov_boot / np.outer(sd_b, sd_b)
     corr = np.where(np.isfinite(corr), corr, 0.0)
@@ -340,15 +345,20 @@ def staged_fit(problem: Problem, names: Sequence[str], start: Mapping[str, float
         res = grid_stage(problem, stage, free, values)
         values.update(res.values)
         stages.append(res)
-    if progress:
+    if progress and names:
         progress(f"joint refinement: {', '.join(names)}")
-    sweep = grid_stage(problem, "joint sweep", names, values, narrow=JOINT_NARROW, levels=1)
-    values.update(sweep.values)
-    stages.append(sweep)
+    if names:
+        sweep = grid_stage(problem, "joint sweep", names, values, narrow=JOINT_NARROW,
+                           levels=1)
+        values.update(sweep.values)
+        stages.append(sweep)
+    if not names:  # nothing identified: nothing fitted
+        return FitResult([], dict(start), values, stages, True, None, np.zeros(0),
+                         problem.runs, split)
     res, r, j = least_squares_stage(problem, "joint", names, values, max_evaluations)
     values.update(res.values)
     stages.append(res)
-    unc = uncertainty(names, values, r, j, floor_um=floor_um, seed=seed) if names else None
+    unc = uncertainty(names, values, r, j, floor_um=floor_um, seed=seed)
     return FitResult(list(names), dict(start), values, stages, res.converged, unc, r,
                      problem.runs, split)
 

@@ -107,12 +107,10 @@ def figure(data: dict, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    series = [(r, a) for r in data["replays"] for a in r.measured_um]
+    series = [(i, r, a) for i, r in enumerate(data["replays"]) for a in r.measured_um]
     fig, axes = plt.subplots(2, len(series), figsize=(5 * len(series), 6), squeeze=False,
                              sharex="col")
-    for j, ((r, a), (i, _)) in enumerate(zip(series, [(i, a) for i, r in
-                                                      enumerate(data["replays"])
-                                                      for a in r.measured_um], strict=True)):
+    for j, (i, r, a) in enumerate(series):
         t = np.arange(r.n) * r.period_s
         y, b, f = r.measured_um[a], data["before"][i][a], data["after"][i][a]
         top, bottom = axes[0][j], axes[1][j]

@@ -13,7 +13,8 @@ from microlathe_sim.fit.replay import Log, ReplayController, log_from_run
 
 LEVELS = {"fine": (0.06, 0.09, 0.12), "steps": (0.3, 0.5, 0.8), "saturated": (1.3, 2.0)}
 """Command levels |u| of each regime at the model's gain (2.22 um per unit: fine moves of
-0.13-0.27 um, below the 0.4 um threshold for any gain under 3.3; steps of 0.7-1.8 um; saturated above 2.532 / 2.22)."""
+0.13-0.27 um, below the 0.4 um threshold for any gain under 3.3; steps of 0.7-1.8 um;
+saturated above 2.532 / 2.22)."""
 
 
 def excitation_commands(n: int, seed: int = 0, *, kinds: Sequence[str] = ("fine", "steps",

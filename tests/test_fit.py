@@ -1,0 +1,136 @@
+"""``microlathe fit``: parameters recovered from simulated logs inside their intervals, a
+parameter the logs do not excite reported "not identified", FIT.md's validation equal to a
+re-run of the fitted machine, and bad input refused."""
+
+from __future__ import annotations
+
+import json
+import re
+import tomllib
+
+import numpy as np
+import pytest
+from helpers import microlathe
+
+from microlathe_sim.experiments.parallel import TaskPool
+from microlathe_sim.fit.excitation import excitation_report, latency_from_split
+from microlathe_sim.fit.replay import Replay, nominal_values, rollout, write_csv
+from microlathe_sim.fit.synthetic import excitation_commands, simulate_log
+from microlathe_sim.fit.workflow import fit_logs
+
+TRUTH = {"drive.command_gain_um": 2.38, "drive.command_latency_s": 2.05e-3,
+         "guide.friction": 0.25}
+TICKS = 61  # 0.3 s of 5 ms ticks: a rollout costs about 0.4 s
+
+
+def _log(tmp_path, name, seed, **kw):
+    path = tmp_path / name
+    write_csv(simulate_log(TRUTH, {"x": excitation_commands(TICKS, seed, **kw)},
+                           noise_um=0.01, seed=50 + seed), path)
+    return str(path)
+
+
+def test_the_latency_split_inverts_the_push_phase():
+    """A move whose push ends exactly at the next sample is all seen there (fraction 1 at
+    1.25 ms), one that starts there is not (0 at 2.5 ms); half way, half (the 1.25 ms ramp)."""
+    assert latency_from_split(1.0) == pytest.approx(1.25e-3)
+    assert latency_from_split(0.0) == pytest.approx(2.5e-3)
+    assert latency_from_split(0.5) == pytest.approx(1.875e-3)
+
+
+def test_without_small_moves_or_reversals_presliding_is_not_identified():
+    """Steps all one way: no fine move, no reversal; pre-sliding is refused as unexcited,
+    the gain (steps below the full step) is identified."""
+    u = excitation_commands(TICKS, 4, kinds=("steps",), reversals=False)
+    assert np.all(u >= 0)
+    r = Replay("steps", 0.005, {"x": np.cumsum(u)}, {"x": u}, {})
+    ex = excitation_report([r], ["guide.presliding_um", "drive.command_gain_um"],
+                           nominal_values())
+    assert ex["total"]["fine"] == 0 and ex["total"]["reversals"] == 0
+    assert "guide.presliding_um" in ex["not_identified"]
+    assert ex["identified"] == ["drive.command_gain_um"]
+
+
+@pytest.mark.slow
+def test_recovery_truth_inside_the_intervals(tmp_path):
+    """Three noise seeds (each its own command sequence and 10 nm noise): the truth inside the
+    reported 95 % interval in at least 2 of 3 for every identified parameter, and pre-sliding
+    "not identified" from a log with neither small moves nor reversals."""
+    inside = {n: 0 for n in TRUTH}
+    with TaskPool(2) as pool:
+        for seed in (1, 2, 3):
+            summary, _ = fit_logs([_log(tmp_path, f"s{seed}.csv", seed)], dict.fromkeys(TRUTH),
+                                  pool=pool, max_evaluations=12, seed=seed)
+            assert set(summary["params"]) == set(TRUTH), summary["not_identified"]
+            for n, truth in TRUTH.items():
+                lo, hi = summary["params"][n]["interval_95"]
+                inside[n] += lo <= truth <= hi
+                # an interval that says nothing would contain anything: at most 10 % wide
+                assert hi - lo < 0.1 * truth, (n, lo, hi)
+        steps = _log(tmp_path, "steps.csv", 4, kinds=("steps",), reversals=False)
+        summary, _ = fit_logs([steps], {"guide.presliding_um": None}, pool=pool)
+    assert all(v >= 2 for v in inside.values()), inside
+    assert "guide.presliding_um" in summary["not_identified"]
+    assert summary["params"] == {}
+
+
+def _fit_md_row(text: str) -> list[float]:
+    row = next(line for line in text.splitlines() if line.startswith("| validate.csv |"))
+    return [float(c) for c in row.strip("|").split("|")[2:]]
+
+
+@pytest.mark.slow
+def test_fit_md_validation_is_a_rerun_of_the_fitted_machine(tmp_path):
+    """The 'after' columns of FIT.md's validation equal the fitted.toml machine re-run on the
+    validation log, its metrics computed here from their definitions."""
+    fit = _log(tmp_path, "fit.csv", 5)
+    val = _log(tmp_path, "validate.csv", 6)
+    out = tmp_path / "out"
+    r = microlathe("fit", fit, "--params", "drive.command_gain_um", "--validate", val,
+                   "--out", str(out), "--workers", "2", "--no-progress", check=False)
+    assert r.returncode == 0, r.stderr
+    assert {p.name for p in out.iterdir()} == {"fitted.toml", "FIT.md", "fit.json", "fit.png"}
+    fitted = tomllib.loads((out / "fitted.toml").read_text())
+    assert set(fitted) == {"drive.command_gain_um"}
+    replay = Replay.of(__import__("microlathe_sim.fit.replay", fromlist=["read_log"])
+                       .read_log(val), "validate.csv")
+    y = replay.measured_um["x"]
+    s = rollout(None, fitted, replay)["x"]
+    err = s - y
+    fit_pct = 100 * (1 - np.sqrt(np.sum(err ** 2)) / np.sqrt(np.sum((y - y.mean()) ** 2)))
+    row = _fit_md_row((out / "FIT.md").read_text())
+    # FIT.md prints 4 significant digits: agreement to that rounding
+    assert row[1] == pytest.approx(fit_pct, rel=1e-3)
+    assert row[3] == pytest.approx(np.max(np.abs(err)), rel=1e-3)
+    data = json.loads((out / "fit.json").read_text())
+    assert data["validation"]["rows"][0]["after"]["nrmse_fit_pct"] == pytest.approx(fit_pct,
+                                                                                   rel=1e-9)
+    assert data["provenance"]["logs"][0]["sha256"]
+
+
+@pytest.mark.parametrize("params, message", [
+    ("guide.frction", "unknown parameter 'guide.frction'"),
+    ("guide.friction=5", "guide.friction must be <= 2"),
+    ("pi.kp", "pi.kp is not seen in an encoder log"),
+])
+def test_bad_parameters_are_one_line_exit_2(tmp_path, params, message):
+    log = tmp_path / "l.csv"
+    log.write_text("time_s,x_command,x_encoder_um\n0,1,0\n0.005,0,1\n0.01,0,2\n")
+    r = microlathe("fit", str(log), "--params", params, "--out", str(tmp_path / "o"), check=False)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_a_fit_that_does_not_converge_exits_3_with_its_report(tmp_path):
+    """One evaluation for the joint refinement cannot converge: exit 3, FIT.md says so."""
+    fit = _log(tmp_path, "fit.csv", 7)
+    out = tmp_path / "out"
+    r = microlathe("fit", fit, "--params", "drive.command_gain_um", "--max-evaluations", "1",
+                   "--out", str(out), "--workers", "1", "--no-progress", check=False)
+    assert r.returncode == 3, r.stderr
+    assert "did not converge" in r.stderr
+    assert re.search(r"did NOT converge", (out / "FIT.md").read_text())
+    assert json.loads((out / "fit.json").read_text())["converged"] is False
