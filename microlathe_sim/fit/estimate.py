@@ -46,8 +46,8 @@ STAGES = (("large moves", ("drive.command_gain_um", "pzt.stroke_um")),
           ("small moves and reversals", ("guide.friction", "guide.preload_n",
                                          "pzt.stiffness_n_per_m", "guide.presliding_um",
                                          "pzt.hysteresis_ratio")))
-FD_STEP = {"drive.command_latency_s": 1e-4}
-"""Absolute finite-difference steps (the latency: 40 timesteps, far above its 2.5 us grain);
+FD_STEP = {"drive.command_latency_s": 2.5e-5}
+"""Absolute finite-difference steps (the latency: 10 timesteps, well above its 2.5 us grain);
 every other parameter steps 1 % of its value."""
 
 BOOTSTRAP_REPLICATES = 2000
@@ -169,6 +169,10 @@ GRID_POINTS, GRID_LEVELS = 6, 2
 the bracket then narrowed around the best, ``GRID_LEVELS`` times. The residual is not smooth
 in friction or pre-sliding (a cycle breaks away or does not), so a stage searches before the
 joint refinement's Gauss-Newton steps."""
+
+STAGE_PASSES = (1.0,)
+"""The stages' passes, each the bracket's scale (one pass: a second, narrower one moved no fit
+of the tests out of its local minimum)."""
 
 JOINT_NARROW = 0.1
 """The joint refinement's coordinate sweep searches a tenth of a stage's first bracket (each
@@ -334,17 +338,19 @@ def staged_fit(problem: Problem, names: Sequence[str], start: Mapping[str, float
                             *fit_bounds("drive.command_latency_s")))
         split = {"fraction": excitation["lag_fraction"], "latency_s": lat}
         values["drive.command_latency_s"] = lat
-    for stage, members in STAGES:
-        free = [n for n in members if n in names]
-        if stage == "large moves" and "drive.command_latency_s" in names:
-            free.insert(0, "drive.command_latency_s")
-        if not free:
-            continue
-        if progress:
-            progress(f"stage {stage}: {', '.join(free)}")
-        res = grid_stage(problem, stage, free, values)
-        values.update(res.values)
-        stages.append(res)
+    for sweep_no, narrow in enumerate(STAGE_PASSES):
+        for stage, members in STAGES:
+            free = [n for n in members if n in names]
+            if stage == "large moves" and "drive.command_latency_s" in names:
+                free.insert(0, "drive.command_latency_s")
+            if not free:
+                continue
+            label = stage if sweep_no == 0 else f"{stage}, again"
+            if progress:
+                progress(f"stage {label}: {', '.join(free)}")
+            res = grid_stage(problem, label, free, values, narrow=narrow)
+            values.update(res.values)
+            stages.append(res)
     if progress and names:
         progress(f"joint refinement: {', '.join(names)}")
     if names:

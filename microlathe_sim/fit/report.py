@@ -55,6 +55,9 @@ def render_markdown(summary: dict) -> str:
     for n, w in summary["not_identified"].items():
         out.append(f"| `{n}` | {_num(w['kept'])} | not identified | {w['reason']} | | |")
     noise = summary["noise"]
+    if summary.get("misfit"):
+        out += ["", "**The residual is well above the encoder floor**: a local minimum or a "
+                "model that cannot reproduce these logs; the intervals understate the error."]
     out += ["", f"Residual sigma {_num(noise['residual_sigma_um'], 3)} um per increment "
             f"(encoder floor {_num(noise['encoder_floor_um'], 3)} um); bootstrap blocks of "
             f"{noise['bootstrap_block']} samples.", ""]

@@ -17,6 +17,10 @@ from microlathe_sim.fit import estimate
 from microlathe_sim.fit.excitation import COUPLINGS, excitation_report
 from microlathe_sim.fit.replay import Replay, nominal_values, read_log
 
+MISFIT = 1.5
+"""A residual sigma above this many encoder floors is flagged: a local minimum or a model that
+cannot reproduce the logs (the intervals then understate the error)."""
+
 LOLO_EVALUATIONS = 4
 """Residual evaluations of each leave-one-log-out refit (from the all-logs values)."""
 
@@ -110,6 +114,7 @@ def _summary(result, start, excitation, floor, method, rows) -> dict:
             couplings.append({"a": a, "b": b, "why": why, "correlation": None})
     return {
         "converged": result.converged, "params": params,
+        "misfit": bool(unc is not None and unc.sigma_um > MISFIT * floor),
         "not_identified": {n: {"reason": w, "kept": start[n]}
                            for n, w in excitation["not_identified"].items()},
         "correlation": {"names": result.names, "matrix": unc.correlation if unc else []},
