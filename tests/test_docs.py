@@ -175,7 +175,9 @@ DESIGN = {
     "683",  # the spindle bearing's designation
     "5602", "5420", "5422", "5161", "5163", "5181", "5183",  # NC parameter numbers
     "15000", "15,000",  # spindle speed, rpm
-    "2009", "2003", "1951",  # years of the cited papers
+    "2009", "2003", "1951", "2005", "2015",  # years of the cited papers
+    "1883",  # a cited paper's first page
+    "1.43",  # the worked fit example's changed gain (an input, tools/make_example_logs.py)
     "457-464", "457", "464",  # the paper's pages
     "841", "230", "16610", "4288", "3274", "12181",  # ISO standard numbers
     "100,000", "1e9",  # work bounds

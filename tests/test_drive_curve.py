@@ -11,7 +11,6 @@ from controllers.hysteresis import HysteresisCompensation
 from microlathe_sim.experiments.drive_curve import identify_drive, measure_moves
 from microlathe_sim.servo import RunConfig, ServoLoop
 
-
 OLD = "threshold"
 
 

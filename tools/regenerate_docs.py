@@ -207,10 +207,12 @@ def render_drive() -> dict[Path, str]:
         "| what | command | result |",
         "|---|---|---|",
         f"| full-stroke feed, x | `{data['feed_x']['command']}` | `velocity_mm_s` "
-        f"{x['velocity_mm_s']:.4f}, `step_um_mean` {x['step_um_mean']:.4f}, `step_um_std` "
-        f"{x['step_um_std']:.4f}, `cycles` {x['cycles']} |",
+        f"{x['velocity_mm_s']:.4f}, `move_um_mean` {x.get('move_um_mean', 0):.4f}, "
+        f"`step_um_mean` {x['step_um_mean']:.4f}, `step_um_std` {x['step_um_std']:.4f}, "
+        f"`cycles` {x['cycles']}, `fine_cycles` {x.get('fine_cycles', 0)} |",
         f"| full-stroke feed, z | `{data['feed_z']['command']}` | `velocity_mm_s` "
-        f"{z['velocity_mm_s']:.4f}, `step_um_mean` {z['step_um_mean']:.4f} |",
+        f"{z['velocity_mm_s']:.4f}, `move_um_mean` {z.get('move_um_mean', 0):.4f}, "
+        f"`step_um_mean` {z['step_um_mean']:.4f} |",
         f"| reverse | `... --reverse` | `velocity_mm_s` {r['reverse_x']['velocity_mm_s']:.4f} "
         f"(x), {r['reverse_z']['velocity_mm_s']:.4f} (z) |",
         f"| holding, 1 s after 10 cycles | `{data['hold_x']['command']}` | `drift_nm` "
@@ -219,9 +221,12 @@ def render_drive() -> dict[Path, str]:
         "hold) |",
         "",
         "The swing is calibrated so that the mean of x and z feeds at 0.4 mm/s "
-        "(`model/README.md`, \"Calibration\"). The travel over 1 s is a little less than 200 "
-        "full steps: the first command's cycle starts after the command latency, so the last "
-        "push is not finished when the run ends.",
+        "(`model/README.md`, \"Calibration\"). At the full command the drive steps every "
+        "other cycle (`cycles`) and moves the PZT alone in between (`fine_cycles`: the PZT's "
+        "range holds one full move after a step); `step_um_mean` is the steps' mean move, "
+        "`move_um_mean` every cycle's. The travel over 1 s is a little less than 200 mean "
+        "moves: the first command's cycle starts after the command latency, so the last push "
+        "is not finished when the run ends.",
     ]
     return {RESULTS_DIR / "drive.md": "\n".join(lines) + "\n"}
 

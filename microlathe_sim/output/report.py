@@ -501,8 +501,9 @@ def render(summary, compared=()) -> str:
            if "at_operating_point" in i}
     if ops:
         lines.append("## The model at the tests' operating point\n")
-        lines.append("The same PRBS with the command of the linear test's 0.5 um a period (+-"
-                     f"{next(iter(ops.values()))['command']:.3g}): the plant a loop sees at the "
+        lines.append("The same PRBS with the command of the linear test's 0.5 um a period ("
+                     + ", ".join(f"+-{o['command']:.3g} on {a}" for a, o in ops.items())
+                     + "): the plant a loop sees at the "
                      "tests' speed, beside the one above (the paper's signal, +-0.8, moves "
                      "0.8 x the command gain a cycle: a range the tests never visit).\n")
         lines.append("| axis | alpha2 | alpha2 there / alpha2 above | fit |")
