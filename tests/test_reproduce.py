@@ -225,3 +225,44 @@ def test_ctrl_c_while_reproduce_starts_its_workers_prints_one_line(tmp_path):
     os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130 and err == "microlathe reproduce: interrupted\n", err
+
+
+def _study(folder, controller="pi", rows=((0.0, 0.2, 0.02), (0.25, 0.2, 0.31), (0.5, 0.2, -0.5),
+                                          (0.25, 0.4, 0.19))):
+    folder.mkdir()
+    (folder / "spec.toml").write_text(
+        f'method = "grid"\ntrajectory = "step"\ncontroller = "{controller}"\nduration_s = 1.5\n'
+        'metrics = ["steady_state_error_um"]\n[parameters]\n"pi.dead_zone_um" = [0.0, 0.5]\n'
+        '"pi.kp" = [0.1, 0.7]\n')
+    lines = ["sample,pi.dead_zone_um,pi.kp,steady_state_error_um,status,error"]
+    lines += [f"{i},{dz},{kp},{e},ok," for i, (dz, kp, e) in enumerate(rows)]
+    lines.append(f"{len(rows)},0.1,0.1,,failed,diverged")
+    (folder / "results.csv").write_text("\n".join(lines) + "\n")
+    (folder / "summary.json").write_text('{"spec": "studies/pi_dead_zone.toml"}')
+    return folder
+
+
+def test_a_pi_study_shows_where_the_papers_pi_figure_falls(tmp_path):
+    """``--pi-study``: the cells within a factor 1.5 of the paper's 0.3 um (0.2 to 0.45 um in
+    magnitude): of the four ok rows only 0.31 (0.19 is below 0.2, 0.5 above 0.45, 0.02 far
+    below); the failed sample is left out. 0.25 um is 4 counts of 62.5 nm."""
+    from microlathe_sim.experiments.reproduce import read_pi_study
+    from microlathe_sim.output.report import pi_study_matches, pi_study_section
+
+    st = read_pi_study(_study(tmp_path / "s"))
+    assert st["name"] == "pi_dead_zone" and len(st["rows"]) == 4
+    metric, target, hits = pi_study_matches(st)
+    assert (metric, target) == ("steady_state_error_um", 0.3)
+    assert [(h["pi.dead_zone_um"], h["pi.kp"]) for h in hits] == [(0.25, 0.2)]
+    text = "\n".join(pi_study_section({"pi_studies": [st], "machine": {}}))
+    assert "1 of 4 cells: 4 counts, kp 0.2" in text
+
+
+def test_a_pi_study_of_another_controller_is_refused_before_any_work(tmp_path):
+    from helpers import microlathe
+
+    out = microlathe("reproduce", "--pi-study", _study(tmp_path / "rm", controller="rm"),
+                     "--out", tmp_path / "o", check=False)
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0 and "a study of pi over" in out.stderr
+    assert not (tmp_path / "o").exists()

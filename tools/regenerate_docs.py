@@ -71,8 +71,9 @@ def run_reproduce() -> None:
     rigid, stribeck, default = REPRODUCE_RUNS
     microlathe("reproduce", "--set", "guide.presliding_um=0", "--out", rigid, "--no-progress")
     microlathe("reproduce", "--set", "sim.friction=stribeck", "--out", stribeck, "--no-progress")
+    studies = [f"docs/results/studies/{n}" for n in ("pi_dead_zone", "pi_dead_zone_linear")]
     microlathe("reproduce", "--compare", rigid, "--compare", stribeck, "--out", default,
-               "--no-progress")
+               *(a for st in studies for a in ("--pi-study", st)), "--no-progress")
     copy_reproduce(ROOT / "runs")
 
 
@@ -431,6 +432,7 @@ RESULTS: dict[str, Result] = {
                       "microlathe study studies/{" + ",".join(STUDIES) + "}.toml"),
 }
 DEFAULT = [n for n in RESULTS if n != "compare"]  # robustness is compare and more
+DEFAULT.sort(key=lambda n: n != "studies")  # reproduce's REPORT.md shows two of the studies
 
 
 def rendered(text: str, path: Path) -> str:
@@ -594,7 +596,7 @@ def main() -> None:
         for name, r in RESULTS.items():
             print(f"{name:12s} {r.commands}")
         return
-    names = args.only or DEFAULT
+    names = sorted(args.only, key=lambda n: n != "studies") if args.only else DEFAULT
     if not args.render:
         for name in names:
             if RESULTS[name].run is not None:

@@ -43,6 +43,10 @@ def _reproduce_arguments(p) -> None:
     p.add_argument("--compare", action="append", default=[], metavar="DIR",
                    help="an earlier reproduce output folder: REPORT.md shows its figures "
                         "beside this run's (repeatable)")
+    p.add_argument("--pi-study", action="append", default=[], metavar="DIR",
+                   help="a finished study of PI's dead band and gain (microlathe study "
+                        "studies/pi_dead_zone.toml, pi_dead_zone_linear.toml): REPORT.md "
+                        "shows its grid and where the paper's PI figures fall (repeatable)")
     p.add_argument("--json", action="store_true", help="print summary.json to stdout")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="parallel worker processes (default: all cores)")
@@ -70,10 +74,15 @@ def run_reproduce(args, outcome) -> dict:
     settings.refuse_controller_settings(
         "reproduce designs its controllers from the identified models")
     compared = [_load_summary(d) for d in args.compare]
+    from microlathe_sim.experiments.reproduce import read_pi_study
+
+    pi_studies = [read_pi_study(d) for d in args.pi_study]
     machine = settings.load_machine(args.model)
     summary, data = reproduce(machine=machine, workers=args.workers, quick=args.quick,
                               progress=not args.no_progress, trace=bool(args.rrd),
                               run_fields=_run_fields(settings), seeds=args.seeds)
+    if pi_studies:
+        summary["pi_studies"] = pi_studies
     summary["settings"] = dict(settings.values)
     summary["wall_s"] = time.perf_counter() - t0
     paths = outcome.save(lambda d: write_reproduce_outputs(summary, data, d, compared=compared),

@@ -479,3 +479,45 @@ def find_run(summary: dict, trajectory: str, controller: str) -> dict:
         if r["trajectory"] == trajectory and r["controller"] == controller:
             return r
     raise KeyError((trajectory, controller))
+
+
+PI_STUDY_AXES = ("pi.dead_zone_um", "pi.kp")
+"""The grid a ``reproduce --pi-study`` folder must span (studies/pi_dead_zone*.toml)."""
+
+
+def read_pi_study(folder) -> dict:
+    """A finished ``microlathe study`` of PI's dead band and gain (``studies/pi_dead_zone.toml``
+    on the step, ``pi_dead_zone_linear.toml`` on the linear test) for REPORT.md: its name,
+    trajectory, metrics and ok rows, and its grid figure's path; refused with one line (before
+    any work) when the folder is not such a study."""
+    import csv
+    import json
+    import tomllib
+    from pathlib import Path
+
+    from microlathe_sim.errors import MicrolatheError
+
+    folder = Path(folder)
+    need = [folder / n for n in ("spec.toml", "results.csv", "summary.json")]
+    missing = [p.name for p in need if not p.is_file()]
+    if missing:
+        raise MicrolatheError(f"--pi-study {folder}: no {', '.join(missing)} there (give the "
+                              "--out folder of microlathe study studies/pi_dead_zone.toml)")
+    try:
+        spec = tomllib.loads(need[0].read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise MicrolatheError(f"--pi-study {need[0]}: {err}") from None
+    params = tuple(spec.get("parameters", {}))
+    if spec.get("controller") != "pi" or set(params) != set(PI_STUDY_AXES):
+        raise MicrolatheError(f"--pi-study {folder}: a study of pi over "
+                              f"{' and '.join(PI_STUDY_AXES)} is needed, this one is of "
+                              f"{spec.get('controller')!r} over {', '.join(params) or 'nothing'}")
+    metrics = list(spec.get("metrics", []))
+    with open(need[1], newline="") as fh:
+        rows = [{k: float(r[k]) for k in (*PI_STUDY_AXES, *metrics)}
+                for r in csv.DictReader(fh) if r.get("status") == "ok"]
+    name = Path(str(json.loads(need[2].read_text()).get("spec", folder.name))).stem
+    grid = folder / "grid.png"
+    return {"name": str(name), "trajectory": spec.get("trajectory"), "metrics": metrics,
+            "rows": rows, "duration_s": spec.get("duration_s"),
+            "_figure": str(grid) if grid.is_file() else None}

@@ -24,6 +24,15 @@ def write_reproduce_outputs(summary: dict, data: dict, out_dir: Path,
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = figures.reproduce_figures(summary, data, out_dir)
+    for study in summary.get("pi_studies", []):  # the study's grid beside the report
+        import shutil
+
+        src = study.pop("_figure", None)
+        if src:
+            dest = out_dir / f"study_{study['name']}.png"
+            shutil.copyfile(src, dest)
+            study["figure"] = dest.name
+            paths.append(dest)
     summary["figures"] = [p.name for p in paths]
     (out_dir / "summary.json").write_text(dumps(summary, indent=2))
     (out_dir / "REPORT.md").write_text(report.render(summary, compared))

@@ -364,9 +364,18 @@ def claims_table(summary) -> list[tuple[str, str, str, str, str]]:
     add("step test", "RM's error stays around zero", "< 0.1 um", cell(rm_ss), _below(*rm_ss, 0.1))
     pi_ss = _val(summary, "step", "pi", "steady_state_error_um")
     v = _about(*pi_ss, 0.3)
+    step_study = next((st for st in summary.get("pi_studies") or []
+                       if st.get("trajectory") == "step"), None)
     if v.startswith("missed"):
-        v += (f"; with a dead zone of {d['pi']['x']['dead_zone_um']:g} um (one count): "
-              "`studies/pi_dead_zone.toml` grids larger ones")
+        v += f"; with a dead zone of {d['pi']['x']['dead_zone_um']:g} um (one count)"
+        if step_study and pi_study_matches(step_study):
+            hits = pi_study_matches(step_study)[2]
+            bands = sorted({r["pi.dead_zone_um"] for r in hits})
+            v += (f": the study below finds it in {len(hits)} of {len(step_study['rows'])} "
+                  "cells" + (f", dead bands {', '.join(f'{b:g}' for b in bands)} um"
+                             if bands else ""))
+        else:
+            v += ": `studies/pi_dead_zone.toml` grids larger ones"
     add("step test", "PI keeps a larger steady-state error", "close to 0.3 um", cell(pi_ss), v)
     pi_c, rm_c = (_val(summary, "circle", c, "radial_error_max_um", radial=True)
                   for c in ("pi", "rm"))
@@ -411,6 +420,51 @@ def claims_section(summary) -> list[str]:
                "where there are several; the range straddling the paper's value is said).\n",
              "| area | claim | paper | simulated | verdict |", "|---|---|---|---|---|"]
     lines += [f"| {a} | {c} | {p} | {s} | {v} |" for a, c, p, s, v in rows]
+    return lines
+
+
+PI_STUDY_TARGETS = {"step": ("steady_state_error_um", 0.3, "steady-state error, \"close to "
+                              "0.3 um\""),
+                     "linear": ("ramp_max_abs_error_um", 0.9, "following error along the "
+                                "ramps, \"0.9 um\"")}
+"""For each study trajectory: the metric that the paper's PI figure is read from, the figure,
+and its words."""
+
+
+def pi_study_matches(study) -> tuple[str, float, list[dict]] | None:
+    """(metric, target, the study's cells within a factor 1.5 of the paper's PI figure)."""
+    target = PI_STUDY_TARGETS.get(study.get("trajectory"))
+    if not target or target[0] not in study["metrics"]:
+        return None
+    metric, value, _ = target
+    return metric, value, [r for r in study["rows"]
+                           if value / 1.5 <= abs(r[metric]) <= value * 1.5]
+
+
+def pi_study_section(summary) -> list[str]:
+    """Where the paper's PI figures fall on a grid of dead band and gain (``--pi-study``)."""
+    studies = summary.get("pi_studies") or []
+    if not studies:
+        return []
+    count = summary["machine"].get("encoder_resolution_um", 0.0625)
+    lines = ["\n## PI as the paper may have had it\n",
+             "The paper gives neither PI's gains nor its dead zone. A grid study of both "
+             "(`microlathe study`, passed in with `--pi-study`) shows where the paper's PI "
+             f"figures fall; dead bands in encoder counts ({count:g} um), gains kp as given.\n"]
+    for st in studies:
+        found = pi_study_matches(st)
+        if found is None:
+            continue
+        metric, value, hits = found
+        words = PI_STUDY_TARGETS[st["trajectory"]][2]
+        cells = sorted({(r["pi.dead_zone_um"] / count, r["pi.kp"]) for r in hits})
+        where = ("; ".join(f"{dz:g} counts, kp {kp:.3g}" for dz, kp in cells)
+                 if cells else "no cell")
+        lines.append(f"- `{st['name']}` ({st['trajectory']} test, {len(st['rows'])} runs of "
+                     f"{st['duration_s']:g} s): PI's {words}, within a factor 1.5 in "
+                     f"{len(hits)} of {len(st['rows'])} cells: {where}.")
+        if st.get("figure"):
+            lines.append(f"\n![{st['name']}]({st['figure']})\n")
     return lines
 
 
@@ -554,6 +608,7 @@ def render(summary, compared=()) -> str:
                      "same run, shown once.")
     lines += reference_section(summary, shown, heads)
     lines += claims_section(summary)
+    lines += pi_study_section(summary)
     lines.append("\n## Friction and fine positioning\n")
     fr = summary.get("friction")
     if fr:
