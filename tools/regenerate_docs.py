@@ -140,6 +140,24 @@ def run_drive_curve() -> None:
                "--json", json_out=RUNS / "drive_curve.json")
 
 
+FIT_ARGS = ("examples/logs/fit_a.csv", "examples/logs/fit_b.csv", "--params",
+            "guide.friction,drive.command_latency_s,drive.command_gain_um", "--validate",
+            "examples/logs/validate.csv")
+"""The README's worked example of ``microlathe fit``."""
+
+
+def run_fit() -> None:
+    microlathe("fit", *FIT_ARGS, "--out", "docs/results/fit", "--no-progress")
+
+
+def render_fit() -> dict[Path, str]:
+    from microlathe_sim.fit.report import render_markdown, render_toml
+
+    summary = _load(RESULTS_DIR / "fit" / "fit.json")
+    return {RESULTS_DIR / "fit" / "FIT.md": render_markdown(summary),
+            RESULTS_DIR / "fit" / "fitted.toml": render_toml(summary)}
+
+
 def run_studies() -> None:
     for name in STUDIES:
         out = RUNS / "study" / name
@@ -428,6 +446,7 @@ RESULTS: dict[str, Result] = {
     "drive": Result(run_drive, render_drive, "microlathe feed (4 runs), microlathe hold"),
     "drive_curve": Result(run_drive_curve, render_drive_curve, "microlathe drive-curve"),
     "analysis": Result(None, render_analysis, "(no command: controllers.closed_loop)"),
+    "fit": Result(run_fit, render_fit, "microlathe fit (the README's worked example)"),
     "studies": Result(run_studies, render_studies,
                       "microlathe study studies/{" + ",".join(STUDIES) + "}.toml"),
 }
@@ -529,6 +548,7 @@ QUOTES = [
     Quote("docs/controllers.md", "analysis", "docs/results/analysis.md", (("", ()),)),
     Quote("docs/machine.md", "drive", "docs/results/drive.md", (("", ()),)),
     Quote("docs/machine.md", "drive_curve", "docs/results/drive_curve.md", (("", ()),)),
+    Quote("docs/fit.md", "fit", "docs/results/fit/FIT.md", (("Values", ()), ("Validation", ()))),
     Quote("docs/machining.md", "machining", "docs/results/machining/MACHINING.md",
           (("", ()),)),
     Quote("docs/studies.md", "wn_discretization", "docs/results/studies/wn_discretization.md",
