@@ -86,9 +86,13 @@ def run_machine(args, outcome) -> dict:
         if not any(c is cut for c in cuts.values()):  # a new cut, not one cut before
             for w in cut.metrics["warnings"]:
                 print(f"microlathe machine: warning: {w}", file=sys.stderr)
+        if cut.measured is None and args.compare:
+            raise MicrolatheError(f"program {args.program}: the cut has no turned length to "
+                                  "measure (a facing pass or a plunge): --compare compares "
+                                  "roughness and roundness; run it without --compare")
         cuts[folder] = cut
-        outcome.save(lambda d, c=cut, f=folder: machining.write_cut(c, d / f if args.compare
-                                                                    else d),
+        outcome.save(lambda d, c=cut, f=folder: _write(machining, c, d / f if args.compare
+                                                       else d),
                      out, "--out", folder=True)
     ctrls = [f for f, _, _ in plan if "/" not in f]
     # with --compare, the cut of --controller with --error-sources (else the first controller)
@@ -114,6 +118,18 @@ def run_machine(args, outcome) -> dict:
         print_table({k: v for k, v in m.items() if not isinstance(v, list)})
         print(f"wrote {outcome.where(out)}")
     return m
+
+
+def _write(machining, cut, out: Path) -> list:
+    """The cut's files; a cut with no turned length to measure (facing, a plunge) has its
+    metrics alone, ``machining.json`` (its depth in ``cut_depth_um``)."""
+    if cut.measured is not None:
+        return machining.write_cut(cut, out)
+    from microlathe_sim.servo import dumps
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "machining.json").write_text(dumps(cut.metrics, indent=2))
+    return [out / "machining.json"]
 
 
 def _runs(cuts, ctrls, compare: bool) -> list:

@@ -268,10 +268,17 @@ def _check_arguments(p) -> None:
 
 
 def run_check(args, outcome) -> dict:
+    from microlathe_sim.machining.passes import DEFAULT_STOCK, nose_radius_um, passes
     from microlathe_sim.nc.check import check, render
 
+    options = nc_options(args)
+
+    def refused(program, motion) -> list[str]:  # what `machine` would refuse, pass by pass
+        nose = nose_radius_um(program, options.get("tool_table"), args.scale)
+        return [r.message for r in passes(program, motion, DEFAULT_STOCK, nose)[1]]
+
     result = check(args.program, scale=args.scale, max_duration_s=args.max_duration,
-                   **nc_options(args))
+                   passes=refused, **options)
     if not args.json:
         print(render(result))
     if result["problems"]:  # listed above (or in the JSON): exit code 2
@@ -292,7 +299,7 @@ CHECK = Command(
     "Read a part program as the run would, plan its motion, and report its duration, extents, "
     "warnings (grouped) and every problem found (not only the first). Exit code 2 when there "
     "is a problem.", _check_arguments, run_check, prints="own",
-    preload=("microlathe_sim.nc.check",))
+    preload=("microlathe_sim.nc.check", "microlathe_sim.machining.passes"))
 DRIVE_CURVE = Command(
     "drive-curve", "the drive's move per cycle against the command (and its model for pi_hc)",
     "Hold a ladder of steady commands on one axis, open loop, read each one's mean move per "

@@ -7,7 +7,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import math
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -396,19 +398,52 @@ def metrics(result: RunResult, trajectory: str, axes) -> dict:
     return out
 
 
-def machine_limits(machine: Machine) -> nc.MachineLimits:
-    """What the NC interpreter and planner may ask of ``machine``, read from its design: each
-    slide's travel (the slide joints' range), the drive's top speed and command pulse (the
-    model's ``feed_limit_m_s``, ``command_pulse_m``), the spindle's rated speed (the motor's
-    no-load speed at its nominal voltage, to the rpm)."""
+SPEED_RUN_CYCLES = (10, 40)
+"""The open-loop run that measures a slide's speed: the full command for 40 drive cycles, the
+speed over the last 30 (the first ten carry the start's transient; the steady speed is within
+0.1 um/s of a 1 s run's)."""
+
+_LIMITS: dict = {}
+
+
+def axis_speed_um_s(machine: Machine, axis: str, config: RunConfig | None = None) -> float:
+    """The speed ``axis``'s drive makes at the full command, steady, open loop [um/s] (what
+    ``microlathe feed --axis`` measures, without the start's transient)."""
+    skip, cycles = SPEED_RUN_CYCLES
+    base = config or RunConfig()
+    period = base.servo_period_s
+    cfg = dataclasses.replace(base, duration_s=cycles * period, trace_window_s=None)
+    u = full_stroke_command(machine, cfg, axis)
+    true = ServoLoop(machine, cfg).run({axis: OpenLoop(command=u)}).axes[axis].true_um
+    return float((true[-1] - true[skip]) / ((true.size - 1 - skip) * period))
+
+
+def machine_limits(machine: Machine, config: RunConfig | None = None) -> nc.MachineLimits:
+    """What the NC interpreter and planner may ask of ``machine`` (under ``config``'s drive
+    settings), built once per machine: each slide's travel (the slide joints' range), its top
+    speed (:func:`axis_speed_um_s`, to the um/s below) and acceleration (that speed in one
+    servo period: the drive changes its move per cycle by up to the full move from one cycle
+    to the next), the programmed feeds' clamp (the slower slide's speed), the command pulse
+    (the model's ``command_pulse_m``), the spindle's rated speed (the motor's no-load speed
+    at its nominal voltage, to the rpm)."""
+    cfg = config or RunConfig()
+    key = (machine.xml, repr(machine.params), repr(dataclasses.replace(cfg, duration_s=1.0,
+                                                                      trace_window_s=None)))
+    if key in _LIMITS:
+        return _LIMITS[key]
     d = machine.design
+
     def um(metres: float) -> float:  # to the picometre: 1e-7 m is 0.1 um, not 0.0999...
         return round(metres * 1e6, 6)
 
-    return nc.MachineLimits(travel_um=um(machine.travel_m),
-                            feed_limit_um_s=um(d.feed_limit_m_s),
-                            spindle_max_rpm=float(round(machine.spindle_rated_rpm)),
-                            pulse_um=um(d.command_pulse_m))
+    speeds = tuple(float(math.floor(axis_speed_um_s(machine, a, cfg))) for a in AXES)
+    accel = tuple(v / cfg.servo_period_s for v in speeds)
+    limits = nc.MachineLimits(travel_um=um(machine.travel_m), feed_limit_um_s=min(speeds),
+                              spindle_max_rpm=float(round(machine.spindle_rated_rpm)),
+                              pulse_um=um(d.command_pulse_m), axis_feed_um_s=speeds,
+                              axis_accel_um_s2=accel)
+    _LIMITS[key] = limits
+    return limits
 
 
 @dataclass
@@ -422,6 +457,8 @@ class ProgramSetup:
     controllers: dict
     settings: Settings
     warnings: list[str]
+    limits: nc.MachineLimits | None = None
+    """The machine's limits the program was read and planned against (built once)."""
 
 
 def program_setup(path, controller, *, scale: float = 1.0,
@@ -434,7 +471,7 @@ def program_setup(path, controller, *, scale: float = 1.0,
     ``nc_options``: :func:`microlathe_sim.nc.load`'s ``tool_table`` and ``subroutine_path``."""
     settings = as_settings(settings).with_run(**(config_overrides or {}))
     machine = settings.load_machine(model_path, machine)
-    limits = machine_limits(machine)
+    limits = machine_limits(machine, settings.run_config(machine, 1.0))
     program = nc.load(path, scale=scale, limits=limits, **(nc_options or {}))
     if not program.segments:
         raise MicrolatheError(f"program {path} has no motion")
@@ -459,7 +496,8 @@ def program_setup(path, controller, *, scale: float = 1.0,
                                           axis=a, drive=drives.get(a))
                        for a in AXES}
     caught = sorted({str(x.message) for x in w}) + program.warnings
-    return ProgramSetup(program, machine, motion, config, controllers, settings, caught)
+    return ProgramSetup(program, machine, motion, config, controllers, settings, caught,
+                        limits)
 
 
 def spindle_follower(motion, config, volts, limits=None):
@@ -494,7 +532,7 @@ def run_program(path, controller, *, scale: float = 1.0,
     result = ServoLoop(machine, config).run(
         controllers, references={"x": motion.x_ref_um, "z": motion.z_ref_um},
         spindle_voltage_v=volts,
-        reference_warp=spindle_follower(motion, config, volts, machine_limits(machine)))
+        reference_warp=spindle_follower(motion, config, volts, setup.limits))
     m = metrics(result, "program", AXES)
     ce = nc.contour_error_um(program, result.axes["x"].true_um, result.axes["z"].true_um)
     m["contour_error_max_um"] = float(np.max(ce))

@@ -17,7 +17,6 @@ from microlathe_sim import controller_spec, nc
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.closed_loop import (
     Experiment,
-    machine_limits,
     program_setup,
     spindle_follower,
 )
@@ -33,6 +32,7 @@ from microlathe_sim.machining import (
     nominal_surface,
     surface_metrics,
 )
+from microlathe_sim.machining.passes import nose_radius_um
 from microlathe_sim.servo import ServoLoop
 
 CONTROLLERS = CUTTING_CONTROLLERS  # (the name the command line reads, light)
@@ -101,15 +101,17 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
     result = ServoLoop(machine, config).run(
         controllers, references={"x": motion.x_ref_um, "z": motion.z_ref_um},
         spindle_voltage_v=volts, process=cutting,
-        reference_warp=spindle_follower(motion, config, volts, machine_limits(machine)))
+        reference_warp=spindle_follower(motion, config, volts, setup.limits))
     nominal = nominal_surface(program, surface, cutting.r0_tool_um, cutting.a0_tool_um,
                               nose_um)
     hist = cutting.history()
     cut_a = hist["tool_axial_um"][hist["chip_area_um2"] > 0]
     if cut_a.size == 0:
         raise MicrolatheError(f"program {path}: the tool never cut the workpiece")
-    sm = surface_metrics(surface, nominal, (float(cut_a.min()), float(cut_a.max())),
-                         margin_um=nose_um * 0.5, lambda_c_mm=lambda_c_mm, upr=upr)
+    cut_range = (float(cut_a.min()), float(cut_a.max()))
+    sm = (surface_metrics(surface, nominal, cut_range, margin_um=nose_um * 0.5,
+                          lambda_c_mm=lambda_c_mm, upr=upr)
+          if measurable(surface, cut_range, nose_um * 0.5) else None)
     resultant = np.sqrt(hist["main_force_n"] ** 2 + hist["thrust_force_n"] ** 2 +
                         hist["feed_force_n"] ** 2)
     ce = nc.contour_error_um(program, result.axes["x"].true_um, result.axes["z"].true_um)
@@ -117,7 +119,9 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
     eng = np.interp(result.time_s, hist["time_s"], (hist["chip_area_um2"] > 0).astype(float))
     f_rev = _feed_per_rev_um(result, eng)
     metrics = {
-        **sm.summary(),
+        **(sm.summary() if sm is not None else {}),
+        "surface_measured": sm is not None,
+        "cut_depth_um": cut_depth_um(surface, probe.r_stock_um),
         "max_cutting_force_n": float(np.max(resultant)),
         "max_main_force_n": float(np.max(hist["main_force_n"])),
         "median_main_force_n": float(np.median(hist["main_force_n"][hist["chip_area_um2"] > 0])),
@@ -132,7 +136,8 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
         # that parabolic profile (a circle's arc at f << r: y = x^2 / 2r over one feed)
         "kinematic_rt_um": f_rev ** 2 / (8 * nose_um),
         "kinematic_ra_um": 4 * f_rev ** 2 / (8 * nose_um) / (9 * np.sqrt(3)),
-        "evaluated_axial_um": [sm.evaluated_from_um, sm.evaluated_to_um],
+        "evaluated_axial_um": ([sm.evaluated_from_um, sm.evaluated_to_um] if sm is not None
+                               else None),
         "slide_friction_n": machine.design.main_friction_n,
         "nose_radius_um": nose_um, "grid_um": da_um, "program_duration_s": motion.duration_s,
         "sim_s": result.sim_s, "wall_s": result.wall_s, "rtf": result.rtf,
@@ -151,32 +156,40 @@ def machine_program(path, controller="rm", *, settings=None, machine=None,
     return CutResult(ex, surface, nominal, metrics, hist, cutting, measured=sm)
 
 
+def measurable(surface: Surface, cut_range: tuple[float, float], margin_um: float) -> bool:
+    """Whether the cut has a generatrix to measure (``surface_metrics``' own bound: five grid
+    points at least between the cut's axial ends less the margin). A facing pass or a plunge
+    has none: its cut is reported by its depth alone (``cut_depth_um``)."""
+    a = surface.a_um
+    lo, hi = max(cut_range[0], 0.0) + margin_um, cut_range[1] - margin_um
+    return int(np.count_nonzero((a >= lo) & (a <= hi))) >= 5
+
+
+def cut_depth_um(surface: Surface, r_stock_um: float) -> float:
+    """How deep the cut went into the stock [um]: the largest distance of the machined
+    surface from the stock's nearest face, its radius (``r_stock_um``) or its free end (axial
+    0): the radial depth of a turned or grooved surface, the axial depth of a faced one."""
+    a = surface.a_um[None, :]
+    cut = surface.r < r_stock_um - 1e-9
+    if not np.any(cut):
+        return 0.0
+    return float(np.max(np.where(cut, np.minimum(r_stock_um - surface.r, np.maximum(a, 0.0)),
+                                 0.0)))
+
+
 def _feed_per_rev_um(result, engaged) -> float:
-    """The feed per revolution the cut made [um]: the z slide's travel over the spindle's
-    turns while the tool cut (both summed over the servo periods of the cut: the drive's
-    moves per period alternate between steps and fine moves, so a per-period median would
-    take one kind), from the true motion."""
-    z = result.axes["z"].true_um
+    """The feed per revolution the cut made [um]: the feeding slide's travel over the
+    spindle's turns while the tool cut (z turning, x facing or plunging: the one that
+    travelled further; both summed over the servo periods of the cut: the drive's moves per
+    period alternate between steps and fine moves, so a per-period median would take one
+    kind), from the true motion."""
     turns = result.qpos[:, int(result.meta["spindle_qpos"])] / (2 * np.pi)
-    dz, dturn = np.abs(np.diff(z)), np.abs(np.diff(turns))
+    dturn = np.abs(np.diff(turns))
     cut = (engaged[1:] > 0.5) & (dturn > 1e-9)
-    return float(np.sum(dz[cut]) / np.sum(dturn[cut])) if cut.any() else 0.0
-
-
-def nose_radius_um(program, tool_table=None, scale: float = 1.0) -> float:
-    """The nose radius of the tool that cuts [um]: from ``tool_table`` (a tool.tbl path or a
-    dict of tools, scaled with the program as the interpreter scales it), the program's first
-    tool (its first T/M6, else the table's lowest number); without a table, or for a tool
-    without a radius, the machine's own diamond (``nc.tools.DIAMOND``)."""
-    from microlathe_sim.nc.tools import DIAMOND, load_table
-
-    if tool_table is None:
-        return DIAMOND.nose_radius_mm * 1e3
-    tools = dict(tool_table) if isinstance(tool_table, dict) else load_table(tool_table)
-    first = program.tool_changes[0].tool if program.tool_changes else min(tools)
-    tool = tools.get(first, DIAMOND)
-    radius_mm = tool.nose_radius_mm * scale if tool.nose_radius_mm > 0 else DIAMOND.nose_radius_mm
-    return radius_mm * 1e3
+    if not cut.any():
+        return 0.0
+    travel = max(float(np.sum(np.abs(np.diff(result.axes[a].true_um))[cut])) for a in AXES)
+    return travel / float(np.sum(dturn[cut]))
 
 
 COMPARED_CONTROLLERS = ("pi", "rm", "rm_r1")

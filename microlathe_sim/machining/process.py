@@ -14,12 +14,8 @@ import mujoco
 import numpy as np
 
 from microlathe_sim.errors import MicrolatheError
-from microlathe_sim.machining.forces import (
-    CHUCK_CLEARANCE_UM,
-    MAX_DEPTH_UM,
-    CuttingModel,
-    nose_profile,
-)
+from microlathe_sim.machining.forces import CuttingModel
+from microlathe_sim.machining.passes import StockGeometry, passes
 from microlathe_sim.machining.sources import ErrorSources, SpindleErrorSignal
 from microlathe_sim.machining.surface import Surface
 from microlathe_sim.nc.tools import DIAMOND
@@ -82,6 +78,12 @@ class Cutting:
         self.records: list[tuple] = []
         self._last = None
         self._forces = (0.0, 0.0, 0.0)
+
+    @property
+    def stock(self) -> StockGeometry:
+        """The tool and the pin at the start pose, as the compiled model has them."""
+        return StockGeometry(self.r0_tool_um, self.a0_tool_um, self.r_stock_um,
+                             self.stickout_um)
 
     def tool_position(self, d) -> tuple[float, float, float]:
         """(angle [rad], axial a_t [um], radial r_t [um]) of the tool in the workpiece frame,
@@ -167,51 +169,29 @@ class Cutting:
 
 
 def check_program(program, motion, cutting: Cutting) -> dict:
-    """Refuse what cannot be cut: too deep a pass, the chuck in the way, the spindle stopped.
+    """Refuse what cannot be cut: too deep a pass (along the tool's engagement,
+    :mod:`~microlathe_sim.machining.passes`), the chuck in the way, the spindle stopped; the
+    first such pass, as ``microlathe check`` warns of every one.
 
-    Returns the predicted steady cutting (depth, feed per revolution, forces) per sample.
-    """
-    nose = cutting.nose_um
-    r_stock, L = cutting.r_stock_um, cutting.stickout_um
-    grid = np.arange(-nose - 10.0, L + nose, 1.0)
-    left = np.full(grid.size, r_stock)  # the programmed surface, pass by pass
+    Returns the predicted steady cutting (depth, feed per revolution, forces) per sample."""
+    found, refused = passes(program, motion, cutting.stock, cutting.nose_um)
+    if refused:
+        raise MicrolatheError(refused[0].message)
+    depth = found["depth_um"]
     n = motion.time_s.size
-    depth = np.zeros(n)
-    rt = cutting.r0_tool_um - motion.x_um
+    # steady chip: depth x feed per revolution, the feed along the path (axial when turning,
+    # radial when facing)
     at = cutting.a0_tool_um + motion.z_um
-    before = left.copy()  # the material at the start of the current pass
-    for k in range(n):
-        lo = np.searchsorted(grid, at[k] - nose)
-        hi = np.searchsorted(grid, at[k] + nose)
-        cutting_now = False
-        if hi > lo and rt[k] < r_stock:
-            prof = nose_profile(grid[lo:hi], at[k], rt[k], nose)
-            on_part = (grid[lo:hi] >= 0) & (grid[lo:hi] <= L)
-            cutting_now = bool(np.any(on_part & (left[lo:hi] - prof > 1e-9)))
-            d = float(np.max(np.where(on_part, before[lo:hi] - prof, 0.0)))
-        if not cutting_now:
-            before = left.copy()  # between passes
-            continue
-        depth[k] = d
-        line = motion.line[k]
-        if d > MAX_DEPTH_UM + 1e-6:
-            raise MicrolatheError(f"{program.path}:{line}: the cut is {d:.1f} um deep; the "
-                                  f"cutting model is documented up to {MAX_DEPTH_UM:g} um a "
-                                  "pass: split it into passes")
-        if abs(motion.spindle_rpm[k]) < 1.0:
-            raise MicrolatheError(f"{program.path}:{line}: the tool engages the workpiece "
-                                  "while the spindle is stopped (M3/M4 with S first)")
-        if at[k] + nose > L - CHUCK_CLEARANCE_UM:
-            raise MicrolatheError(f"{program.path}:{line}: the tool would reach the chuck "
-                                  f"(axial {at[k] / 1000:.3f} mm of a {L / 1000:g} mm "
-                                  "stick-out)")
-        left[lo:hi] = np.where(on_part, np.minimum(left[lo:hi], prof), left[lo:hi])
-    # steady chip: depth x feed per revolution
+    rt = cutting.r0_tool_um - motion.x_um
     va = np.gradient(at, motion.time_s) if n > 1 else np.zeros(n)
+    vr = np.gradient(rt, motion.time_s) if n > 1 else np.zeros(n)
+    speed = np.hypot(va, vr)
     rev_s = np.abs(motion.spindle_rpm) / 60.0
-    f_rev = np.where(rev_s > 0, np.abs(va) / np.maximum(rev_s, 1e-9), 0.0)
+    f_rev = np.where(rev_s > 0, speed / np.maximum(rev_s, 1e-9), 0.0)
     forces = np.array([cutting.model.forces_n(depth[k] * f_rev[k], f_rev[k])
-                       for k in range(n)])
-    feed_force = -np.sign(va) * forces[:, 2]
+                       for k in range(n)]).reshape(n, 3)
+    # the feed force opposes the motion: its axial part loads the z slide
+    axial = np.where(speed > 0, va / np.maximum(speed, 1e-300), 0.0)
+    feed_force = -axial * forces[:, 2]
     return {"depth_um": depth, "feed_per_rev_um": f_rev, "main_force_n": forces[:, 0],
-            "feed_force_n": feed_force, "engaged": depth > 0}
+            "feed_force_n": feed_force, "engaged": found["engaged"]}

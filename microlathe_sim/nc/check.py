@@ -30,7 +30,7 @@ def group_warnings(warnings: list[str]) -> list[dict]:
 
 def check(path: str | Path, *, scale: float = 1.0, servo_period_s: float = 0.005,
           max_duration_s: float = MAX_DURATION_S, tool_table=None,
-          subroutine_path: list | None = None) -> dict:
+          subroutine_path: list | None = None, passes=None) -> dict:
     """Interpret and plan ``path`` without simulating: its duration, extents, feeds clamped,
     tool changes, warnings (grouped) and every problem found (each line in error is skipped
     and the rest read on).
@@ -38,7 +38,9 @@ def check(path: str | Path, *, scale: float = 1.0, servo_period_s: float = 0.005
     ``extents``: the path's X (radius) and Z range in mm, as lathe coordinates of the default
     G54 (X from the spindle axis, Z from the pin's face); ``extents_slides`` the slides'
     displacements from the start pose; with a scale, ``extents_as_written`` divides
-    ``extents`` by it."""
+    ``extents`` by it. ``passes``: a function (program, motion) -> the messages of every pass
+    a cut would refuse (``machining.passes``; the nc layer cannot import it): listed in
+    ``machine_refuses`` and among the warnings."""
     problems: list[str] = []
     try:
         program = load(path, scale=scale, problems=problems, tool_table=tool_table,
@@ -70,6 +72,11 @@ def check(path: str | Path, *, scale: float = 1.0, servo_period_s: float = 0.005
             out["duration_s"] = float(motion.duration_s)
         except ProgramError as err:
             problems.append(str(err))
+        else:
+            if passes is not None:
+                refused = list(passes(program, motion))
+                out["machine_refuses"] = refused
+                out["warnings"] = group_warnings(program.warnings + refused)
     return out
 
 

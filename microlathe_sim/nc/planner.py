@@ -1,7 +1,10 @@
 """Planning: a parsed program timed along its path and sampled at the servo period.
 
-Feeds clamped to the machine, a trapezoidal speed profile with an acceleration limit, exact
-stop at corners and speed through tangent junctions; the reference as a 0.1 um pulse train.
+Feeds clamped to the machine, each move's speed and acceleration limited by each slide's
+(:class:`MachineLimits`' ``axis_feed_um_s``, ``axis_accel_um_s2``: a move along a slide at that
+slide's, a diagonal at what both allow, G0 at the fastest they allow), a trapezoidal speed
+profile, exact stop at corners and speed through tangent junctions; the reference as a
+0.1 um pulse train.
 May import only what a program is (``microlathe_sim.nc.program``, ``path``, ``language``'s error)
 and numpy.
 """
@@ -17,9 +20,9 @@ from microlathe_sim.nc.language import ProgramError
 from microlathe_sim.nc.path import Segment
 from microlathe_sim.nc.program import DEFAULT_LIMITS, MachineLimits, Program
 
-ACCEL_LIMIT_UM_S2 = 80_000.0
-"""Speed changes are limited to 80 mm/s^2: a change of one full step (2 um) per 5 ms cycle in
-one cycle, what the step-feed drive can do."""
+ACCEL_LIMIT_UM_S2 = None
+"""``plan``'s default acceleration: None, each slide's own (``MachineLimits.axis_accel_um_s2``);
+a number [um/s^2] applies to the path on every slide."""
 TANGENT_TOL_RAD = 1e-3
 """Junctions turning less than this run through at speed; the others stop exactly."""
 
@@ -83,7 +86,8 @@ MAX_DURATION_S = 600.0
 """Default bound on a program's simulated duration (``--max-duration``)."""
 
 
-def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCEL_LIMIT_UM_S2,
+def plan(program: Program, period_s: float = 0.005, *,
+         accel_um_s2: float | None = ACCEL_LIMIT_UM_S2,
          tail_s: float = 0.0, max_duration_s: float = MAX_DURATION_S,
          limits: MachineLimits | None = None) -> Motion:
     """Time the program's path and sample it at the servo period.
@@ -91,11 +95,14 @@ def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCE
     A program longer than ``max_duration_s`` is refused before anything is sampled, naming its
     longest move (a dwell or a very slow feed). ``limits``: the machine's
     (:class:`MachineLimits`; its pulse is the reference's resolution), None for the defaults
-    (the experiments layer is to build it from the machine's design)."""
-    pulse = (DEFAULT_LIMITS if limits is None else limits).pulse_um
+    (the experiments layer builds it from the machine). ``accel_um_s2``: one acceleration
+    for the path on every slide instead of each slide's own."""
+    lim = DEFAULT_LIMITS if limits is None else limits
+    pulse = lim.pulse_um
     segs = program.segments
-    vj = _junction_speeds(segs, accel_um_s2)
-    pieces, seg_t0, sync_starts, duration = _timeline(program, vj, accel_um_s2)
+    speed, accel = _caps(segs, lim, accel_um_s2)
+    vj = _junction_speeds(segs, speed, accel)
+    pieces, seg_t0, sync_starts, duration = _timeline(program, vj, speed, accel)
     if duration + tail_s > max_duration_s:
         longest = max(pieces, key=lambda p: p[1])
         raise ProgramError(
@@ -115,10 +122,54 @@ def plan(program: Program, period_s: float = 0.005, *, accel_um_s2: float = ACCE
                   sync_starts_s=np.array(sync_starts), per_rev=per_rev)
 
 
-def _junction_speeds(segs: list[Segment], accel_um_s2: float) -> np.ndarray:
-    """The speed at each junction: the lower feed through a tangent one, 0 at corners and
-    where a synchronised run starts, then limited by what the acceleration reaches both
-    ways."""
+def _reach(seg: Segment) -> np.ndarray:
+    """The largest share of the move on each slide (|dx/ds|, |dz/ds|) along ``seg``: its
+    direction for a line, the worst of its tangents for an arc (0 for a dwell)."""
+    if seg.kind == "line" and seg.length > 0:
+        return np.abs(seg.end - seg.start) / seg.length
+    if seg.kind == "arc" and seg.length > 0:
+        th = seg.theta0 + seg.sweep * np.linspace(0.0, 1.0, 65)
+        share = np.abs(np.stack([np.cos(th), np.sin(th)], axis=1))  # (x, z) of the tangent
+        for q in range(-8, 9):  # an axis's extreme tangent inside the sweep
+            t = q * math.pi / 2
+            if min(seg.theta0, seg.theta0 + seg.sweep) <= t <= max(seg.theta0,
+                                                                   seg.theta0 + seg.sweep):
+                share = np.vstack([share, np.abs([math.cos(t), math.sin(t)])])
+        return share.max(axis=0)
+    return np.zeros(2)
+
+
+def _caps(segs: list[Segment], limits: MachineLimits,
+          accel_um_s2: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Each move's cruise speed and acceleration along its path [um/s, um/s^2]: the feed (G0:
+    none) capped so that no slide exceeds its speed, the acceleration so that none exceeds
+    its own. Synchronised moves keep their feed (the interpreter refuses a thread faster than
+    the machine)."""
+    vmax = np.asarray(limits.axis_feed_um_s, dtype=float)
+    amax = (np.full(2, float(accel_um_s2)) if accel_um_s2 is not None
+            else np.asarray(limits.axis_accel_um_s2, dtype=float))
+    speed, accel = np.zeros(len(segs)), np.zeros(len(segs))
+    for i, s in enumerate(segs):
+        share = _reach(s)
+        with np.errstate(divide="ignore"):
+            v_cap = float(np.min(np.where(share > 1e-12, vmax / share, np.inf)))
+            a_cap = float(np.min(np.where(share > 1e-12, amax / share, np.inf)))
+        if not math.isfinite(a_cap):  # a dwell or an empty move
+            v_cap, a_cap = float(vmax.max()), float(amax.max())
+        if s.sync_um_rev > 0:
+            speed[i] = s.feed_um_s
+        elif s.rapid:
+            speed[i] = v_cap
+        else:
+            speed[i] = min(s.feed_um_s, v_cap)
+        accel[i] = a_cap
+    return speed, accel
+
+
+def _junction_speeds(segs: list[Segment], speed: np.ndarray, accel: np.ndarray) -> np.ndarray:
+    """The speed at each junction: the lower cruise speed through a tangent one, 0 at corners
+    and where a synchronised run starts, then limited by what each move's acceleration
+    reaches both ways."""
     n = len(segs)
     vj = np.zeros(n + 1)
     for i in range(n - 1):
@@ -126,19 +177,19 @@ def _junction_speeds(segs: list[Segment], accel_um_s2: float) -> np.ndarray:
         ta, tb = a.tangent(True), b.tangent(False)
         if ta is not None and tb is not None and \
                 math.acos(float(np.clip(ta @ tb, -1, 1))) < TANGENT_TOL_RAD:
-            vj[i + 1] = min(a.feed_um_s, b.feed_um_s)
+            vj[i + 1] = min(speed[i], speed[i + 1])
     for i, s in enumerate(segs):  # a synchronised run starts from rest, at the index
         if s.sync_um_rev > 0 and (i == 0 or segs[i - 1].sync_um_rev == 0):
             vj[i] = 0.0
     lengths = [s.length for s in segs]
     for i in range(n):  # forward: reachable from the previous junction
-        vj[i + 1] = min(vj[i + 1], math.sqrt(vj[i] ** 2 + 2 * accel_um_s2 * lengths[i]))
+        vj[i + 1] = min(vj[i + 1], math.sqrt(vj[i] ** 2 + 2 * accel[i] * lengths[i]))
     for i in range(n - 1, -1, -1):  # backward: able to stop / slow for the next
-        vj[i] = min(vj[i], math.sqrt(vj[i + 1] ** 2 + 2 * accel_um_s2 * lengths[i]))
+        vj[i] = min(vj[i], math.sqrt(vj[i + 1] ** 2 + 2 * accel[i] * lengths[i]))
     return vj
 
 
-def _timeline(program: Program, vj: np.ndarray, accel_um_s2: float) -> tuple:
+def _timeline(program: Program, vj: np.ndarray, speed: np.ndarray, accel: np.ndarray) -> tuple:
     """The pieces (t_start, duration, segment, s_of) of the program's motion, when each
     segment is reached, when each synchronised run starts (at the spindle's index, waiting
     for it), and the duration."""
@@ -167,7 +218,7 @@ def _timeline(program: Program, vj: np.ndarray, accel_um_s2: float) -> tuple:
             t += s.dwell_s
             revs += s.dwell_s * rate
             continue
-        dur, s_of = _profile(s.length, vj[i], s.feed_um_s, vj[i + 1], accel_um_s2)
+        dur, s_of = _profile(s.length, vj[i], speed[i], vj[i + 1], accel[i])
         pieces.append((t, dur, s, s_of))
         t += dur
         revs += dur * rate

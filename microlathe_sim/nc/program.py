@@ -18,24 +18,31 @@ from microlathe_sim.nc.path import Segment
 class MachineLimits:
     """What the machine can do, as the interpreter and the planner see it.
 
-    The defaults are this simulator's assumptions for the paper's lathe: +/- 2.5 mm of travel
-    from the start pose (the paper does not give it), 0.4 mm/s on each slide, a 15000 rpm
-    spindle and the 0.1 um pulse of the system's resolution [paper]. ``parse``, ``load`` and
-    ``plan`` take ``limits=None`` for these defaults (``microlathe check``, which compiles no
-    machine). A run builds them from its machine's design (``nc`` may not import the machine):
-    ``experiments.closed_loop.machine_limits`` reads the slide joints' range, the model's
-    ``feed_limit_m_s`` and ``command_pulse_m`` and the motor's rated speed; for the shipped
-    model they equal these defaults (``tests/test_nc_limits.py``)."""
+    A run builds them once from its machine (``nc`` may not import the machine):
+    ``experiments.closed_loop.machine_limits`` reads the slide joints' range, each slide's
+    speed as its drive makes it (a short open-loop run at the full command), the acceleration
+    the servo reaches from it, the model's ``command_pulse_m`` and the motor's rated speed.
+    The defaults are those of the shipped model (``tests/test_nc_limits.py`` checks them
+    against it): ``parse``, ``load`` and ``plan`` take ``limits=None`` for them
+    (``microlathe check``, which compiles no machine)."""
 
     travel_um: float = 2500.0
     """Each slide's travel either side of the start pose [um]; a program that leaves it is
     refused before any motion."""
-    feed_limit_um_s: float = 400.0
-    """The fastest feed of each slide [um/s]: G0's speed, and the clamp of programmed feeds."""
+    feed_limit_um_s: float = 380.0
+    """The fastest feed every direction makes [um/s] (the slower slide's speed): the clamp of
+    programmed feeds and of threads."""
     spindle_max_rpm: float = 15000.0
     """The spindle's highest speed [rpm]: S above it is clamped, G96's D is capped by it."""
     pulse_um: float = 0.1
     """The reference's resolution [um]: each axis's reference is a whole number of pulses."""
+    axis_feed_um_s: tuple[float, float] = (419.0, 380.0)
+    """Each slide's top speed (x, z) [um/s], to the um/s below what its drive makes at the
+    full command: the planner keeps every move's share on each slide under it, and runs G0
+    at the fastest both allow."""
+    axis_accel_um_s2: tuple[float, float] = (83800.0, 76000.0)
+    """Each slide's acceleration limit (x, z) [um/s^2]: its top speed reached in one servo
+    period, what the step-feed drive can change its move per cycle by."""
 
 
 DEFAULT_LIMITS = MachineLimits()
