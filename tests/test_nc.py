@@ -39,7 +39,8 @@ def test_words_modal_state_units_and_distance_modes():
     np.testing.assert_allclose(m(s[3].end), [25.4, 40])  # G20: inch, G90 absolute again
     assert s[0].feed_um_s == pytest.approx(100.0)  # 6 mm/min
     assert s[3].feed_um_s == pytest.approx(100.0)  # F keeps the speed it had when given
-    assert s[4].rapid and s[4].feed_um_s == pytest.approx(400.0)  # G0 at the machine's limit
+    # G0 at the machine's limit (the planner runs it at the fastest its slides allow)
+    assert s[4].rapid and s[4].feed_um_s == pytest.approx(380.0)
 
 
 def test_feed_is_modal_in_its_units_and_clamped_with_a_warning():
@@ -48,8 +49,9 @@ def test_feed_is_modal_in_its_units_and_clamped_with_a_warning():
     p = at_start("G20 G1 X0.001 F0.5\nG21 X0.05 F60\nX0.06\n")
     assert p.segments[0].feed_um_s == pytest.approx(0.5 * 1000 / 60)  # 0.5 mm/min (G21 before)
     np.testing.assert_allclose(m(p.segments[0].end), [25.4, 0])  # X in inches (G20 now)
-    assert p.segments[1].feed_um_s == pytest.approx(400.0)  # 60 in/min: clamped
-    assert p.segments[2].feed_um_s == pytest.approx(400.0)
+    # 60 in/min: clamped to the slower slide's 380 um/s (z), which every direction makes
+    assert p.segments[1].feed_um_s == pytest.approx(380.0)
+    assert p.segments[2].feed_um_s == pytest.approx(380.0)
     assert len(p.warnings) == 2 and all("clamped" in w for w in p.warnings)
     assert "t.ngc:2" in p.warnings[0] and "t.ngc:3" in p.warnings[1]
 
@@ -142,10 +144,14 @@ def test_arcs_are_exact_and_turn_the_right_way():
 def test_planned_motion_keeps_the_feed_and_acceleration_limits():
     p = at_start("G21 G0 X0.1\nG1 Z0.05 F3\nG2 X0.1 Z0.09 R0.02\nG4 P0.1\nG0 X0 Z0\n")
     m = plan(p)
-    v = np.hypot(np.diff(m.x_um), np.diff(m.z_um)) / 0.005
-    assert np.max(v) <= 400.0 + 1e-6
-    # between samples the speed changes by at most a*D (plus sampling of the ramps)
-    assert np.max(np.abs(np.diff(v))) <= 80_000 * 0.005 * 1.01 + 1e-9
+    # each slide under its own speed (x 419, z 380 um/s: the shipped drive's, MachineLimits)
+    vx, vz = np.abs(np.diff(m.x_um)) / 0.005, np.abs(np.diff(m.z_um)) / 0.005
+    assert np.max(vx) <= 419.0 + 1e-6 and np.max(vz) <= 380.0 + 1e-6
+    assert np.max(vx) > 419.0 * 0.99  # the G0 along x runs at x's speed, not z's
+    # between samples each slide's speed changes by at most its a*D (its top speed in one
+    # period; plus sampling of the ramps)
+    assert np.max(np.abs(np.diff(vx))) <= 83_800 * 0.005 * 1.01 + 1e-9
+    assert np.max(np.abs(np.diff(vz))) <= 76_000 * 0.005 * 1.01 + 1e-9
     # every sample lies on the programmed path (arcs exact)
     assert np.max(nc.contour_error_um(p, m.x_um, m.z_um)) < 0.01
     assert m.duration_s > 0.1 + (50 / 50) + math.pi * 20 / 2 / 50

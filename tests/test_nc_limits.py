@@ -11,10 +11,13 @@ MOVE = "G18 G21 G90 G94\nG1 X0.9 F12\nG1 Z-1.2\n"
 
 
 def test_the_defaults_are_the_former_constants():
+    """The former constants' names follow the defaults; the feed is the slower slide's (z's
+    380 um/s, the shipped drive's: test_the_machines_limits_are_read_from_its_model)."""
     assert (DEFAULT_LIMITS.travel_um, DEFAULT_LIMITS.feed_limit_um_s,
             DEFAULT_LIMITS.spindle_max_rpm, DEFAULT_LIMITS.pulse_um) == \
         (nc.TRAVEL_UM, nc.FEED_LIMIT_UM_S, nc.SPINDLE_MAX_RPM, nc.PULSE_UM) == \
-        (2500.0, 400.0, 15000.0, 0.1)
+        (2500.0, 380.0, 15000.0, 0.1)
+    assert DEFAULT_LIMITS.feed_limit_um_s == min(DEFAULT_LIMITS.axis_feed_um_s)
     with pytest.raises(AttributeError):
         DEFAULT_LIMITS.travel_um = 1.0  # frozen
 
@@ -43,9 +46,9 @@ def test_plan_and_load_take_the_limits(tmp_path):
 
 def test_the_machines_limits_are_read_from_its_model():
     """The experiments build the interpreter's limits from the compiled machine: the slide
-    joints' range, the model's drive speed and pulse, the motor's rated speed; for the shipped
-    model they are the defaults that `microlathe check` (which compiles no machine) uses, and a
-    model with a shorter slide gives a shorter travel."""
+    joints' range, each slide's speed as its drive makes it, the model's pulse, the motor's
+    rated speed; for the shipped model they are the defaults that `microlathe check` (which
+    compiles no machine) uses, and a model with a shorter slide gives a shorter travel."""
     import re
 
     from microlathe_sim import Machine
@@ -58,3 +61,24 @@ def test_the_machines_limits_are_read_from_its_model():
     short = re.sub(r'range="-2\.5e-3 2\.5e-3"', 'range="-1e-3 1e-3"', xml)
     assert short != xml
     assert machine_limits(Machine.from_xml(short)).travel_um == pytest.approx(1000.0)
+
+
+def test_each_slides_speed_is_what_its_drive_makes():
+    """The limits' speeds are the drive's own, measured independently here: the open-loop
+    full command over 100 cycles (``microlathe feed``'s run, five times as long as the limits'
+    own and with its start left out) gives x and z speeds whose whole um/s are the limits'
+    (the z slide, lighter, loses more of each step: docs/machine.md)."""
+    from microlathe_sim import Machine
+    from microlathe_sim.experiments.closed_loop import machine_limits
+    from microlathe_sim.experiments.open_loop import feed
+    from microlathe_sim.servo import RunConfig
+
+    machine = Machine.load()
+    limits = machine_limits(machine)
+    for i, axis in enumerate(("x", "z")):
+        _, run = feed(machine, RunConfig(duration_s=0.5), axis)
+        true = run.axes[axis].true_um
+        steady = (true[-1] - true[20]) / ((true.size - 21) * 0.005)
+        # the limit is the speed to the um/s below: within 1 um/s, and never above it
+        assert limits.axis_feed_um_s[i] <= steady < limits.axis_feed_um_s[i] + 1.0, axis
+    assert limits.axis_feed_um_s[1] < limits.axis_feed_um_s[0] * 0.95  # z is 9 % slower
