@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from microlathe_sim.nc import compensation, cycles
+from microlathe_sim.nc import compensation, cycles, g7x_path
 from microlathe_sim.nc.language import err as _err
 from microlathe_sim.nc.modal import ModalState
 from microlathe_sim.nc.moves import Line, arc, feed_um_s
@@ -107,112 +107,120 @@ class Cycle:
         return [(kind, np.array(t)) for kind, t in passes]
 
     def _g7x(self) -> list:
-        """G70, G71, G72 of the profile in subroutine Q, from the point X Z (default: here)."""
-        code, pos, u = self.code, self.pos, self.u
+        """G70, G71, G72 of the profile in subroutine Q, from the point X Z (default: here),
+        as LinuxCNC's interp_g7x.cc cuts them (:mod:`microlathe_sim.nc.g7x_path`)."""
+        code, pos = self.code, self.pos
         if code != "G70" and "P" in self.vals:
             raise self.err(f"{code} P: this older form is not read; LinuxCNC 2.9's is {code} "
                            "Q<subroutine> X Z D I R (and G71 P Q D F J L I K with the profile "
                            "between line numbers)", self.vals["P"][1])
         q = self.num("Q", whole=True)
         start = np.array([self.axis("X", 0, pos[0]), self.axis("Z", 1, pos[1])])
-        d = self.num("D", 0.0) * u
-        if d < 0:
-            raise self.err(f"{code} D must be >= 0")
+        words = {k: self.num(k, dflt) for k, dflt in
+                 (("D", 0.0), ("E", 0.0), ("I", 1.0), ("R", 0.5), ("U", 0.0), ("W", 0.0))}
+        passes = self.num("P", 1.0) if code == "G70" else 1.0
+        if words["I"] <= 0:
+            raise self.err(f"{code} I must be greater than zero (LinuxCNC: G7X error)")
         self.line.feed_now = feed_um_s(self.line, self.col, code, self.state)
-        profile = profile_moves(self.reader, str(int(q)), cycle=self, start=start)
-        if not profile:
-            raise self.err(f"{code}: the profile o{int(q)} has no move")
-        if len(profile) < 2:
-            raise self.err(f"{code}: the profile o{int(q)} has only its first move")
-        span = max(float(np.ptp([s.end for s in profile], axis=0).max()), 1.0)
+        corners: dict = {}
+        profile = profile_moves(self.reader, str(int(q)), cycle=self, start=start,
+                                corners=corners)
         moves: list = [("rapid", start.copy())]
-        if code == "G70":
-            moves += self._g70_passes(start, d, profile, span)
-        else:
-            moves += self._roughing(start, d, profile, span)
-        return _expand(moves, self.line.lineno, self.line.feed_now)
-
-    def _g70_passes(self, start, d, profile, span) -> list:
-        """G70: P passes (default 1) from D to E (the last) off the profile."""
-        e = self.num("E", 0.0) * self.u
-        if e < 0:
-            raise self.err("G70 E must be >= 0")
-        passes = int(self.num("P", 1.0, whole=True)) or 1
-        moves: list = []
-        for n in range(passes, 0, -1):
-            dist = (n - 1) * (d - e) / passes + e
-            moves.append(("rapid", start.copy()))
-            if self.state.comp is not None:  # LinuxCNC: the pass compensated, from the start
-                moves += self._compensated_pass(start, profile, dist)
-            elif dist <= 0:
-                moves.append(("rapid", profile[0].end.copy()))
-                moves += [("profile", s) for s in profile[1:]]
+        if len(profile) < 2:  # LinuxCNC: nothing but the move to the start point
+            self.line.warnings.append(f"{self.line.where}:{self.line.lineno}:{self.col}: "
+                                      f"{code}: the profile o{int(q)} has no move after its "
+                                      "first: only the move to the start point (LinuxCNC)")
+            return moves
+        prof = self._profile(profile, corners)
+        at = self._program_point(start)
+        try:
+            if code == "G70":
+                cut = g7x_path.g70(prof, at.imag, at.real,
+                                   (words["D"], words["E"], max(int(passes), 1)), _mark_comp)
             else:
-                moves += self._offset_pass(start, profile[1:], dist, span)
+                cut = g7x_path.rough(prof, {"": 0, ".1": 1, ".2": 2}[code[3:]], at, words,
+                                     code.startswith("G72"))
+        except g7x_path.G7xError as e:
+            raise self.err(f"{code}: {e} (LinuxCNC: G7X error)") from None
+        return moves + self._machine_moves(cut, start)
+
+    def _program_point(self, m) -> complex:
+        """A machine point (x, z) [um] as LinuxCNC's z + 1j x in program units."""
+        return complex((m[1] - self.offset[1]) / self.u, (m[0] - self.offset[0]) / self.u)
+
+    def _machine_point(self, p: complex) -> np.ndarray:
+        return np.array([p.imag * self.u + self.offset[0], p.real * self.u + self.offset[1]])
+
+    def _profile(self, profile: list[Segment], corners: dict) -> g7x_path.Profile:
+        """The profile's moves in program units, with its corners (A, C) and, for G71/G72, the
+        closing move LinuxCNC adds back to the start's X (Z for G72)."""
+        segs = []
+        for k, s in enumerate(profile):
+            a, b = self._program_point(s.start), self._program_point(s.end)
+            if s.kind == "arc":
+                segs.append(g7x_path.Round(s.sweep > 0, a, self._program_point(s.centre), b))
+            else:
+                segs.append(g7x_path.Straight(a, b))
+            if k in corners:
+                letter, size = corners[k][:2]
+                kind = g7x_path.Fillet if letter == "A" else g7x_path.Chamfer
+                segs.append(kind(size / self.u, b))
+        start, end = segs[0].s, segs[-1].e
+        front, back = segs[0].e - segs[0].s, segs[-1].e - segs[-1].s
+        if self.code.startswith("G71") and abs(back.real) > 0 \
+                and front.imag * (start.imag - end.imag) < 0:
+            segs.append(g7x_path.Straight(end, complex(end.real, start.imag)))
+        if self.code.startswith("G72") and abs(back.imag) > 0 \
+                and front.real * (start.real - end.real) < 0:
+            segs.append(g7x_path.Straight(end, complex(start.real, end.imag)))
+        return g7x_path.Profile(segs)
+
+    def _machine_moves(self, cut: list, start: np.ndarray) -> list:
+        """The cycle's moves in machine coordinates: lines by their end points, arcs as
+        segments; under G41/G42 each G70 pass compensated from its start."""
+        lineno, feed = self.line.lineno, self.line.feed_now
+        moves: list = []
+        run: list | None = None
+        pos = start.copy()
+        for m in cut:
+            if m[0] == "comp-off":
+                if run is not None:
+                    moves += self._compensated(run)
+                run = [] if self.state.comp is not None else None
+                continue
+            end = self._machine_point(m[-1])
+            if m[0] == "arc":
+                seg = compensation.arc_segment(pos, end, self._machine_point(m[2]), m[1],
+                                               feed=feed, line=lineno)
+            else:
+                seg = Segment("line", pos.copy(), end, feed, lineno, rapid=m[0] == "rapid")
+            if run is None:
+                moves.append(("seg", seg) if m[0] == "arc" else (m[0], end))
+            elif not run:  # the rapid to the pass's start, compensation off
+                moves.append((m[0], end))
+                run.append(seg)
+            else:
+                run.append(seg)
+            pos = end
+        if run is not None:
+            moves += self._compensated(run)
         return moves
 
-    def _compensated_pass(self, start, profile, dist) -> list:
-        comp, lineno, feed = self.state.comp, self.line.lineno, self.line.feed_now
-        run = [Segment("line", start.copy(), profile[0].end.copy(),
-                       self.state.limits.feed_limit_um_s, lineno, rapid=True)]
-        run += [dataclasses.replace(s, feed_um_s=feed, line=lineno) for s in profile[1:]]
+    def _compensated(self, run: list[Segment]) -> list:
+        """One G70 pass under G41/G42: its moves after the rapid to its start, compensated
+        from there (LinuxCNC draws the pass with the compensation on)."""
+        comp, start = self.state.comp, run[0].end.copy()
+        body = [dataclasses.replace(s, line=self.line.lineno) for s in run[1:]]
+        if not body:
+            return []
+        body[0] = dataclasses.replace(body[0], rapid=True,
+                                      feed_um_s=self.state.limits.feed_limit_um_s)
         try:
-            done = compensation.compensate(run, start, comp.side, comp.r, comp.orientation,
-                                           None, extra=dist)
+            done = compensation.compensate(body, start, comp.side, comp.r, comp.orientation,
+                                           None)
         except compensation.CompensationError as e:
             raise self.err(f"G70 under {comp.code}: {e}") from None
-        return [("seg", s) for s in done] + [("rapid", start.copy())]
-
-    def _offset_pass(self, start, body, dist, span) -> list:
-        pts = _samples(body, span / 4000)
-        side = 1.0 if start[0] >= pts[:, 0].max() - 1e-6 else -1.0
-        if not cycles.monotonic(pts[:, 1], 1e-3 * self.u):
-            raise self.err("G70 with D or E: the profile must run one way in Z for its offset "
-                           "(not simulated otherwise)")
-        poly = cycles.offset_polyline(pts[:, 0], pts[:, 1], side, dist, max(dist, span) / 2000)
-        return [("rapid", poly[0])] + [("feed", p) for p in poly[1:]]
-
-    def _roughing(self, start, d, profile, span) -> list:
-        """G71/G72 (.1: no pockets, .2: pockets only): layers of I, the retract R, then the
-        pass along the profile offset by D (D0: the profile itself)."""
-        code, u = self.code, self.u
-        i = self.num("I", 1.0, positive=True) * u
-        r = self.num("R", 0.5) * u
-        if r < 0:
-            raise self.err(f"{code} R (the retract) must be >= 0")
-        swap = code.startswith("G72")  # G72 is G71 with X and Z exchanged
-        a_i, b_i = (1, 0) if swap else (0, 1)
-        a, b = self._roughing_samples(start, profile, min(i, d if d > 0 else i, span) / 8,
-                                      swap)
-        pockets = {"": "all", ".1": "none", ".2": "only"}[code[3:]]
-        rough, poly = cycles.rough(a, b, (start[a_i], start[b_i]), i, d, r,
-                                   step=min(i, span) / 8 if d == 0 else min(i, d, span) / 8,
-                                   pockets=pockets)
-        moves = [(kind, _unswap(pa, pb, swap)) for kind, (pa, pb) in rough]
-        if d == 0 and pockets != "none":  # the pass along the profile itself, exactly
-            moves.append(("rapid", profile[0].end.copy()))
-            moves += [("profile", s) for s in profile[1:]]
-        elif len(poly):  # the pass along the offset profile, from the start's side
-            moves.append(("rapid", _unswap(poly[0][0], start[b_i], swap)))
-            moves += [("feed", _unswap(pa, pb, swap)) for pa, pb in poly]
-        return moves
-
-    def _roughing_samples(self, start, profile, step, swap) -> tuple[np.ndarray, np.ndarray]:
-        """The profile's samples (a across the layers, b along them), running away from the
-        start; refused unless monotonic in b, with the start outside it in a."""
-        code = self.code
-        a_i, b_i = (1, 0) if swap else (0, 1)
-        pts = _samples(profile[1:], step)
-        a, b = pts[:, a_i], pts[:, b_i]
-        if not cycles.monotonic(b, 1e-3 * self.u):
-            raise self.err(f"{code}: the profile must run one way in {'X' if swap else 'Z'} "
-                           "(LinuxCNC: not monotonic)")
-        if not (start[a_i] >= a.max() - 1e-6 or start[a_i] <= a.min() + 1e-6):
-            raise self.err(f"{code}: the start point's {'Z' if swap else 'X'} lies within the "
-                           "profile's; start outside it")
-        if abs(b[0] - start[b_i]) > abs(b[-1] - start[b_i]):  # run away from the start
-            a, b = a[::-1], b[::-1]
-        return a, b
+        return [("seg", s) for s in done] + [("rapid", start)]
 
     def _g71_numbered(self) -> list:
         """The older G71 form LinuxCNC's sample G71test1.ngc uses (interp_convert.cc before
@@ -277,25 +285,6 @@ def _numbered_moves(pts, start, side, *, depth, shift, finish, retract) -> list:
     return moves
 
 
-def _unswap(pa: float, pb: float, swap: bool) -> np.ndarray:
-    return np.array([pb, pa]) if swap else np.array([pa, pb])
-
-
-def _expand(moves: list, lineno: int, feed: float) -> list:
-    """Profile segments as moves: lines by their end points, arcs as themselves at the feed."""
-    out = []
-    for kind, m in moves:
-        if kind == "seg":
-            out.append((kind, m))
-        elif kind != "profile":
-            out.append((kind, np.asarray(m, float)))
-        elif m.kind == "arc":
-            out.append(("seg", dataclasses.replace(m, feed_um_s=feed, line=lineno)))
-        else:
-            out.append(("feed", m.end.copy()))
-    return out
-
-
 def _samples(segs: list[Segment], step: float) -> np.ndarray:
     pts = [segs[0].start[None, :]]
     for s in segs:
@@ -305,7 +294,7 @@ def _samples(segs: list[Segment], step: float) -> np.ndarray:
 
 
 def profile_moves(reader, key: str, *, cycle: Cycle, start: np.ndarray,
-                  blocks=None) -> list[Segment]:
+                  blocks=None, corners: dict | None = None) -> list[Segment]:
     """The moves of a G7x profile subroutine ``key`` (or of ``blocks``) from the cycle's start
     point (machine coordinates): G0/G1/G2/G3 with X/Z (U/W incremental), I/K or R; G0 reads as
     G1; the distance, arc-centre and diameter modes are followed; everything else is ignored,
@@ -316,7 +305,8 @@ def profile_moves(reader, key: str, *, cycle: Cycle, start: np.ndarray,
     mode = "G1"
     pos = start.copy()
     segs: list[Segment] = []
-    corners: dict[int, tuple] = {}  # segment index -> its end's fillet (A) or chamfer (C)
+    keep = corners  # given: the corners are returned in it, not applied
+    corners = {} if corners is None else corners  # segment index -> its end's A or C
     source = blocks if blocks is not None else reader.sub_blocks(key, line.where, line.lineno,
                                                                  cycle.col)
     for block in source:
@@ -333,7 +323,12 @@ def profile_moves(reader, key: str, *, cycle: Cycle, start: np.ndarray,
             corners[len(segs) - 1] = corner
         pos = target
         cycle.state.publish_position(reader, pos)  # the profile reads #<_x>, #<_z> as it goes
-    return _corners(segs, corners, code)
+    return segs if keep is not None else _corners(segs, corners, code)
+
+
+def _mark_comp(out) -> None:
+    """G70's marker before each pass's rapid to its start: the compensation is off for it."""
+    out.moves.append(("comp-off",))
 
 
 def _profile_words(block, mode: str, st: ModalState, code: str, u: float) -> tuple:
