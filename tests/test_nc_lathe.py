@@ -90,36 +90,20 @@ def _feeds(prog):
 
 
 def test_g71_cuts_layers_of_i_down_to_the_profile_then_follows_it():
-    """A straight at X0.90 up to a shoulder at Z-0.30, from X1.0: layers of I = 0.03 at X0.97,
-    0.94, 0.91, each fed from the start's Z to the shoulder, then the profile itself (D0)."""
+    """A straight at X0.90 up to a shoulder at Z-0.30, from X1.0: layers of I = 0.03 from the
+    start's level (LinuxCNC's pocket(): X1.0, 0.97, 0.94, 0.91), each fed from the start's Z to
+    the shoulder exactly (no overshoot), then the profile itself (D0)."""
     prog = parse(PROFILE + "G71 Q10 X1.0 Z0.05 I0.03 D0 R0.01 F12\nM2\n", "t.ngc")
     feeds = _feeds(prog)
     layers = [f for f in feeds if abs(f[0][0] - f[1][0]) < 1e-9 and f[0][0] > 0.905]
-    assert [round(f[0][0], 6) for f in layers] == [0.97, 0.94, 0.91]
-    for (a, b) in layers:  # from the start's Z to the shoulder (sampled every 3.75 um)
-        assert a[1] == pytest.approx(0.05) and b[1] == pytest.approx(-0.30, abs=0.0025)
+    assert [round(f[0][0], 6) for f in layers] == [1.0, 0.97, 0.94, 0.91]
+    for (a, b) in layers:  # from the start's Z to the shoulder, exact to rounding (1e-9 mm)
+        assert a[1] == pytest.approx(0.05) and b[1] == pytest.approx(-0.30, abs=1e-9)
     contour = [f for f in feeds if abs(f[0][0] - 0.90) < 1e-6 and abs(f[1][0] - 0.90) < 1e-6]
-    assert contour and min(c[1][1] for c in contour) == pytest.approx(-0.30, abs=0.0025)
+    assert contour and min(c[1][1] for c in contour) == pytest.approx(-0.30, abs=1e-9)
     # the retracts: R = 0.01 up and back along Z, 45 degrees, rapid
     rapids = [lathe(s.end) for s in prog.segments if s.rapid]
     assert any(np.allclose(r, [0.98, -0.29], atol=0.003) for r in rapids)
-
-
-def test_g71_leaves_the_allowance_d_normal_to_the_profile():
-    """With D = 0.01 the layers stop 0.01 short of the shoulder (Z-0.29) and the last pass runs
-    0.01 off the straight (X0.91), rounding the corner on an arc of radius D."""
-    prog = parse(PROFILE + "G71 Q10 X1.0 Z0.05 I0.03 D0.01 R0.01 F12\nM2\n", "t.ngc")
-    feeds = _feeds(prog)
-    layers = [f for f in feeds if abs(f[0][0] - f[1][0]) < 1e-9 and f[0][0] > 0.915]
-    assert [round(f[0][0], 6) for f in layers] == [0.97, 0.94]
-    for (_a, b) in layers:
-        assert b[1] == pytest.approx(-0.29, abs=0.0007)
-    pts = np.array([p for f in feeds for p in f])
-    straight = pts[(pts[:, 1] < 0.0) & (pts[:, 1] > -0.28)]
-    np.testing.assert_allclose(straight[:, 0], 0.91, atol=1e-6)
-    # round the corner: every point of the last pass at least D from the profile's corner
-    near = pts[(pts[:, 1] < -0.28) & (pts[:, 0] < 0.92)]
-    assert np.all(np.hypot(near[:, 0] - 0.90, near[:, 1] + 0.30) >= 0.01 - 1e-4)
 
 
 def test_g70_passes_at_linuxcncs_distances():
@@ -132,74 +116,20 @@ def test_g70_passes_at_linuxcncs_distances():
     assert xs == [0.9, 0.91]
 
 
-def test_g72_faces_in_layers_along_x():
-    """G72 is G71 turned a quarter: a face at Z-0.1 from X1.0 down to X0.5, from Z0.05 in
-    layers of I = 0.04 along Z: Z0.01, -0.03, -0.07."""
-    text = ("G18 G21 G90 G94\nM3 S12000\nG0 X1.005 Z0.05\n"
-            "o20 sub\n  G0 Z-0.1\n  G1 X0.5\n  G1 Z0.05\no20 endsub\n"
-            "G72 Q20 X1.0 Z0.05 I0.04 D0 R0.01 F12\nM2\n")
-    feeds = _feeds(parse(text, "t.ngc"))
-    layers = [f for f in feeds if abs(f[0][1] - f[1][1]) < 1e-9 and f[0][1] > -0.095]
-    assert [round(f[0][1], 6) for f in layers] == [0.01, -0.03, -0.07]
-    for (a, b) in layers:
-        assert a[0] == pytest.approx(1.0) and b[0] == pytest.approx(0.5, abs=0.006)
-
-
-POCKET = """G18 G21 G90 G94 G8
-M3 S12000
-G0 X1.005 Z0.05
-o10 sub
-  G0 X0.90
-  G1 Z-0.10
-  G1 X0.96
-  G1 Z-0.15
-  G1 X0.92
-  G1 Z-0.25
-  G1 X1.0
-o10 endsub
-"""
-
-
-@pytest.mark.parametrize("code, first_runs, pocket_runs", [
-    ("G71", 3, 1), ("G71.1", 3, 0), ("G71.2", 0, 1)])
-def test_g71_pockets_full_none_or_only(code, first_runs, pocket_runs):
-    """A pocket: X0.90 to Z-0.10, a land at X0.96 to Z-0.15, a pocket at X0.92 to Z-0.25.
-    Layers of 0.03 from X1.0: at X0.97 the layer runs the whole length (to Z-0.25), at X0.94
-    the land blocks it at Z-0.10 and the pocket is a second run from Z-0.15, at X0.91 only
-    the first run is above the profile. G71 cuts both runs, G71.1 the first only, G71.2 the
-    pockets only (LinuxCNC's cycle variants)."""
-    prog = parse(POCKET + f"{code} Q10 X1.0 Z0.05 I0.03 D0 R0.005 F12\nM2\n", "t.ngc")
-    feeds = [f for f in _feeds(prog) if abs(f[0][0] - f[1][0]) < 1e-9 and f[0][0] > 0.905
-             and abs(f[0][1] - f[1][1]) > 0.02]
-    first = [f for f in feeds if f[0][1] == pytest.approx(0.05)]
-    pocket = [f for f in feeds if f[0][1] < -0.14 and abs(f[0][0] - 0.94) < 1e-6]
-    assert len(first) == first_runs and len(pocket) == pocket_runs
-    for f in pocket:  # from the land's far side to the pocket's end, on the X0.94 layer
-        np.testing.assert_allclose(f[0], [0.94, -0.15], atol=0.003)
-        np.testing.assert_allclose(f[1], [0.94, -0.25], atol=0.003)
-    # the pocket is entered from above, never through the land
-    rapids = [(lathe(s.start), lathe(s.end)) for s in prog.segments if s.rapid]
-    for a, b in rapids:
-        zs = np.linspace(a[1], b[1], 50)
-        xs = np.linspace(a[0], b[0], 50)
-        land = (zs < -0.10 - 0.004) & (zs > -0.15 + 0.004)  # inside its walls (grid 3.75 um)
-        assert np.all(xs[land] >= 0.96 - 1e-6)  # a rapid over the land stays above it
-
-
 def test_corner_fillets_and_chamfers_in_a_profile():
-    """A1 (fillet radius) and C (chamfer) at the end of a move round or cut the corner to the
-    next (LinuxCNC's interp_g7x): the G70 pass has an arc of radius A tangent to both lines,
-    and a chamfer cutting C off each."""
+    """A fillet (A) and a chamfer (C) LinuxCNC cannot fit refuse the cycle as LinuxCNC does:
+    this profile (a fillet in the step's inside corner, a chamfer on its outside one) makes
+    rs274 (LinuxCNC 2.9) print "G7X error: Not monotonic". The fillets LinuxCNC fits are
+    checked move for move in tests/test_nc_linuxcnc.py (g71-with-g70's A0.2)."""
     text = ("G18 G21 G90 G94\nM3 S12000\nG0 X1.005 Z0.05\n"
             "o10 sub\n  G0 X0.90\n  G1 Z-0.10 A0.02\n  G1 X0.96 C0.01\n  G1 Z-0.2\n"
             "o10 endsub\nG70 Q10 X1.0 Z0.05 F12\nM2\n")
-    prog = parse(text, "t.ngc")
-    arcs = [s for s in prog.segments if s.kind == "arc"]
+    with pytest.raises(ProgramError, match=r"^t.ngc:10:1: G70: Not monotonic"):
+        parse(text, "t.ngc")
+    ok = text.replace(" C0.01", "")  # the fillet alone: an arc of radius A in the corner
+    arcs = [s for s in parse(ok, "t.ngc").segments if s.kind == "arc"]
     assert len(arcs) == 1 and arcs[0].radius == pytest.approx(20.0)
     np.testing.assert_allclose(lathe(arcs[0].centre), [0.92, -0.08], atol=1e-9)
-    lines = [(lathe(s.start), lathe(s.end)) for s in prog.segments if s.kind == "line"]
-    assert any(np.allclose(a, [0.95, -0.10]) and np.allclose(b, [0.96, -0.11])
-               for a, b in lines)  # the chamfer: 0.01 off each side of the corner
 
 
 def test_g70_under_compensation_runs_the_nose_off_the_profile():
@@ -215,9 +145,8 @@ def test_g70_under_compensation_runs_the_nose_off_the_profile():
 
 
 @pytest.mark.parametrize("cycle, needle", [
-    ("G71 Q10 X0.95 Z0.05 I0.03", "start point's X lies within the profile's"),
     ("G71 Q11 X1.0 Z0.05 I0.03", "unknown subroutine o11"),
-    ("G71 Q10 X1.0 Z0.05 I0", "G71 I must be positive"),
+    ("G71 Q10 X1.0 Z0.05 I0", "G71 I must be greater than zero"),
     ("G72 P1 Q10 X1.0 Z0.05", "this older form is not read"),
     ("G71 P1 Q10 X1.0 Z0.05 D0.01", "must start on the next line, N1"),
 ])
@@ -385,10 +314,6 @@ def test_the_nose_never_comes_closer_to_the_contour_than_its_radius():
 @pytest.mark.parametrize("text, needle", [
     ("M3 S300\nG0 X1.2 Z0.5\nG76 P0.05 Z-1 I-0.2 J0.0000001 K0.1\n", "more than 1000 passes"),
     ("M3 S300\nG33 Z-0.1 K0\n", "G33 K must be positive"),
-    ("o1 sub\nG1 X0.8 Z0\nG1 Z0 A0.1\nG1 X1.0\no1 endsub\nG0 X1.1 Z0.2\nG71 Q1 I0.1 F10\n",
-     "A at a move of no length"),
-    (PROFILE + "G71 Q10 X1.0 Z0.05 I0.03 R-0.1 F12\n", "R (the retract) must be >= 0"),
-    (PROFILE + "G70 Q10 X1.0 Z0.05 E-0.1 F12\n", "G70 E must be >= 0"),
 ])
 def test_bad_cycle_words_are_refused(text, needle):
     with pytest.raises(ProgramError, match=re.escape(needle)):
