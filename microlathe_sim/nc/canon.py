@@ -112,8 +112,19 @@ def hausdorff(ours: list[Move], theirs: list[Move], start, step: float) -> float
     a, b = _samples(ours, start, step), _samples(theirs, start, step)
     if not len(a) or not len(b):
         return 0.0 if len(a) == len(b) else float("inf")
-    d = np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1))
-    return float(max(d.min(axis=1).max(), d.min(axis=0).max()))
+    return max(_directed(a, b), _directed(b, a))
+
+
+def _directed(a: np.ndarray, b: np.ndarray, chunk: int = 2000) -> float:
+    """max over a of the distance to the nearest of b, in chunks (memory bounded)."""
+    worst = 0.0
+    for i in range(0, len(a), chunk):
+        d = np.full(min(chunk, len(a) - i), np.inf)
+        for j in range(0, len(b), chunk):
+            diff = a[i:i + chunk, None, :] - b[None, j:j + chunk, :]
+            d = np.minimum(d, np.sqrt((diff ** 2).sum(-1)).min(axis=1))
+        worst = max(worst, float(d.max()))
+    return worst
 
 
 def _samples(moves: list[Move], start, step: float) -> np.ndarray:
