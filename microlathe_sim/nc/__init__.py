@@ -5,7 +5,9 @@ blocks), ``parser`` (``parse``/``load``: a program's text to a :class:`Program`)
 ``interpreter`` (the blocks executed, one method a step of LinuxCNC's order of execution),
 ``modal`` (the typed modal state, its snapshot for error recovery), ``moves`` (a block's words,
 straight moves, arcs, feeds), ``g7x`` (the canned cycles G70-G72 and G76 over the state),
-``cycles`` (their pure geometry), ``compensation`` (G41/G42), ``tools`` (tool.tbl), ``path``
+``g7x_path`` (G70-G72's paths as LinuxCNC's interp_g7x.cc cuts them), ``cycles`` (G76's and
+the older G71's geometry), ``canon`` (LinuxCNC's canonical output read, and compared with a
+program's moves), ``compensation`` (G41/G42), ``tools`` (tool.tbl), ``path``
 (``Segment``), ``program`` (what a program becomes: :class:`Program`, its spindle events and
 tool changes, and :class:`MachineLimits`), ``planner`` (the program timed and sampled at the
 servo period as a 0.1 um pulse train, :class:`Motion`; the contour error of a tool path) and
