@@ -412,7 +412,7 @@ def claims_section(summary) -> list[str]:
     rows = claims_table(summary)
     count = {}
     for r in rows:
-        key = r[4].split(" (")[0].split(";")[0]
+        key = r[4].split(" (")[0].split(";")[0].split(":")[0]
         count[key] = count.get(key, 0) + 1
     lines = ["\n## The paper's claims, one by one\n",
              f"{len(rows)} claims: " + ", ".join(f"{n} {k}" for k, n in count.items())
