@@ -38,8 +38,8 @@ Two step sequences (``drive.sequence``):
   rise, every play operator of the hysteresis moving) plus the mechanism's spring-back
   (:func:`step_loss_m`), starting near the end of the PZT's range so that the fine moves
   after it have room. The move per cycle is then the commanded one, step or fine, and the
-  command-to-move curve is monotone from 0 to the full move (``pzt_stroke`` minus the
-  spring-back, the same top speed).
+  command-to-move curve is monotone from 0 to the full move (:func:`full_move_m`: the d
+  whose step swings by ``pzt_stroke``, the same top speed).
 * ``threshold`` (the earlier drive): fine mode below ``fine_threshold_um``, else a step of swing
   d centred on the PZT's zero. A step loses the spring-back, so commands of 0.45-0.7 um a cycle
   make no move at all (docs/machine.md, "The drive's curve").
@@ -182,12 +182,22 @@ class StepFeedDrive:
 
     def _input_for(self, extension_m: float) -> float:
         """The input that moves the PZT from its state to ``extension_m`` in one monotone
-        move (bisection: the extension is monotone in the end point of one move)."""
-        lo, hi = -4 * self.half_range_m, 4 * self.half_range_m
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if self.hysteresis.peek(mid) < extension_m else (lo, mid)
-        return 0.5 * (lo + hi)
+        move: exact, since the extension is piecewise linear in the move's end point, with
+        corners where a play operator starts to move (z_i -+ r_i) and slope sum(w) beyond."""
+        h = self.hysteresis
+        if isinstance(h, NoHysteresis):
+            return extension_m
+        ends = np.sort(np.concatenate([h.z - h.r, h.z + h.r]))
+        ext = (h.w * np.maximum(ends[:, None] - h.r,
+                                np.minimum(ends[:, None] + h.r, h.z))).sum(axis=1)
+        if extension_m <= ext[0]:
+            return float(ends[0] + (extension_m - ext[0]) / h.w.sum())
+        if extension_m >= ext[-1]:
+            return float(ends[-1] + (extension_m - ext[-1]) / h.w.sum())
+        k = int(np.searchsorted(ext, extension_m))
+        span = ext[k] - ext[k - 1]
+        frac = (extension_m - ext[k - 1]) / span if span > 0 else 0.0
+        return float(ends[k - 1] + frac * (ends[k] - ends[k - 1]))
 
     def plan(self, command: float) -> PhasePlan:
         """Plan the next cycle for the servo command ``u`` (dimensionless, eq. 10 input)."""

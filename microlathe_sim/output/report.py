@@ -161,9 +161,8 @@ def discussion(summary) -> list[str]:
            else "oscillates about as much (so the instability is not the whole story). ")
         + ("PI settles finer than the paper's 0.3 um here, with the friction modelled in this "
            f"run ({friction_label(summary)}); a larger dead zone than the one count "
-           f"({summary['design']['pi']['x']['dead_zone_um']:g} um) used here is a candidate, "
-           "not tested in this run (`microlathe study studies/pi_dead_zone.toml` grids PI's "
-           "dead band against its gain on the step)." if ss_pi < 0.15 else ""))
+           f"({summary['design']['pi']['x']['dead_zone_um']:g} um) used here is a candidate"
+           + _dead_zone_study_words(summary) + "." if ss_pi < 0.15 else ""))
     if best == 320:
         out.append(
             "**The scan's best wn is the paper's 320**, although the linear analysis puts eq. "
@@ -364,18 +363,9 @@ def claims_table(summary) -> list[tuple[str, str, str, str, str]]:
     add("step test", "RM's error stays around zero", "< 0.1 um", cell(rm_ss), _below(*rm_ss, 0.1))
     pi_ss = _val(summary, "step", "pi", "steady_state_error_um")
     v = _about(*pi_ss, 0.3)
-    step_study = next((st for st in summary.get("pi_studies") or []
-                       if st.get("trajectory") == "step"), None)
     if v.startswith("missed"):
-        v += f"; with a dead zone of {d['pi']['x']['dead_zone_um']:g} um (one count)"
-        if step_study and pi_study_matches(step_study):
-            hits = pi_study_matches(step_study)[2]
-            bands = sorted({r["pi.dead_zone_um"] for r in hits})
-            v += (f": the study below finds it in {len(hits)} of {len(step_study['rows'])} "
-                  "cells" + (f", dead bands {', '.join(f'{b:g}' for b in bands)} um"
-                             if bands else ""))
-        else:
-            v += ": `studies/pi_dead_zone.toml` grids larger ones"
+        v += (f"; with a dead zone of {d['pi']['x']['dead_zone_um']:g} um (one count)"
+              + _dead_zone_study_words(summary))
     add("step test", "PI keeps a larger steady-state error", "close to 0.3 um", cell(pi_ss), v)
     pi_c, rm_c = (_val(summary, "circle", c, "radial_error_max_um", radial=True)
                   for c in ("pi", "rm"))
@@ -439,6 +429,24 @@ def pi_study_matches(study) -> tuple[str, float, list[dict]] | None:
     metric, value, _ = target
     return metric, value, [r for r in study["rows"]
                            if value / 1.5 <= abs(r[metric]) <= value * 1.5]
+
+
+def _dead_zone_study_words(summary) -> str:
+    """What the step's PI study (``--pi-study``) found of "close to 0.3 um", or where to run
+    one."""
+    study = next((st for st in summary.get("pi_studies") or []
+                  if st.get("trajectory") == "step"), None)
+    found = pi_study_matches(study) if study else None
+    if not found:
+        return (", not tested in this run (`microlathe study studies/pi_dead_zone.toml` grids "
+                "PI's dead band against its gain on the step)")
+    bands = sorted({r["pi.dead_zone_um"] for r in found[2]})
+    if not bands:
+        return (f": the step study below finds no cell of its {len(study['rows'])} within a "
+                "factor 1.5 of 0.3 um")
+    return (f": the step study below puts 0.3 um (within a factor 1.5) at dead bands of "
+            f"{', '.join(f'{b:g}' for b in bands)} um, {len(found[2])} of its "
+            f"{len(study['rows'])} cells")
 
 
 def pi_study_section(summary) -> list[str]:
