@@ -313,13 +313,24 @@ def test_ctrl_c_while_a_study_starts_prints_one_line(tmp_path, delay_s):
     """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) while the command is
     still importing, while the workers are starting and once samples run: one line, exit 130,
     no traceback from the main process or any worker. The delays span those moments on this
-    machine (imports ~1.3 s, workers' start-up ~1-2 s more)."""
+    machine (imports ~1.3 s, workers' start-up ~1-2 s more), counted from the moment the
+    interpreter's own start-up is done: a Ctrl-C inside ``site`` (a slow ``.pth`` file on a CI
+    machine) is Python's fatal error, before any program code runs."""
     cmd = cli_command("study", CHECKOUT / "studies" / "minimal.toml", "--out", tmp_path / "s",
                       "--no-progress")
+    started = tmp_path / "started"
+    env = cli_env()
+    env["PYTHONPATH"] = os.pathsep.join((str(CHECKOUT / "tests" / "data" / "started_marker"),
+                                         env["PYTHONPATH"]))
+    env["MICROLATHE_TEST_STARTED"] = str(started)
     # the default Ctrl-C, as in a terminal (a background shell's "ignored" is inherited)
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         env=cli_env(), start_new_session=True,
+                         env=env, start_new_session=True,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 60
+    while not started.exists() and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert started.exists(), "the interpreter never finished its start-up"
     time.sleep(delay_s)
     os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=120)
