@@ -699,9 +699,15 @@ class Interpreter:
 
     def _check_travel(self, seg: Segment) -> None:
         travel = self.limits.travel_um
-        with np.errstate(all="ignore"):
-            pts = np.atleast_2d(seg.point(np.linspace(0, seg.length, 181))) \
-                if math.isfinite(seg.length) else np.array([seg.start, seg.end])
+        if seg.kind != "arc" or not math.isfinite(seg.length):  # a line's extremes: its ends
+            ends = (float(seg.start[0]), float(seg.start[1]), float(seg.end[0]),
+                    float(seg.end[1]))
+            if all(abs(c) <= travel + 1e-6 for c in ends):  # (False for NaN: checked below)
+                return
+            pts = np.array([seg.start, seg.end], dtype=float)
+        else:
+            with np.errstate(all="ignore"):
+                pts = np.atleast_2d(seg.point(np.linspace(0, seg.length, 181)))
         for i, name in ((0, "X"), (1, "Z")):
             coords = pts[:, i]
             bad = ~np.isfinite(coords) | (np.abs(coords) > travel + 1e-6)

@@ -23,8 +23,11 @@ o-code.adoc) and its interpreter (interp_read.cc, interp_o_word.cc):
   that is not is looked up as ``DIR/<name>.ngc`` along ``subroutine_path`` (LinuxCNC's
   SUBROUTINE_PATH) and then in the program's own folder.
 
-Every error names the file, line and column. Loops are bounded: more than ``MAX_BLOCKS`` lines
-executed is refused as a probable endless loop.
+Every error names the file, line and column. Loops are bounded by the work they make, not by
+the wall clock: a program may execute each line of the files it loads once and
+``MAX_REPEATED`` lines more (loops, calls); beyond that it is refused as a probable endless
+loop. At about 10 us a line that is a few seconds (``benchmarks/bench_check.py``), while a long
+straight program is never refused for its length.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from pathlib import Path
 
 from microlathe_sim.errors import MicrolatheError, decode_text
 
-MAX_BLOCKS = 2_000_000
+MAX_REPEATED = 500_000
 MAX_CALL_DEPTH = 50
 MAX_PARAMETER = 5602
 MAX_NESTING = 100
@@ -45,6 +48,9 @@ FUNCTIONS = ("ABS", "ACOS", "ASIN", "ATAN", "COS", "EXISTS", "EXP", "FIX", "FUP"
              "SIN", "SQRT", "TAN")
 BINARY = (("**", 6), ("*", 5), ("/", 5), ("MOD", 5), ("+", 4), ("-", 4), ("EQ", 3), ("NE", 3),
           ("GT", 3), ("GE", 3), ("LT", 3), ("LE", 3), ("AND", 2), ("OR", 2), ("XOR", 2))
+_BINARY_BY_FIRST: dict[str, tuple] = {}
+for _op in BINARY:  # the operators by their first character, in BINARY's order ("**" first)
+    _BINARY_BY_FIRST[_op[0][0]] = _BINARY_BY_FIRST.get(_op[0][0], ()) + (_op,)
 KEYWORDS = ("sub", "endsub", "call", "return", "if", "elseif", "else", "endif", "while",
             "endwhile", "do", "repeat", "endrepeat", "break", "continue")
 
@@ -68,8 +74,27 @@ class Block:
     depth: int = 0  # subroutine calls under way (0: the main program)
 
 
+_STRIPPED: dict[str, list[tuple[int, str]]] = {}
+"""Lines already stripped, by their text (a loop's body is read once); emptied when full."""
+_STRIPPED_MAX = 4096
+
+
 def strip_comments(text: str, where: str, lineno: int) -> list[tuple[int, str]]:
     """Characters outside comments (spaces dropped, upper case) with their 1-based columns."""
+    done = _STRIPPED.get(text)
+    if done is not None:
+        return list(done)
+    if "(" not in text and ")" not in text and ";" not in text:  # no comment: the fast way
+        out = [(col, ch.upper()) for col, ch in enumerate(text, 1) if not ch.isspace()]
+    else:
+        out = _strip(text, where, lineno)
+    if len(_STRIPPED) >= _STRIPPED_MAX:
+        _STRIPPED.clear()
+    _STRIPPED[text] = out
+    return list(out)
+
+
+def _strip(text: str, where: str, lineno: int) -> list[tuple[int, str]]:
     out, depth, opened = [], 0, 0
     for col, ch in enumerate(text, 1):
         if depth:
@@ -232,7 +257,7 @@ class _Line:
             raise self.fail(f"SQRT of {arg:g}: needs a value >= 0", where)
 
     def binary_op(self) -> tuple[str, int] | None:
-        for op, prec in BINARY:
+        for op, prec in _BINARY_BY_FIRST.get(self.s[self.i:self.i + 1], ()):
             if self.s.startswith(op, self.i):
                 return op, prec
         return None
@@ -506,10 +531,11 @@ class Reader:
 
     def __init__(self, text: str, where: str = "program", *,
                  subroutine_path: list[str | Path] | None = None,
-                 problems: list[str] | None = None, max_blocks: int = MAX_BLOCKS):
+                 problems: list[str] | None = None, max_blocks: int | None = None):
         self.where = where
         self.problems = problems
-        self.max_blocks = max_blocks
+        self.max_blocks = max_blocks  # None: the lines loaded + MAX_REPEATED
+        self.loaded_lines = 0
         self.params: dict[int, float] = {}
         self.globals_: dict[str, float] = {}
         self.subroutine_path = [Path(p) for p in (subroutine_path or [])]
@@ -523,6 +549,7 @@ class Reader:
     # -- sources ------------------------------------------------------------------------------
     def _load(self, text: str, where: str) -> _Source:
         lines = text.splitlines()
+        self.loaded_lines += len(lines)
         source = _Source(where, lines)
         chars_per_line = []
         percent = 0
@@ -533,6 +560,9 @@ class Reader:
                 if percent == 2:
                     source.lines = lines[:n]
                     break
+                continue
+            if "o" not in raw and "O" not in raw:  # no O-word: nothing to scan (and no
+                chars_per_line.append(None)  # character list kept for a long program)
                 continue
             try:
                 chars_per_line.append(strip_comments(raw, where, n))
@@ -654,8 +684,12 @@ class Reader:
 
     def _count(self, src: _Source, lineno: int) -> None:
         self.executed += 1
-        if self.executed > self.max_blocks:
-            raise err(src.where, lineno, 1, f"more than {self.max_blocks} lines executed: "
+        bound = self.max_blocks if self.max_blocks is not None else \
+            self.loaded_lines + MAX_REPEATED
+        if self.executed > bound:
+            how = "" if self.max_blocks is not None else \
+                f" (the {self.loaded_lines} lines of its files and {MAX_REPEATED} more)"
+            raise err(src.where, lineno, 1, f"more than {bound} lines executed{how}: "
                                             "an endless loop? (the program is refused)")
 
     def _execute_line(self, frame: _Frame, stack: list[_Frame], raw: str,

@@ -3,6 +3,7 @@ geometry on them. Pure numerics (numpy only)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,8 +37,8 @@ class Segment:
     def length(self) -> float:
         if self.kind == "arc":
             return abs(self.sweep) * 0.5 * (self.radius + self.r_end)
-        if self.kind == "line":
-            return float(np.linalg.norm(self.end - self.start))
+        if self.kind == "line":  # math.hypot: a tenth of np.linalg.norm's cost on two numbers
+            return math.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1])
         return 0.0
 
     def point(self, s: float | np.ndarray) -> np.ndarray:

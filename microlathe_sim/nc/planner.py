@@ -122,11 +122,12 @@ def plan(program: Program, period_s: float = 0.005, *,
                   sync_starts_s=np.array(sync_starts), per_rev=per_rev)
 
 
-def _reach(seg: Segment) -> np.ndarray:
+def _reach(seg: Segment):
     """The largest share of the move on each slide (|dx/ds|, |dz/ds|) along ``seg``: its
     direction for a line, the worst of its tangents for an arc (0 for a dwell)."""
     if seg.kind == "line" and seg.length > 0:
-        return np.abs(seg.end - seg.start) / seg.length
+        n = seg.length
+        return (abs(seg.end[0] - seg.start[0]) / n, abs(seg.end[1] - seg.start[1]) / n)
     if seg.kind == "arc" and seg.length > 0:
         th = seg.theta0 + seg.sweep * np.linspace(0.0, 1.0, 65)
         share = np.abs(np.stack([np.cos(th), np.sin(th)], axis=1))  # (x, z) of the tangent
@@ -149,11 +150,13 @@ def _caps(segs: list[Segment], limits: MachineLimits,
     amax = (np.full(2, float(accel_um_s2)) if accel_um_s2 is not None
             else np.asarray(limits.axis_accel_um_s2, dtype=float))
     speed, accel = np.zeros(len(segs)), np.zeros(len(segs))
+    vx, vz, ax, az = (float(v) for v in (*vmax, *amax))
     for i, s in enumerate(segs):
-        share = _reach(s)
-        with np.errstate(divide="ignore"):
-            v_cap = float(np.min(np.where(share > 1e-12, vmax / share, np.inf)))
-            a_cap = float(np.min(np.where(share > 1e-12, amax / share, np.inf)))
+        share_x, share_z = (float(v) for v in _reach(s))  # plain floats: a line's caps cost
+        v_cap = min(vx / share_x if share_x > 1e-12 else math.inf,  # no numpy call
+                    vz / share_z if share_z > 1e-12 else math.inf)
+        a_cap = min(ax / share_x if share_x > 1e-12 else math.inf,
+                    az / share_z if share_z > 1e-12 else math.inf)
         if not math.isfinite(a_cap):  # a dwell or an empty move
             v_cap, a_cap = float(vmax.max()), float(amax.max())
         if s.sync_um_rev > 0:
