@@ -310,7 +310,7 @@ def test_check_lists_every_problem_and_plans_a_good_program(tmp_path):
     grouped with their lines, exit code 2; a good program's duration is the planner's own and
     its extents its path's."""
     bad = tmp_path / "bad.ngc"
-    bad.write_text("G21\nG81 X1\nM8\nG1 X0.1 F600\nG1 X0.2 F6 T2\nM8\nM50\nG1 X0.3\n")
+    bad.write_text("G21\nG81 X1\nM8\nG1 X0.1 F600\nG1 X0.2 F6 T2\nM8\nM50\nG1 X0.3\nM2\n")
     res = microlathe("check", str(bad), "--json", check=False)
     assert res.returncode == 2 and "Traceback" not in res.stderr
     out = json.loads(res.stdout)

@@ -36,7 +36,7 @@ def test_parse_follows_the_limits_given():
 
 def test_plan_and_load_take_the_limits(tmp_path):
     path = tmp_path / "p.ngc"
-    path.write_text(MOVE)
+    path.write_text(MOVE + "M2\n")
     prog = nc.load(path, limits=MachineLimits())
     coarse = plan(prog, limits=MachineLimits(pulse_um=1.0))
     assert (coarse.x_ref_um == coarse.x_ref_um.round()).all()

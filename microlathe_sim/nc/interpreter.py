@@ -101,8 +101,10 @@ class Interpreter:
     raised."""
 
     def __init__(self, reader, tools: dict[int, Tool], *, where: str, scale: float,
-                 limits: MachineLimits, g54_um: np.ndarray, problems: list[str] | None):
+                 limits: MachineLimits, g54_um: np.ndarray, problems: list[str] | None,
+                 require_end: bool = False):
         self.reader, self.tools, self.where, self.problems = reader, tools, where, problems
+        self.require_end = require_end  # a file: it must end with M2/M30 or a closing %
         self.limits = limits
         self.state = ModalState.start(limits=limits, scale=scale, g54_um=g54_um,
                                       tool=1 if 1 in tools else None)
@@ -133,7 +135,21 @@ class Interpreter:
             state.publish(self.reader)
             if out.end_line is not None:
                 break
+        if self.require_end and out.end_line is None and not self.reader.closing_percent:
+            self._no_end()
         return self._program()
+
+    def _no_end(self) -> None:
+        """A file read to its end with no program end: LinuxCNC refuses it (its messages)."""
+        lines = self.reader.main.lines
+        last = next((n for n in range(len(lines), 0, -1) if lines[n - 1].strip()), 1)
+        what = ("the file ended with no percent sign: it opens with '%', so it must close "
+                "with one" if self.reader.opening_percent else
+                "the file ended with no percent sign or program end (M2 or M30)")
+        err = ProgramError(f"{self.where}:{last}:1: {what}, which LinuxCNC refuses")
+        if self.problems is None:
+            raise err
+        self.problems.append(str(err))
 
     def _close_line(self, line: Line, first: int) -> None:
         """The line's segments (from ``first``) named by its column, and marked per

@@ -545,6 +545,9 @@ class Reader:
         self.files: dict[str, _Source] = {}
         self.main = self._load(text, where)
         self.executed = 0
+        self.closing_percent = False  # the main file's run ended at its closing '%'
+        self.opening_percent = next((ln.strip() == "%" for ln in self.main.lines
+                                     if ln.strip()), False)
 
     # -- sources ------------------------------------------------------------------------------
     def _load(self, text: str, where: str) -> _Source:
@@ -662,6 +665,7 @@ class Reader:
             if raw.strip() == "%":
                 if idx > 0 and src is self.main and any(
                         ln.strip() == "%" for ln in src.lines[:idx]):
+                    self.closing_percent = True
                     return
                 frame.pc += 1
                 continue

@@ -93,7 +93,8 @@ __all__ = ["FEED_LIMIT_UM_S", "LATHE_ZERO_MM", "PULSE_UM", "SPINDLE_MAX_RPM", "T
 def parse(text: str, where: str = "program", *, scale: float = 1.0,
           problems: list[str] | None = None, tool_table=None,
           subroutine_path: list | None = None, g54_mm: tuple[float, float] | None = None,
-          max_blocks: int | None = None, limits: MachineLimits | None = None) -> Program:
+          max_blocks: int | None = None, limits: MachineLimits | None = None,
+          require_end: bool = False) -> Program:
     """Parse a program into tool-path segments (slide coordinates, um) and spindle events.
 
     ``tool_table``: a tool.tbl path, a dict of :class:`~microlathe_sim.nc.tools.Tool`, or None
@@ -105,7 +106,9 @@ def parse(text: str, where: str = "program", *, scale: float = 1.0,
     there and skipped, and the rest is read on (``microlathe check``); without it the first
     error is raised. ``limits``: the machine's travel, feed, spindle and pulse
     (:class:`MachineLimits`); None for the defaults (a run builds them from its machine:
-    ``experiments.closed_loop.machine_limits``)."""
+    ``experiments.closed_loop.machine_limits``). ``require_end``: the text is a file, which
+    must end with M2/M30 or (opened by ``%``) its closing ``%``, as LinuxCNC requires
+    (:func:`load` sets it; a string of blocks, like LinuxCNC's MDI, needs no end)."""
     if not (math.isfinite(scale) and 1e-3 <= scale <= 1e3):
         raise ProgramError(f"--scale must be between 0.001 and 1000, got {scale!r}")
     tools = dict(tool_table) if isinstance(tool_table, dict) else load_table(tool_table)
@@ -118,7 +121,7 @@ def parse(text: str, where: str = "program", *, scale: float = 1.0,
     g54_um = 1000.0 * np.asarray(LATHE_ZERO_MM if g54_mm is None else g54_mm, float)
     return Interpreter(reader, tools, where=where, scale=scale,
                        limits=DEFAULT_LIMITS if limits is None else limits, g54_um=g54_um,
-                       problems=problems).run()
+                       problems=problems, require_end=require_end).run()
 
 
 def load(path: str | Path, *, scale: float = 1.0, problems: list[str] | None = None,
@@ -131,4 +134,4 @@ def load(path: str | Path, *, scale: float = 1.0, problems: list[str] | None = N
         raise ProgramError(f"program {p} does not exist")
     return parse(decode_text(p.read_bytes(), str(p), ProgramError), str(p), scale=scale,
                  problems=problems, tool_table=tool_table, subroutine_path=subroutine_path,
-                 g54_mm=g54_mm, limits=limits)
+                 g54_mm=g54_mm, limits=limits, require_end=True)
