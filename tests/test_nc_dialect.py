@@ -64,3 +64,47 @@ def test_loops_are_bounded_by_work_and_a_long_straight_program_is_not(monkeypatc
     assert "more than 1005 lines executed (the 5 lines of its files and 1000 more)" in \
         str(info.value)
     assert str(info.value).startswith(("loop.ngc:3:1:", "loop.ngc:2:1:", "loop.ngc:4:1:"))
+
+
+# -- tool parameters ---------------------------------------------------------------------------
+TOOL_TABLE = "T1 P1 X0.5 Y0.25 Z-1.5 D0.4 I95 J155 Q2 B30\nT2 P2 X0.1 Z0.2 D0.8 I10 J20 Q3\n"
+TOOL_PARAMS = ("G21 G18 G8 G90\nT2 M6\nG0 X#5401 Z#5403\nG0 X#5410 Z#5411\nG0 X#5412 Z#5413\n"
+               "T1 M6\nG0 X#5402 Z#5405\nG0 X#5400 Z0\nM2\n")
+
+
+def test_tool_parameters_read_the_loaded_tool_as_linuxcnc_sets_them(tmp_path):
+    """#5400-#5413 after M6, the values rs274 -t prints for the same table (its debug
+    messages after T2 M6: x=0.1 z=0.2 d=0.8 i=10 j=20 q=3; T1's Y 0.25 and B 30 are #5402 and
+    #5405), read here through moves to them."""
+    from microlathe_sim.nc import MachineLimits, canon
+
+    table = tmp_path / "t.tbl"
+    table.write_text(TOOL_TABLE)
+    prog = tmp_path / "p.ngc"
+    prog.write_text(TOOL_PARAMS)
+    full_size = MachineLimits(travel_um=1e12, feed_limit_um_s=1e12, spindle_max_rpm=1e9)
+    for scale in (1.0, 0.01):  # a scaled program reads its table as written
+        moves = canon.program_moves(load(prog, tool_table=table, limits=full_size,
+                                         g54_mm=(0.0, 0.0), scale=scale),
+                                    origin_mm=(0.0, 0.0), scale=scale)
+        ends = [tuple(round(float(v), 9) for v in m.end) for m in moves]
+        assert ends == [(0.1, 0.2), (0.8, 10.0), (20.0, 3.0), (0.25, 30.0), (1.0, 0.0)], ends
+
+
+@pytest.mark.skipif(__import__("shutil").which("rs274") is None,
+                    reason="LinuxCNC's rs274 is not installed (apt-get install linuxcnc-uspace)")
+def test_tool_parameters_agree_with_rs274_live(tmp_path):
+    import subprocess
+
+    from microlathe_sim.nc import MachineLimits, canon
+
+    (tmp_path / "t.tbl").write_text(TOOL_TABLE)
+    (tmp_path / "p.ngc").write_text(TOOL_PARAMS)
+    out = subprocess.run(["rs274", "-g", "-t", "t.tbl", "p.ngc"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
+    theirs = canon.read_canon(out.stdout)
+    full_size = MachineLimits(travel_um=1e12, feed_limit_um_s=1e12, spindle_max_rpm=1e9)
+    ours = canon.program_moves(load(tmp_path / "p.ngc", tool_table=tmp_path / "t.tbl",
+                                    limits=full_size, g54_mm=(0.0, 0.0)), origin_mm=(0.0, 0.0))
+    result = canon.compare(ours, theirs, 1e-6)
+    assert result["mismatch"] is None and result["ours"] == result["theirs"] == 5, result

@@ -114,6 +114,7 @@ class Interpreter:
     def run(self) -> Program:
         state, out = self.state, self.out
         state.publish(self.reader)
+        self._publish_tool()
         for block in self.reader.blocks():
             for depth in [d for d in self.m73 if d > block.depth]:  # returned from an M73's
                 state.update(self.m73.pop(depth))
@@ -312,11 +313,32 @@ class Interpreter:
             state.tool = state.tool_selected
             tool = self.tools.get(state.tool, Tool(0, 0, comment="no tool (T0 unloads)"))
             self.out.changes.append(ToolChange(line.lineno, tool.number, tool.comment))
+            self._publish_tool()
             if tool.number not in (0, 1):
                 line.warnings.append(
                     f"{line.where}:{line.lineno}: T{tool.number} loaded: the machine's one tool "
                     "is the diamond; this tool's offsets and nose radius move the path, the cut "
                     "is the diamond's")
+
+    def _publish_tool(self) -> None:
+        """#5400-#5413, the loaded tool's number, offsets X Y Z A B C U V W, diameter, front
+        and back angles and orientation, as LinuxCNC's ``set_tool_parameters`` sets them at
+        M6: the table's values as written (a scaled program's table is read unscaled), zeros
+        with no tool loaded."""
+        params, n = self.reader.params, self.state.tool
+        tool = self.tools.get(n) if n else None
+        for p in range(5400, 5414):
+            params[p] = 0.0
+        if tool is None:
+            return
+        scale = self.state.scale
+        params[5400] = float(tool.number)
+        params[5401], params[5403] = tool.x_mm / scale, tool.z_mm / scale
+        for k, v in tool.other_offsets:  # Y, A, B, C, U, V, W: 5402, 5404-5409 (never
+            params[5401 + "XYZABCUVW".index(k)] = v  # scaled: no axis of this machine)
+        params[5410] = tool.diameter_mm / scale
+        params[5411], params[5412] = tool.front_angle_deg, tool.back_angle_deg
+        params[5413] = float(tool.orientation)
 
     def _spindle_on_off(self, line: Line) -> None:
         line.spindle_change = None

@@ -35,6 +35,7 @@ class Tool:
     back_angle_deg: float = 0.0
     orientation: int = 0
     comment: str = ""
+    other_offsets: tuple[tuple[str, float], ...] = ()  # Y A B C U V W as given (#5402...)
 
     @property
     def nose_radius_mm(self) -> float:
@@ -107,7 +108,8 @@ def _tool(vals: dict[str, float], comment: str, where: str, n: int, tools: dict)
     if vals.get("D", 0.0) < 0:
         raise err(where, n, 1, f"diameter D{vals['D']:g} is negative")
     return Tool(int(t), int(vals["P"]), vals.get("X", 0.0), vals.get("Z", 0.0),
-                vals.get("D", 0.0), vals.get("I", 0.0), vals.get("J", 0.0), int(q), comment)
+                vals.get("D", 0.0), vals.get("I", 0.0), vals.get("J", 0.0), int(q), comment,
+                tuple((k, vals[k]) for k in "YABCUVW" if k in vals))
 
 
 def load_table(path: str | Path | None) -> dict[int, Tool]:
