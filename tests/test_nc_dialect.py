@@ -7,8 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from microlathe_sim.nc import ProgramError, load, parse
-from microlathe_sim.nc import language
+from microlathe_sim.nc import ProgramError, language, load, parse
 
 
 # -- the end of a file -------------------------------------------------------------------------

@@ -5,8 +5,9 @@
 LinuxCNC's side is a canonical output file (``--expected``, e.g. a regression test's
 ``expected``) or, without it, a live run of LinuxCNC's standalone interpreter ``rs274 -g``
 (Debian's linuxcnc-uspace). The program is read at full size (no travel or feed limits) and
-the moves compared in program units: end points (and arc centres) within ``--tol`` (default
-0.001 mm, 1 um), and the Hausdorff distance of the two feed paths. Exit 0 when they agree,
+the moves compared in mm (a G20 program's inches converted on both sides): end points (and
+arc centres) within ``--tol`` (default 0.001 mm, 1 um), and the Hausdorff distance of the
+two feed paths. Exit 0 when they agree,
 1 when they differ, 2 on bad input.
 """
 
@@ -44,7 +45,7 @@ def compare_file(path: Path, expected: str, tool_table: Path | None, tol: float)
                 subroutine_path=[path.parent / "macros"])
     start = np.zeros(2)  # rs274 starts at the origin: G54 at the start pose here too
     ours = canon.drop_empty(canon.program_moves(prog, origin_mm=(0.0, 0.0)), start)
-    theirs = canon.drop_empty(canon.read_canon(expected), np.zeros(2))
+    theirs = canon.drop_empty(canon.read_canon(expected, in_mm=True), np.zeros(2))
     result = canon.compare(ours, theirs, tol)
     ends = np.array([start] + [m.end for m in theirs])
     length = float(np.linalg.norm(np.diff(ends, axis=0), axis=1).sum()) * 1.6  # arcs: < pi/2

@@ -19,7 +19,8 @@ import numpy as np
 from microlathe_sim.nc.program import LATHE_ZERO_MM, Program
 
 _NUM = r"(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)"
-_CALL = re.compile(r"(STRAIGHT_TRAVERSE|STRAIGHT_FEED|ARC_FEED|STRAIGHT_PROBE)\(([^)]*)\)")
+_CALL = re.compile(r"(STRAIGHT_TRAVERSE|STRAIGHT_FEED|ARC_FEED|STRAIGHT_PROBE|USE_LENGTH_UNITS)"
+                   r"\(([^)]*)\)")
 
 
 @dataclass
@@ -31,12 +32,18 @@ class Move:
     line: int | None = None
 
 
-def read_canon(text: str) -> list[Move]:
+def read_canon(text: str, *, in_mm: bool = False) -> list[Move]:
     """The XZ moves of a canonical output (STRAIGHT_TRAVERSE/STRAIGHT_FEED(x, y, z, ...);
-    ARC_FEED in the XZ plane: (z end, x end, z centre, x centre, rotation, ...))."""
+    ARC_FEED in the XZ plane: (z end, x end, z centre, x centre, rotation, ...)), in the
+    program's units as printed; ``in_mm``: each converted to mm from the units in force
+    (``USE_LENGTH_UNITS(CANON_UNITS_INCHES)`` before it: inches)."""
     moves: list[Move] = []
+    unit = 1.0
     for m in _CALL.finditer(text):
-        name, args = m.group(1), [float(v) for v in re.findall(_NUM, m.group(2))]
+        if m.group(1) == "USE_LENGTH_UNITS":
+            unit = 25.4 if in_mm and "INCH" in m.group(2) else 1.0
+            continue
+        name, args = m.group(1), [unit * float(v) for v in re.findall(_NUM, m.group(2))]
         if name == "ARC_FEED":
             moves.append(Move("arc", np.array([args[1], args[0]]),
                               np.array([args[3], args[2]]), args[4] > 0))

@@ -387,7 +387,10 @@ class Interpreter:
                                   orientation, state.pos.copy(), line.lineno)
 
     def _refuse_under_comp(self, line: Line) -> None:
-        bad = [(c, col) for c, col in line.gcodes if c in REFUSED_UNDER_COMP]
+        exiting = self.state.comp is not None and self.state.comp.exit  # G40 given: the
+        # next move is the exit, and a G53 move may be it (LinuxCNC accepts G53 after G40)
+        bad = [(c, col) for c, col in line.gcodes if c in REFUSED_UNDER_COMP
+               and not (exiting and c == "G53")]
         bad += [(c, col) for c, col in line.mcodes if c == "M6"]
         bad += [(c, col) for c, col in line.gcodes if c == "G4"]
         if bad:
