@@ -107,3 +107,18 @@ def test_tool_parameters_agree_with_rs274_live(tmp_path):
                                     limits=full_size, g54_mm=(0.0, 0.0)), origin_mm=(0.0, 0.0))
     result = canon.compare(ours, theirs, 1e-6)
     assert result["mismatch"] is None and result["ours"] == result["theirs"] == 5, result
+
+
+# -- errors where they are ---------------------------------------------------------------------
+def test_a_problem_on_a_subroutine_files_line_names_that_file(tmp_path):
+    """A move out of the travel on line 3 of sub/far.ngc is that file's line 3, not the
+    calling program's (whose line 3 is the call)."""
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "far.ngc").write_text("o<far> sub\nG1 X0.1 F10\nG1 X9 F10\no<far> endsub\nM2\n")
+    main = tmp_path / "main.ngc"
+    main.write_text("G21 G18\nG0 X1\no<far> call\nM2\n")
+    with pytest.raises(ProgramError) as info:
+        load(main, subroutine_path=[sub])
+    assert str(info.value).startswith(f"{sub / 'far.ngc'}:3:4: the move leaves the X slide"), \
+        str(info.value)

@@ -55,6 +55,7 @@ class Refusal:
     line: int
     kind: str
     message: str
+    where: str = ""  # the file of the line
 
 
 def engagement_depth_um(grid: np.ndarray, stock: np.ndarray, on_part: np.ndarray,
@@ -95,8 +96,11 @@ def passes(program, motion, stock: StockGeometry, nose_um: float, *,
 
     def refuse(line, kind, message):
         if (n_pass, kind) not in seen:
-            seen[n_pass, kind] = Refusal(int(line), kind, message)
+            seen[n_pass, kind] = Refusal(int(line), kind, message, where_at(k))
             refused.append(seen[n_pass, kind])
+
+    def where_at(k):  # the file of sample k's line (a subroutine file's own)
+        return motion.where(k, path) if hasattr(motion, "where") else path
 
     path = getattr(program, "path", "<program>")
     deepest: dict = {}  # line -> the deepest sample of a refused pass
@@ -120,15 +124,15 @@ def passes(program, motion, stock: StockGeometry, nose_um: float, *,
             deepest[n_pass] = max(deepest.get(n_pass, 0.0), d)
             refuse(line, "depth", "")
         if abs(motion.spindle_rpm[k]) < 1.0:
-            refuse(line, "spindle", f"{path}:{line}: the tool engages the workpiece while the "
-                   "spindle is stopped (M3/M4 with S first)")
+            refuse(line, "spindle", f"{where_at(k)}:{line}: the tool engages the workpiece "
+                   "while the spindle is stopped (M3/M4 with S first)")
         if at[k] + nose > L - CHUCK_CLEARANCE_UM:
-            refuse(line, "chuck", f"{path}:{line}: the tool would reach the chuck (axial "
+            refuse(line, "chuck", f"{where_at(k)}:{line}: the tool would reach the chuck (axial "
                    f"{at[k] / 1000:.3f} mm of a {L / 1000:g} mm stick-out)")
         left[lo:hi] = np.where(on_part, np.minimum(left[lo:hi], prof), left[lo:hi])
     for (i, kind), r in seen.items():
         if kind == "depth":
-            r.message = (f"{path}:{r.line}: the cut is {deepest[i]:.1f} um deep (along "
+            r.message = (f"{r.where}:{r.line}: the cut is {deepest[i]:.1f} um deep (along "
                          f"the tool's engagement); the cutting model is documented up to "
                          f"{max_depth_um:g} um a pass: split it into passes")
     return {"depth_um": depth, "engaged": engaged}, refused

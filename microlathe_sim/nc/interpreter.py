@@ -159,6 +159,8 @@ class Interpreter:
         for seg in self.out.segments[first:]:
             if seg.col is None:
                 seg.col = line.col
+            if seg.where is None and line.where != self.where:  # a subroutine file's line
+                seg.where = line.where
             if seg.sync_um_rev > 0 or (g95 and not seg.rapid and seg.kind != "dwell"):
                 seg.per_rev = True
 
@@ -756,7 +758,8 @@ class Interpreter:
                 continue
             reach = coords[np.argmax(np.where(np.isfinite(coords), np.abs(coords), np.inf))]
             lathe = -reach - 1000.0 * LATHE_ZERO_MM[i]
-            err = ProgramError(f"{self.where}:{seg.line}:{seg.col or 1}: the move leaves the "
+            err = ProgramError(f"{seg.where or self.where}:{seg.line}:{seg.col or 1}: the "
+                               "move leaves the "
                                f"{name} slide's travel (+/-{travel / 1000:g} mm from the start "
                                f"pose, machine zero): {name} reaches {-reach / 1000:.4g} mm in "
                                f"machine coordinates (G53), {lathe / 1000:.4g} mm in the "

@@ -28,6 +28,7 @@ class Segment:
     sync_um_rev: float = 0.0  # G33/G76: spindle-synchronised, this many um a revolution
     col: int | None = None  # the column of the word that made it (its first axis word, or P)
     per_rev: bool = False  # fed per revolution (G95) or synchronised: follows the spindle
+    where: str | None = None  # the file of its line (a subroutine's own); None: the program
 
     @property
     def r_end(self) -> float:

@@ -55,6 +55,13 @@ class Motion:
     duration_s: float
     sync_starts_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     per_rev: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    files: tuple[str | None, ...] = (None,)  # the files of ``file_index``; None: the program
+    file_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int16))
+
+    def where(self, k: int, program_path: str) -> str:
+        """The file of the line under way at sample ``k`` (a subroutine file's own)."""
+        i = int(self.file_index[k]) if k < self.file_index.size else 0
+        return self.files[i] or program_path
 
 
 def _profile(length, v0, vc, v1, a):
@@ -106,20 +113,22 @@ def plan(program: Program, period_s: float = 0.005, *,
     if duration + tail_s > max_duration_s:
         longest = max(pieces, key=lambda p: p[1])
         raise ProgramError(
-            f"{program.path}:{longest[2].line}:{longest[2].col or 1}: the program runs "
+            f"{longest[2].where or program.path}:{longest[2].line}:{longest[2].col or 1}: "
+            "the program runs "
             f"{duration:.4g} s (this move "
             f"{longest[1]:.4g} s), more than --max-duration {max_duration_s:g} s; raise "
             "--max-duration to run it")
     total = duration + tail_s
     ticks = np.arange(int(math.floor(total / period_s + 1e-9)) + 1) * period_s
-    pts, lines, per_rev = _sample(pieces, ticks)
+    pts, lines, per_rev, files, file_index = _sample(pieces, ticks)
     ref = pulse * np.round(pts / pulse)
     pulses = np.diff(np.round(pts / pulse), axis=0, prepend=0.0).astype(np.int64)
     rpm = _spindle_rpm(program, ticks, pts, seg_t0 + [duration], duration)
     return Motion(time_s=ticks, x_um=pts[:, 0], z_um=pts[:, 1], x_ref_um=ref[:, 0],
                   z_ref_um=ref[:, 1], pulses_x=pulses[:, 0], pulses_z=pulses[:, 1],
                   spindle_rpm=rpm, line=lines, duration_s=duration,
-                  sync_starts_s=np.array(sync_starts), per_rev=per_rev)
+                  sync_starts_s=np.array(sync_starts), per_rev=per_rev,
+                  files=files, file_index=file_index)
 
 
 def _reach(seg: Segment):
@@ -232,13 +241,16 @@ def _still(tt):
     return np.zeros_like(tt)
 
 
-def _sample(pieces: list, ticks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The path's points, lines and per-revolution flags at ``ticks``."""
+def _sample(pieces: list, ticks: np.ndarray) -> tuple:
+    """The path's points, lines, per-revolution flags, files and each tick's file at
+    ``ticks``."""
     pts = np.zeros((ticks.size, 2))
     lines = np.zeros(ticks.size, dtype=int)
     per_rev = np.zeros(ticks.size, dtype=bool)
+    files: list[str | None] = [None]
+    file_index = np.zeros(ticks.size, dtype=np.int16)
     if not pieces:
-        return pts, lines, per_rev
+        return pts, lines, per_rev, tuple(files), file_index
     # each tick in the first piece not yet over at it (the last holds the tail)
     ends = np.array([p[0] + p[1] for p in pieces])
     which = np.minimum(np.searchsorted(ends, ticks, side="right"), len(pieces) - 1)
@@ -247,12 +259,16 @@ def _sample(pieces: list, ticks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
         t0, dur, seg, s_of = pieces[which[lo]]
         lines[lo:hi] = seg.line
         per_rev[lo:hi] = seg.per_rev
+        if seg.where is not None:
+            if seg.where not in files:
+                files.append(seg.where)
+            file_index[lo:hi] = files.index(seg.where)
         if seg.kind == "dwell":
             pts[lo:hi] = seg.start
             continue
         local = np.clip(ticks[lo:hi] - t0, 0.0, dur)
         pts[lo:hi] = seg.point(s_of(local))
-    return pts, lines, per_rev
+    return pts, lines, per_rev, tuple(files), file_index
 
 
 def _spindle_rpm(program: Program, ticks: np.ndarray, pts: np.ndarray, seg_start: list,
