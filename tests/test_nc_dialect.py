@@ -122,3 +122,65 @@ def test_a_problem_on_a_subroutine_files_line_names_that_file(tmp_path):
         load(main, subroutine_path=[sub])
     assert str(info.value).startswith(f"{sub / 'far.ngc'}:3:4: the move leaves the X slide"), \
         str(info.value)
+
+
+# -- bounded and contained ---------------------------------------------------------------------
+G7X_PROFILE = "G21 G18 G8\nG0 X1.2 Z0.1\no1 sub\nG1 X1 Z0\nG1 X1.1 Z-1\no1 endsub\n"
+
+
+@pytest.mark.parametrize("text, needle", [
+    # a 0.1 nm layer on a 0.1 mm deep profile: a million layers (LinuxCNC plans for minutes)
+    (G7X_PROFILE + "G71 Q1 X1.2 Z0.1 D0 I0.0000001 R0.05 F10\nM2\n",
+     "G71: more than 1000 layers"),
+    (G7X_PROFILE + "G70 Q1 X1.2 Z0.1 D0.1 E0.01 P1000000000 F10\nM2\n",
+     "G70: P1000000000: more than 1000 passes"),
+    ("G21 G18\no" + "1" * 5000 + " sub\no1 endsub\nM2\n", "has more than 9 digits"),
+])
+def test_cycles_and_numbers_are_bounded_before_the_work(text, needle):
+    with pytest.raises(ProgramError) as info:
+        parse(text, "p.ngc")
+    assert needle in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+def test_a_file_longer_than_the_bound_is_refused_with_its_size(monkeypatch, tmp_path):
+    monkeypatch.setattr(language, "MAX_FILE_LINES", 100)
+    path = tmp_path / "long.ngc"
+    path.write_text("G21 G18\n" + "G1 X1 F10\n" * 100 + "M2\n")
+    with pytest.raises(ProgramError) as info:
+        load(path)
+    assert str(info.value).startswith(f"{path}: 102 lines, more than the 100"), str(info.value)
+
+
+@pytest.mark.parametrize("name", ["../outside/secret", "/ABS/outside/secret", "./secret",
+                                  "..\\outside\\secret"])
+def test_a_subroutine_name_never_reaches_outside_its_folders(tmp_path, name):
+    """A name with a folder is refused before any file is looked at, with the same message
+    whether or not the file exists; a symlink out of the folder is not followed."""
+    (tmp_path / "outside").mkdir()
+    (tmp_path / "outside" / "secret.ngc").write_text("o<secret> sub\no<secret> endsub\n")
+    subs = tmp_path / "subs"
+    subs.mkdir()
+    name = name.replace("/ABS", str(tmp_path))
+    msgs = []
+    for exists in (True, False):
+        if not exists:
+            (tmp_path / "outside" / "secret.ngc").unlink()
+        with pytest.raises(ProgramError) as info:
+            parse(f"G21 G18\no<{name}> call\nM2\n", str(subs / "main.ngc"),
+                  subroutine_path=[subs])
+        msgs.append(str(info.value))
+    assert msgs[0] == msgs[1] and "by its file name alone" in msgs[0], msgs
+
+
+def test_a_symlink_out_of_the_subroutine_folder_is_not_followed(tmp_path):
+    (tmp_path / "outside").mkdir()
+    (tmp_path / "outside" / "link.ngc").write_text("o<link> sub\nG0 X1\no<link> endsub\n")
+    subs = tmp_path / "subs"
+    subs.mkdir()
+    (subs / "link.ngc").symlink_to(tmp_path / "outside" / "link.ngc")
+    with pytest.raises(ProgramError) as info:
+        parse("G21 G18\no<link> call\nM2\n", str(subs / "main.ngc"), subroutine_path=[subs])
+    assert "unknown subroutine o<link>" in str(info.value)
+    (subs / "inside.ngc").write_text("o<inside> sub\nG0 X1\no<inside> endsub\n")  # the oracle:
+    assert len(parse("G21 G18\no<inside> call\nM2\n", str(subs / "main.ngc"),  # a file
+                     subroutine_path=[subs]).segments) == 1  # inside is read

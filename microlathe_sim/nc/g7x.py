@@ -140,6 +140,8 @@ class Cycle:
             else:
                 cut = g7x_path.rough(prof, {"": 0, ".1": 1, ".2": 2}[code[3:]], at, words,
                                      code.startswith("G72"))
+        except g7x_path.G7xBound as e:
+            raise self.err(f"{code}: {e}: refused (a bound of this simulator)") from None
         except g7x_path.G7xError as e:
             raise self.err(f"{code}: {e} (LinuxCNC: G7X error)") from None
         return moves + self._machine_moves(cut, start)

@@ -9,8 +9,10 @@ and scaled afterwards). The profile is normalised as LinuxCNC does it (rotated b
 for G72, mirrored so that Z and X decrease along it), cut, and every move is mapped back on
 output. A move is ``("rapid", p)``, ``("feed", p)`` or ``("arc", ccw, centre, p)``.
 
-Bounded: the layers and offset steps a cycle may take are counted (``MAX_STEPS``); a cycle
-that would take more is refused, where LinuxCNC can loop for ever.
+Bounded: the layers a roughing cycle cuts (``MAX_LAYERS``), G70's passes (``MAX_PASSES``)
+and the offset steps and pocket turns of a cycle (``MAX_STEPS``) are counted; a cycle that
+would take more is refused (as G76 refuses more than 1000 passes), where LinuxCNC can loop
+for ever or plan for minutes.
 """
 
 from __future__ import annotations
@@ -20,11 +22,20 @@ import math
 
 TOL = 1e-6
 MAX_STEPS = 200_000
-"""The most layers, offset steps and pocket turns one cycle may take."""
+"""The most offset steps and pocket turns one cycle may take."""
+MAX_LAYERS = 1000
+"""The most roughing layers one G71/G72 may cut (a depth of cut I of a thousandth of the
+depth: far finer than any real roughing)."""
+MAX_PASSES = 1000
+"""The most passes of one G70 (its P)."""
 
 
 class G7xError(ValueError):
     """A profile LinuxCNC's G7x refuses (its message, after "G7X error: ")."""
+
+
+class G7xBound(G7xError):
+    """A cycle over this simulator's bounds (LinuxCNC would go on)."""
 
 
 class Out:
@@ -342,14 +353,20 @@ class Profile:
         self.delta, self.escape = 0.5, complex(0.3, 0.3)
         self.starts: list[complex] = []
         self.steps = 0
+        self.layers = 0
 
     def copy(self) -> Profile:
         return Profile([s.dup() for s in self.segs], self.flip)
 
     def count(self, what: str) -> None:
+        if what == "layers":
+            self.layers += 1
+            if self.layers > MAX_LAYERS:
+                raise G7xBound(f"more than {MAX_LAYERS} layers (a depth of cut I too small "
+                               "for the profile's depth)")
         self.steps += 1
         if self.steps > MAX_STEPS:
-            raise G7xError(f"more than {MAX_STEPS} {what} (a depth of cut I too small for the "
+            raise G7xBound(f"more than {MAX_STEPS} {what} (a depth of cut I too small for the "
                            "profile, or a profile it cannot finish)")
 
     def rotate(self) -> None:
@@ -393,6 +410,8 @@ def g70(prof: Profile, x: float, z: float, passes: tuple, comp_off) -> list:
     the start point. ``comp_off(out)`` marks where nose compensation is suspended (the rapid
     to each pass's start). Returns the moves."""
     d, e, p = passes
+    if p > MAX_PASSES:
+        raise G7xBound(f"P{p}: more than {MAX_PASSES} passes")
     prof.segs[0].s = complex(z, x)
     rotated = prof.should_rotate()
     if rotated:

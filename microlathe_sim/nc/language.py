@@ -40,6 +40,10 @@ from pathlib import Path
 from microlathe_sim.errors import MicrolatheError, decode_text
 
 MAX_REPEATED = 500_000
+MAX_FILE_LINES = 500_000
+"""The longest file read (main program or subroutine file): at about 60 us a line to read
+and plan, a program that long takes half a minute to check (``benchmarks/bench_check.py``);
+a longer one is refused at once with its size."""
 MAX_CALL_DEPTH = 50
 MAX_PARAMETER = 5602
 MAX_NESTING = 100
@@ -386,6 +390,15 @@ def _oword(chars, where, lineno) -> _OLine | None:
     return _OLine(0, key, kw, col, j + len(kw))
 
 
+def _inside(f: Path, folder: Path) -> bool:
+    """``f`` (a symlink followed) lies inside ``folder``: a subroutine file never reads a
+    file elsewhere."""
+    try:
+        return f.resolve().is_relative_to(folder.resolve())
+    except OSError:
+        return False
+
+
 def _oword_key(s: str, j: int, where: str, lineno: int, col: int) -> tuple[str, int]:
     """The o-word's number or <name> at ``s[j:]``, and where it ends."""
     if s[j:j + 1] == "<":
@@ -401,6 +414,8 @@ def _oword_key(s: str, j: int, where: str, lineno: int, col: int) -> tuple[str, 
         k += 1
     if k == j:
         raise err(where, lineno, col, "O needs a number or a <name>")
+    if k - j > 9:  # LinuxCNC reads an o-number as an int
+        raise err(where, lineno, col, f"o-number {s[j:j + 12]}... has more than 9 digits")
     return str(int(s[j:k])), k
 
 
@@ -552,6 +567,10 @@ class Reader:
     # -- sources ------------------------------------------------------------------------------
     def _load(self, text: str, where: str) -> _Source:
         lines = text.splitlines()
+        if len(lines) > MAX_FILE_LINES:
+            raise ProgramError(f"{where}: {len(lines)} lines, more than the {MAX_FILE_LINES} "
+                               "this simulator reads in one file (about half a minute to "
+                               "check): split the program into subroutine files")
         self.loaded_lines += len(lines)
         source = _Source(where, lines)
         chars_per_line = []
@@ -581,9 +600,14 @@ class Reader:
             return (self.main, *self.main.subs[key])
         if key.startswith("<"):
             name = key[1:-1]
+            if "/" in name or "\\" in name or name.startswith(".") or "\0" in name:
+                raise err(source.where, line, col, f"o{key}: a subroutine is named by its file "
+                                                   "name alone (no folder, no '/' or '..'), "
+                                                   "found in --subroutine-path and the "
+                                                   "program's folder")
             for d in self.subroutine_path:
                 f = d / f"{name}.ngc"
-                if f.is_file():
+                if f.is_file() and _inside(f, d):
                     fs = str(f)
                     if fs not in self.files:
                         self.files[fs] = self._load(decode_text(f.read_bytes(), fs, ProgramError),
