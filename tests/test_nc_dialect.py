@@ -184,3 +184,55 @@ def test_a_symlink_out_of_the_subroutine_folder_is_not_followed(tmp_path):
     (subs / "inside.ngc").write_text("o<inside> sub\nG0 X1\no<inside> endsub\n")  # the oracle:
     assert len(parse("G21 G18\no<inside> call\nM2\n", str(subs / "main.ngc"),  # a file
                      subroutine_path=[subs]).segments) == 1  # inside is read
+
+
+# -- modal state: M70-M72 ----------------------------------------------------------------------
+FULL = dict(travel_um=1e12, feed_limit_um_s=1e12, spindle_max_rpm=1e9)
+HAS_RS274 = __import__("shutil").which("rs274") is not None
+
+
+def _moves(text, tmp_path, name="p.ngc"):
+    """Our moves at full size (mm, the program's coordinates), as rs274 would print them."""
+    from microlathe_sim.nc import MachineLimits, canon
+
+    path = tmp_path / name
+    path.write_text(text)
+    prog = load(path, limits=MachineLimits(**FULL), g54_mm=(0.0, 0.0))
+    return canon.program_moves(prog, origin_mm=(0.0, 0.0))
+
+
+def _rs274_moves(text, tmp_path, name="p.ngc"):
+    import subprocess
+
+    from microlathe_sim.nc import canon
+
+    (tmp_path / name).write_text(text)
+    out = subprocess.run(["rs274", "-g", name], cwd=tmp_path, capture_output=True, text=True,
+                         timeout=30, stdin=subprocess.DEVNULL)
+    return canon.read_canon(out.stdout, in_mm=True), out.stdout
+
+
+def _ends(moves):
+    return [(m.kind, tuple(round(float(v), 6) for v in m.end)) for m in moves]
+
+
+M70_PROGRAM = "G21 G18 G90 F100\nG0 X1\nM70\nG20 G91 F7\nM72\nG1 X2\nM2\n"
+# rs274 -g: STRAIGHT_TRAVERSE(1, 0, 0), then (M72 back to G21 G90, F100) STRAIGHT_FEED(2, 0, 0)
+M70_EXPECTED = [("rapid", (1.0, 0.0)), ("feed", (2.0, 0.0))]
+
+
+def test_m72_restores_what_m70_saved(tmp_path):
+    """Without the restore, X2 would be 2 inches on from X1 (G20 G91): 51.8 mm."""
+    assert _ends(_moves(M70_PROGRAM, tmp_path)) == M70_EXPECTED
+
+
+def test_m72_after_m71_has_nothing_to_restore():
+    with pytest.raises(ProgramError) as info:  # rs274: "Cannot restore context from invalid
+        parse("G21 G18\nM70\nM71\nM72\nM2\n", "p.ngc")  # stack frame - missing M70/M73?"
+    assert str(info.value).startswith("p.ngc:4:1: M72: no modal state saved")
+
+
+@pytest.mark.skipif(not HAS_RS274, reason="LinuxCNC's rs274 is not installed")
+def test_m70_m72_agree_with_rs274_live(tmp_path):
+    theirs, out = _rs274_moves(M70_PROGRAM, tmp_path)
+    assert _ends(theirs) == M70_EXPECTED, out

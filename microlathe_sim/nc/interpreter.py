@@ -52,7 +52,8 @@ G_CODES = ("G0", "G1", "G2", "G3", "G4", "G7", "G8", "G17", "G18", "G20", "G21",
            "G41", "G41.1", "G42", "G42.1", "G43", "G43.1", "G49", "G61", "G61.1", "G64", "G80",
            "G90", "G90.1", "G91", "G91.1", "G94", "G95", "G96", "G97") + WORK_SYSTEMS + \
     NON_MODAL + CYCLES
-M_CODES = ("M0", "M1", "M2", "M3", "M4", "M5", "M6", "M7", "M8", "M9", "M30", "M60", "M73")
+M_CODES = ("M0", "M1", "M2", "M3", "M4", "M5", "M6", "M7", "M8", "M9", "M30", "M60", "M70",
+           "M71", "M72", "M73")
 NOTED_M = {"M0": "program pause", "M1": "optional pause", "M60": "pallet change pause",
            "M7": "mist coolant on", "M8": "flood coolant on", "M9": "coolant off"}
 """Recorded and reported; the simulation goes on (coolant is not simulated)."""
@@ -110,6 +111,7 @@ class Interpreter:
                                       tool=1 if 1 in tools else None)
         self.out = Output()
         self.m73: dict[int, dict] = {}  # call depth -> the modal state M73 saved there
+        self.m70: dict[int, dict] = {}  # call depth -> the modal state M70 saved there
 
     def run(self) -> Program:
         state, out = self.state, self.out
@@ -118,6 +120,8 @@ class Interpreter:
         for block in self.reader.blocks():
             for depth in [d for d in self.m73 if d > block.depth]:  # returned from an M73's
                 state.update(self.m73.pop(depth))
+            for depth in [d for d in self.m70 if d > block.depth]:  # a level returned from
+                del self.m70[depth]  # forgets what its M70 saved
             if not block.words:
                 continue
             snap, mark = state.snapshot(), out.mark()
@@ -350,9 +354,21 @@ class Interpreter:
                 line.spindle_change = code
 
     def _save_state(self, line: Line) -> None:
-        """M73: the modal state saved for the subroutine's return."""
+        """M70 saves the modal state at this call level, M71 forgets it, M72 restores what
+        M70 or M73 saved at this level; M73 saves it for the subroutine's return (LinuxCNC's
+        M70-M73; what is saved: ``SAVED_BY_M73``)."""
         for code, col in line.mcodes:
-            if code == "M73":
+            if code == "M70":
+                self.m70[line.depth] = self.state.saved()
+            elif code == "M71":
+                self.m70.pop(line.depth, None)
+            elif code == "M72":
+                saved = self.m70.get(line.depth, self.m73.get(line.depth))
+                if saved is None:  # rs274: "Cannot restore context from invalid stack frame"
+                    raise line.err(col, "M72: no modal state saved at this call level "
+                                        "(M70 or M73 first)")
+                self.state.update(saved)
+            elif code == "M73":
                 if line.depth == 0:
                     raise line.err(col, "M73 (save the modal state for the return) outside a "
                                         "subroutine")
