@@ -236,3 +236,32 @@ def test_m72_after_m71_has_nothing_to_restore():
 def test_m70_m72_agree_with_rs274_live(tmp_path):
     theirs, out = _rs274_moves(M70_PROGRAM, tmp_path)
     assert _ends(theirs) == M70_EXPECTED, out
+
+
+# -- G52 ---------------------------------------------------------------------------------------
+G52_PROGRAM = ("G21 G18 G90\nG0 X0.5 Z0.5\nG52 X1 Z-2\nG0 X0 Z0\nG91 G52 X1\nG90 G0 X0 Z0\n"
+               "G52 X0 Z0\nG0 X0 Z0\nG52 X2\nG92.1\nG0 X1\nM2\n")
+# rs274 -g (positions printed from the origin in force, its offsets printed before them):
+# SET_G92_OFFSET(1, 0, -2) then STRAIGHT_TRAVERSE(0, 0, 0): the machine at X1 Z-2; G91 G52 X1
+# is absolute (the offset stays 1, -2); G52 X0 Z0 and G92.1 clear it.
+G52_EXPECTED = [("rapid", (0.5, 0.5)), ("rapid", (1.0, -2.0)), ("rapid", (0.0, 0.0)),
+                ("rapid", (1.0, 0.0))]
+
+
+def test_g52_offsets_the_program_as_linuxcnc_does(tmp_path):
+    from microlathe_sim.nc import canon
+
+    moves = canon.drop_empty(_moves(G52_PROGRAM, tmp_path), [0.0, 0.0])
+    assert _ends(moves) == G52_EXPECTED
+
+
+@pytest.mark.skipif(not HAS_RS274, reason="LinuxCNC's rs274 is not installed")
+@pytest.mark.parametrize("program", [G52_PROGRAM, M70_PROGRAM])
+def test_dialect_programs_agree_with_rs274_live(tmp_path, program):
+    """Move for move in machine coordinates (LinuxCNC's offsets added back)."""
+    from microlathe_sim.nc import canon
+
+    theirs, out = _rs274_moves(program, tmp_path)
+    ours = canon.drop_empty(_moves(program, tmp_path), [0.0, 0.0])
+    result = canon.compare(ours, canon.drop_empty(theirs, [0.0, 0.0]), 1e-6)
+    assert result["mismatch"] is None and result["ours"] == result["theirs"], (result, out)

@@ -19,8 +19,8 @@ import numpy as np
 from microlathe_sim.nc.program import LATHE_ZERO_MM, Program
 
 _NUM = r"(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)"
-_CALL = re.compile(r"(STRAIGHT_TRAVERSE|STRAIGHT_FEED|ARC_FEED|STRAIGHT_PROBE|USE_LENGTH_UNITS)"
-                   r"\(([^)]*)\)")
+_CALL = re.compile(r"(STRAIGHT_TRAVERSE|STRAIGHT_FEED|ARC_FEED|STRAIGHT_PROBE|USE_LENGTH_UNITS|"
+                   r"SET_G5X_OFFSET|SET_G92_OFFSET)\(([^)]*)\)")
 
 
 @dataclass
@@ -36,20 +36,31 @@ def read_canon(text: str, *, in_mm: bool = False) -> list[Move]:
     """The XZ moves of a canonical output (STRAIGHT_TRAVERSE/STRAIGHT_FEED(x, y, z, ...);
     ARC_FEED in the XZ plane: (z end, x end, z centre, x centre, rotation, ...)), in the
     program's units as printed; ``in_mm``: each converted to mm from the units in force
-    (``USE_LENGTH_UNITS(CANON_UNITS_INCHES)`` before it: inches)."""
+    (``USE_LENGTH_UNITS(CANON_UNITS_INCHES)`` before it: inches). LinuxCNC prints positions
+    from the origin in force; the work (``SET_G5X_OFFSET``) and G92/G52 (``SET_G92_OFFSET``)
+    offsets printed before a move are added back, so moves are in machine coordinates (which
+    are the default G54's when it is at 0, as in ``rs274`` without a parameter file)."""
     moves: list[Move] = []
     unit = 1.0
+    g5x, g92 = np.zeros(2), np.zeros(2)
     for m in _CALL.finditer(text):
         if m.group(1) == "USE_LENGTH_UNITS":
             unit = 25.4 if in_mm and "INCH" in m.group(2) else 1.0
             continue
         name, args = m.group(1), [unit * float(v) for v in re.findall(_NUM, m.group(2))]
+        if name == "SET_G5X_OFFSET":  # (system, x, y, z, ...): the positions printed after
+            g5x = np.array([args[1], args[3]])  # it are from this origin (and G92's)
+            continue
+        if name == "SET_G92_OFFSET":
+            g92 = np.array([args[0], args[2]])
+            continue
+        off = g5x + g92
         if name == "ARC_FEED":
-            moves.append(Move("arc", np.array([args[1], args[0]]),
-                              np.array([args[3], args[2]]), args[4] > 0))
+            moves.append(Move("arc", np.array([args[1], args[0]]) + off,
+                              np.array([args[3], args[2]]) + off, args[4] > 0))
         else:
             moves.append(Move("rapid" if name == "STRAIGHT_TRAVERSE" else "feed",
-                              np.array([args[0], args[2]])))
+                              np.array([args[0], args[2]]) + off))
     return moves
 
 

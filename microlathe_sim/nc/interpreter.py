@@ -47,7 +47,8 @@ from microlathe_sim.nc.program import (
 )
 from microlathe_sim.nc.tools import Tool
 
-NON_MODAL = ("G10", "G28", "G28.1", "G30", "G30.1", "G53", "G92", "G92.1", "G92.2", "G92.3")
+NON_MODAL = ("G10", "G28", "G28.1", "G30", "G30.1", "G52", "G53", "G92", "G92.1", "G92.2",
+             "G92.3")
 G_CODES = ("G0", "G1", "G2", "G3", "G4", "G7", "G8", "G17", "G18", "G20", "G21", "G33", "G40",
            "G41", "G41.1", "G42", "G42.1", "G43", "G43.1", "G49", "G61", "G61.1", "G64", "G80",
            "G90", "G90.1", "G91", "G91.1", "G94", "G95", "G96", "G97") + WORK_SYSTEMS + \
@@ -61,8 +62,8 @@ SURFACE_UM = {"G21": 1e6, "G20": 304800.0}
 """G96's S unit in um: metres (G21) or feet (G20) per minute."""
 HOME_PARAMS = {"G28": (5161, 5163), "G30": (5181, 5183)}
 """LinuxCNC's parameters of the G28 and G30 positions (X, Z), machine coordinates in mm."""
-REFUSED_UNDER_COMP = ("G17", "G20", "G21", "G28", "G30", "G43", "G43.1", "G49", "G53", "G76",
-                      "G92", "G10") + WORK_SYSTEMS + tuple(c for c in CYCLES if c != "G70")
+REFUSED_UNDER_COMP = ("G17", "G20", "G21", "G28", "G30", "G43", "G43.1", "G49", "G52", "G53",
+                      "G76", "G92", "G10") + WORK_SYSTEMS + tuple(c for c in CYCLES if c != "G70")
 """What LinuxCNC refuses while nose radius compensation is on (and M6, and a dwell, which this
 simulator does not queue with the compensated moves)."""
 VALUE_WORDS = frozenset("XZIJKRFSPQLDEHUW")
@@ -533,7 +534,7 @@ class Interpreter:
             px, pz = HOME_PARAMS[code[:3]]
             params = self.reader.params
             params[px], params[pz] = state.pos[0] / 1000.0, state.pos[1] / 1000.0
-        elif code.startswith("G92"):
+        elif code.startswith("G92") or code == "G52":
             self._g92(line, code, col)
         else:
             self._g10(line, col)
@@ -577,6 +578,14 @@ class Interpreter:
             g92 = state.g92.copy()  # replaced, not changed in place (ModalState.snapshot)
             for i, v in given.items():  # the current point becomes v
                 g92[i] = state.pos[i] - base[i] - v
+            state.g92, state.g92_on = g92, True
+        elif code == "G52":  # a local offset: G92's register set to the words, absolute
+            given = self._axis_words(line)  # in G91 too (LinuxCNC; rs274 -g agrees)
+            if not given:
+                raise line.err(col, "G52 needs an axis word (X and/or Z)")
+            g92 = state.g92.copy()
+            for i, v in given.items():
+                g92[i] = v
             state.g92, state.g92_on = g92, True
         elif code == "G92.1":
             state.g92 = np.zeros(2)
