@@ -75,7 +75,7 @@ def test_spindle_words():
 
 
 @pytest.mark.parametrize("text, line, col, needle", [
-    ("G21\nG81 X1\n", 2, 1, "unsupported word G81"),
+    ("G21\nG87 X1\n", 2, 1, "unsupported word G87"),
     ("G1 X0.1 F6 T2\n", 1, 12, "tool T2 is not in the tool table"),
     ("G10 L2 X0.1\n", 1, 1, "needs P0"),
     ("G10 L1 P1 X0.1\n", 1, 1, "needs L2 or L20"),
@@ -232,9 +232,9 @@ def test_run_program_command(tmp_path):
     ents = {ch.entity_path for ch in rc.RrdReader(str(tmp_path / "p.rrd")).store().stream()}
     assert {"/run/program/path", "/run/program/actual", "/run/x/reference"} <= ents
     bad = tmp_path / "bad.ngc"
-    bad.write_text("G21\nG1 X0.1 F6 G81\n")
+    bad.write_text("G21\nG1 X0.1 F6 G87\n")
     res = microlathe("run", "--program", str(bad), "--controller", "pi", check=False)
-    assert res.returncode == 2 and f"{bad}:2:12: unsupported word G81" in res.stderr
+    assert res.returncode == 2 and f"{bad}:2:12: unsupported word G87" in res.stderr
     both = microlathe("run", "--program", str(bad), "--trajectory", "step", "--controller", "pi",
                       check=False)
     assert both.returncode == 2 and "either --trajectory or --program" in both.stderr
@@ -310,7 +310,7 @@ def test_check_lists_every_problem_and_plans_a_good_program(tmp_path):
     grouped with their lines, exit code 2; a good program's duration is the planner's own and
     its extents its path's."""
     bad = tmp_path / "bad.ngc"
-    bad.write_text("G21\nG81 X1\nM8\nG1 X0.1 F600\nG1 X0.2 F6 T2\nM8\nM50\nG1 X0.3\nM2\n")
+    bad.write_text("G21\nG87 X1\nM8\nG1 X0.1 F600\nG1 X0.2 F6 T2\nM8\nM50\nG1 X0.3\nM2\n")
     res = microlathe("check", str(bad), "--json", check=False)
     assert res.returncode == 2 and "Traceback" not in res.stderr
     out = json.loads(res.stdout)

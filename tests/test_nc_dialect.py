@@ -265,3 +265,55 @@ def test_dialect_programs_agree_with_rs274_live(tmp_path, program):
     ours = canon.drop_empty(_moves(program, tmp_path), [0.0, 0.0])
     result = canon.compare(ours, canon.drop_empty(theirs, [0.0, 0.0]), 1e-6)
     assert result["mismatch"] is None and result["ours"] == result["theirs"], (result, out)
+
+
+# -- drilling cycles on the spindle axis --------------------------------------------------------
+DRILLING = sorted((__import__("pathlib").Path(__file__).parent / "data" / "linuxcnc"
+                   / "drilling").glob("*.ngc"))
+
+
+@pytest.mark.parametrize("program", DRILLING, ids=lambda p: p.stem)
+def test_drilling_cycles_move_for_move_as_linuxcnc(program):
+    """Every move of rs274's output for the program (stored beside it), end points within
+    1 nm at full size (rs274 prints 4 decimals: 0.05 um of rounding in mm, and these levels
+    are whole tenths, so the ends agree to the digit); the dwells and G86's spindle stop and
+    restart as many and where rs274 puts them."""
+    import re
+    import sys
+
+    sys.path.insert(0, str(program.parents[4] / "tools"))
+    import linuxcnc_compare
+
+    expected = program.with_suffix(".expected").read_text()
+    r = linuxcnc_compare.compare_file(program, expected, None, 1e-6)
+    assert r["mismatch"] is None and r["ours"] == r["theirs"] >= 4, r
+    from microlathe_sim.nc import MachineLimits
+
+    prog = load(program, limits=MachineLimits(**FULL), g54_mm=(0.0, 0.0))
+    dwells = [s.dwell_s for s in prog.segments if s.kind == "dwell"]
+    assert dwells == [float(v) for v in re.findall(r"DWELL\(([\d.]+)\)", expected)]
+    stops = expected.count("STOP_SPINDLE_TURNING") - 1  # the last is M2's
+    assert sum(e.rpm == 0 for e in prog.spindle) == stops
+    assert sum(e.rpm > 0 for e in prog.spindle) == expected.count("START_SPINDLE_CLOCKWISE")
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("G21 G18 G90\nG0 X0 Z2\nG81 X0 Z-1 R1 F50\nM2\n", "drills along Y, which this lathe"),
+    ("G21 G17 G90\nG0 X0 Z2\nG81 X0 Z-1 F50\nM2\n", "G81 needs R"),
+    ("G21 G17 G90\nG0 X0 Z2\nG81 X0 Z2 R1 F50\nM2\n", "bottom Z is above the retract level"),
+    ("G21 G17 G90\nG0 X0 Z2\nG83 X0 Z-1 R1 F50\nM2\n", "G83 needs Q > 0"),
+    ("G21 G17 G90\nG0 X0 Z2\nG83 X0 Z-1 R1 Q0.00001 F50\nM2\n", "more than 10000 pecks"),
+    ("G21 G17 G90\nG0 X0 Z2\nG81 X0 Z-1 R1\nM2\n", "G81 without a feed"),
+    ("G21 G17 G90\nG0 X0 Z2\nG81 X0 Z-1 R1 L0.5 F50\nM2\n", "L (repeats) must be a whole"),
+])
+def test_drilling_cycles_refuse_what_they_cannot_drill(text, needle):
+    with pytest.raises(ProgramError) as info:
+        parse(text, "p.ngc")
+    assert needle in str(info.value) and str(info.value).startswith("p.ngc:3:"), str(info.value)
+
+
+def test_g80_ends_the_drilling_cycle():
+    """After G80 an axis word alone has no motion mode (LinuxCNC's G80 is motion mode off)."""
+    with pytest.raises(ProgramError) as info:
+        parse("G21 G17 G90\nG0 X0 Z2\nG81 X0 Z-1 R1 F50\nG80\nX1\nM2\n", "p.ngc")
+    assert str(info.value).startswith("p.ngc:5:") and "without a motion mode" in str(info.value)

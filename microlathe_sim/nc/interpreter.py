@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from microlathe_sim.nc import compensation
+from microlathe_sim.nc import compensation, drilling
 from microlathe_sim.nc.g7x import CYCLES, Cycle
 from microlathe_sim.nc.language import ProgramError
 from microlathe_sim.nc.modal import MODAL_GROUPS, UNITS_UM, WORK_SYSTEMS, Compensation, ModalState
@@ -51,6 +51,7 @@ NON_MODAL = ("G10", "G28", "G28.1", "G30", "G30.1", "G52", "G53", "G92", "G92.1"
              "G92.3")
 G_CODES = ("G0", "G1", "G2", "G3", "G4", "G7", "G8", "G17", "G18", "G20", "G21", "G33", "G40",
            "G41", "G41.1", "G42", "G42.1", "G43", "G43.1", "G49", "G61", "G61.1", "G64", "G80",
+           "G73", "G81", "G82", "G83", "G85", "G86", "G89", "G98", "G99",
            "G90", "G90.1", "G91", "G91.1", "G94", "G95", "G96", "G97") + WORK_SYSTEMS + \
     NON_MODAL + CYCLES
 M_CODES = ("M0", "M1", "M2", "M3", "M4", "M5", "M6", "M7", "M8", "M9", "M30", "M60", "M70",
@@ -238,6 +239,11 @@ class Interpreter:
                                         "modal group)")
         for group, these in found.items():
             setattr(state, group, these[0][0])
+        if line.has("G80") or (state.motion not in drilling.DRILL_CYCLES and
+                               state.drill is not None):  # the drilling cycle ends
+            state.drill = None
+            if state.motion in drilling.DRILL_CYCLES:  # G80: no motion mode (LinuxCNC)
+                state.motion = None
         cycle_here = [(c, col) for c, col in gcodes if c in CYCLES]
         if len(cycle_here) > 1:
             raise line.err(cycle_here[1][1], "two canned cycles on one line")
@@ -303,8 +309,9 @@ class Interpreter:
                 if vals[k][0] < 0:
                     raise line.err(vals[k][1], f"G64 {k} must be >= 0")
                 vals.pop(k)
-        if "Q" in vals and not line.cycle:
-            raise line.err(vals["Q"][1], "word Q is only read with G64, G70-G72 and G76")
+        if "Q" in vals and not line.cycle and self.state.motion not in ("G73", "G83"):
+            raise line.err(vals["Q"][1], "word Q is only read with G64, G70-G72, G73, G76 "
+                                         "and G83")
 
     def _select_tool(self, line: Line) -> None:
         if "T" in line.vals:
@@ -620,6 +627,11 @@ class Interpreter:
         state, vals = self.state, line.vals
         axes_given = [k for k in ("X", "Z") if k in vals]
         motion = state.motion
+        if motion in drilling.DRILL_CYCLES and (axes_given or "R" in vals) \
+                and not line.has("G4"):
+            self._drill(line, motion, g53)
+            line.axes_given = axes_given
+            return
         if axes_given and not line.has("G4"):
             if motion is None:
                 raise line.err(vals[axes_given[0]][1], "axis words without a motion mode (G0, "
@@ -668,6 +680,92 @@ class Interpreter:
             self._emit(arc(state, motion, pos, target, vals, at=(line.where, line.lineno), u=u,
                            feed=feed, offset=offset), line)
         state.pos = target
+
+    def _drill(self, line: Line, code: str, g53: bool) -> None:
+        """A drilling cycle (G73, G81-G83, G85, G86, G89) under G17, along Z: R, Z, Q and P
+        kept from the cycle's earlier lines, L holes (G91: X and the levels incremental, R
+        from the initial Z, Z from R), G98/G99's return level; the approach as LinuxCNC's
+        convert_cycle_xy (up to R if below it, across at that level, down to R)."""
+        state, vals, where = self.state, line.vals, line.col_of(code) if line.has(code) \
+            else line.col
+        if state.plane != "G17":
+            raise line.err(where, f"{code} under G18 drills along Y, which this lathe has "
+                                  "not: G17 drills along Z (rs274: \"Y value unspecified in xz "
+                                  "plane canned cycle\")")
+        if state.comp is not None:
+            raise line.err(where, f"{code} with nose radius compensation on (G40 first)")
+        if g53:
+            raise line.err(where, f"{code} with G53")
+        u, offset = state.unit_um(), state.active_offset()
+        il, sticky = state.drill if state.drill is not None else (state.pos[1], ())
+        words = dict(sticky)
+        for k in ("R", "Z", "Q", "P"):
+            if k in vals:
+                words[k] = vals.pop(k)[0]
+        for k, what in (("R", "the retract level"), ("Z", "the bottom")):
+            if k not in words:
+                raise line.err(where, f"{code} needs {k} ({what}); later lines of the cycle "
+                                      "may leave it out")
+        reps = 1
+        if "L" in vals:
+            lv, lcol = vals.pop("L")
+            if lv != int(lv) or not 1 <= lv <= 10_000:
+                raise line.err(lcol, f"{code} L (repeats) must be a whole number 1 to 10000, "
+                                     f"got {lv:g}")
+            reps = int(lv)
+        q_um = abs(words.get("Q", 0.0)) * u
+        p_s = words.get("P", 0.0)
+        if p_s < 0:
+            raise line.err(where, f"{code} P (dwell) must be >= 0, got {p_s:g}")
+        x_word = state.axis_um("X", vals.pop("X")[0], u) if "X" in vals else None
+        incremental = state.distance == "G91"
+        r = il + words["R"] * u if incremental else words["R"] * u + offset[1]
+        bottom = r + words["Z"] * u if incremental else words["Z"] * u + offset[1]
+        why = drilling.check_levels(code, r, bottom, q_um)
+        if why is not None:
+            raise line.err(where, f"{code}: {why}")
+        clear = max(r, il) if state.retract == "G98" else r
+        line.feed_now = feed_um_s(line, where, code, state)
+        rapid = self.limits.feed_limit_um_s
+        delta = drilling.RAPID_DELTA_UM * state.scale
+        try:
+            ops = drilling.hole_ops(code, r, bottom, clear, q_um, p_s, delta)
+        except ValueError as e:
+            raise line.err(where, str(e)) from None
+        x = state.pos[0]
+        for _ in range(reps):
+            if x_word is not None:
+                x = x + x_word if incremental else x_word + offset[0]
+            pos = state.pos
+            level = pos[1]
+            if level < r:  # below R: up to it first
+                self._emit(Segment("line", pos.copy(), np.array([pos[0], r]), rapid,
+                                   line.lineno, rapid=True), line)
+                level = r
+            for target in (np.array([x, level]), np.array([x, r])):
+                self._emit(Segment("line", state.pos.copy(), target, rapid, line.lineno,
+                                   rapid=True), line)
+                state.pos = target
+            for op in ops:
+                self._drill_op(line, op)
+        state.drill = (il, tuple(sorted(words.items())))
+
+    def _drill_op(self, line: Line, op: tuple) -> None:
+        state, pos = self.state, self.state.pos
+        if op[0] in ("rapid", "feed"):
+            target = np.array([pos[0], op[1]])
+            self._emit(Segment("line", pos.copy(), target,
+                               self.limits.feed_limit_um_s if op[0] == "rapid"
+                               else line.feed_now, line.lineno, rapid=op[0] == "rapid"), line)
+            state.pos = target
+        elif op[0] == "dwell":
+            self.out.segments.append(Segment("dwell", pos.copy(), pos.copy(), 0.0, line.lineno,
+                                             dwell_s=op[1]))
+        else:  # G86: the spindle stopped for the rapid out, then started again
+            sign = {"M3": 1.0, "M4": -1.0, "M5": 0.0}[state.spindle]
+            rpm = 0.0 if op[0] == "spindle_stop" else sign * state.rpm_at(pos[0])
+            self.out.spindle.append(SpindleEvent(line.lineno, rpm, len(self.out.segments),
+                                                 axis_x_um=float(state.active_offset()[0])))
 
     def _g33(self, line: Line, target: np.ndarray, col: int) -> None:
         """G33: a move synchronised to the spindle, K a revolution."""
