@@ -268,12 +268,12 @@ def test_dialect_programs_agree_with_rs274_live(tmp_path, program):
 
 
 # -- drilling cycles on the spindle axis --------------------------------------------------------
-DRILLING = sorted((__import__("pathlib").Path(__file__).parent / "data" / "linuxcnc"
-                   / "drilling").glob("*.ngc"))
+STORED = sorted(p for d in ("drilling", "fanuc") for p in (
+    __import__("pathlib").Path(__file__).parent / "data" / "linuxcnc" / d).glob("*.ngc"))
 
 
-@pytest.mark.parametrize("program", DRILLING, ids=lambda p: p.stem)
-def test_drilling_cycles_move_for_move_as_linuxcnc(program):
+@pytest.mark.parametrize("program", STORED, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_drilling_cycles_and_numbered_programs_move_for_move_as_linuxcnc(program):
     """Every move of rs274's output for the program (stored beside it), end points within
     1 nm at full size (rs274 prints 4 decimals: 0.05 um of rounding in mm, and these levels
     are whole tenths, so the ends agree to the digit); the dwells and G86's spindle stop and
@@ -286,7 +286,7 @@ def test_drilling_cycles_move_for_move_as_linuxcnc(program):
 
     expected = program.with_suffix(".expected").read_text()
     r = linuxcnc_compare.compare_file(program, expected, None, 1e-6)
-    assert r["mismatch"] is None and r["ours"] == r["theirs"] >= 4, r
+    assert r["mismatch"] is None and r["ours"] == r["theirs"] >= 1, r
     from microlathe_sim.nc import MachineLimits
 
     prog = load(program, limits=MachineLimits(**FULL), g54_mm=(0.0, 0.0))
@@ -317,3 +317,19 @@ def test_g80_ends_the_drilling_cycle():
     with pytest.raises(ProgramError) as info:
         parse("G21 G17 G90\nG0 X0 Z2\nG81 X0 Z-1 R1 F50\nG80\nX1\nM2\n", "p.ngc")
     assert str(info.value).startswith("p.ngc:5:") and "without a motion mode" in str(info.value)
+
+
+@pytest.mark.parametrize("text, line, needle", [
+    ("O1\nG21 G18\nM98 P5\nM30\n", 3, "unknown subroutine o5"),
+    ("O1\nG21 G18\nM98 P5\nM30\nO5\nG0 X1\n", 5, "O5 (a subprogram) has no M99"),
+    ("O1\nG21 G18\nM98\nM30\n", 3, "M98 needs P"),
+    ("O1\nG21 G18\nM98 P5 L0\nM30\nO5\nM99\n", 3, "L 1 to 1000000"),
+    ("O1\nG21 G18\nM98 P5 G0 X1\nM30\nO5\nM99\n", 3, "M98 with G, X on its line"),
+    ("G21 G18\no5 call\nM30\no5 sub\nM99\no5 endsub\n", 5, "M99 in an o-word subroutine"),
+    ("O1\nG21 G18\nM98 P5\nM30\no5 sub\no5 endsub\n", 3, "call it with o5 call"),
+])
+def test_numbered_programs_refuse_what_linuxcnc_cannot_run(text, line, needle):
+    with pytest.raises(ProgramError) as info:
+        parse(text, "p.ngc")
+    assert str(info.value).startswith(f"p.ngc:{line}:") and needle in str(info.value), \
+        str(info.value)

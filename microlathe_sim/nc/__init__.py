@@ -5,14 +5,15 @@ blocks), ``parser`` (``parse``/``load``: a program's text to a :class:`Program`)
 ``interpreter`` (the blocks executed, one method a step of LinuxCNC's order of execution),
 ``modal`` (the typed modal state, its snapshot for error recovery), ``moves`` (a block's words,
 straight moves, arcs, feeds), ``g7x`` (the canned cycles G70-G72 and G76 over the state),
-``g7x_path`` (G70-G72's paths as LinuxCNC's interp_g7x.cc cuts them), ``cycles`` (G76's and
-the older G71's geometry), ``canon`` (LinuxCNC's canonical output read, and compared with a
-program's moves), ``compensation`` (G41/G42), ``tools`` (tool.tbl), ``path``
-(``Segment``), ``program`` (what a program becomes: :class:`Program`, its spindle events and
-tool changes, and :class:`MachineLimits`), ``planner`` (the program timed and sampled at the
-servo period as a 0.1 um pulse train, :class:`Motion`; the contour error of a tool path) and
-``check`` (``microlathe check``: interpret and plan, no simulation). It is pure numerics: it may
-import only ``microlathe_sim.errors`` and numpy, never the machine, the servo or the outputs.
+``g7x_path`` (G70-G72's paths as LinuxCNC's interp_g7x.cc cuts them), ``cycles`` (G76's and the
+older G71's geometry), ``drilling`` (G73, G81-G89's moves of a hole), ``canon`` (LinuxCNC's
+canonical output read, and compared with a program's moves), ``compensation`` (G41/G42),
+``tools`` (tool.tbl), ``path`` (``Segment``), ``program`` (what a program becomes:
+:class:`Program`, its spindle events and tool changes, and :class:`MachineLimits`), ``planner``
+(the program timed and sampled at the servo period as a 0.1 um pulse train, :class:`Motion`;
+the contour error of a tool path) and ``check`` (``microlathe check``: interpret and plan, no
+simulation). It is pure numerics: it may import only ``microlathe_sim.errors`` and numpy, never
+the machine, the servo or the outputs.
 """
 
 from microlathe_sim.nc.parser import (

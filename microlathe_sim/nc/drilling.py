@@ -22,7 +22,7 @@ NEEDS_Q = ("G73", "G83")
 READS_P = ("G82", "G86", "G89")
 
 
-def hole_ops(code: str, r: float, bottom: float, clear: float, q_um: float = 0.0,
+def hole_ops(code: str, r: float, bottom: float, clear: float, *, q_um: float = 0.0,
              p_s: float = 0.0, delta_um: float = RAPID_DELTA_UM) -> list[tuple]:
     """The ops of one hole of cycle ``code``, from the retract level ``r`` (where the tool
     is) to ``bottom`` and back to ``clear`` [um along Z]."""

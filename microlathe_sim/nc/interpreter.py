@@ -120,10 +120,7 @@ class Interpreter:
         state.publish(self.reader)
         self._publish_tool()
         for block in self.reader.blocks():
-            for depth in [d for d in self.m73 if d > block.depth]:  # returned from an M73's
-                state.update(self.m73.pop(depth))
-            for depth in [d for d in self.m70 if d > block.depth]:  # a level returned from
-                del self.m70[depth]  # forgets what its M70 saved
+            self._returned_to(block.depth)
             if not block.words:
                 continue
             snap, mark = state.snapshot(), out.mark()
@@ -157,6 +154,13 @@ class Interpreter:
         if self.problems is None:
             raise err
         self.problems.append(str(err))
+
+    def _returned_to(self, depth: int) -> None:
+        """Calls returned to ``depth``: an M73's state restored, an M70's forgotten."""
+        for d in [d for d in self.m73 if d > depth]:
+            self.state.update(self.m73.pop(d))
+        for d in [d for d in self.m70 if d > depth]:
+            del self.m70[d]
 
     def _close_line(self, line: Line, first: int) -> None:
         """The line's segments (from ``first``) named by its column, and marked per
@@ -239,15 +243,21 @@ class Interpreter:
                                         "modal group)")
         for group, these in found.items():
             setattr(state, group, these[0][0])
-        if line.has("G80") or (state.motion not in drilling.DRILL_CYCLES and
-                               state.drill is not None):  # the drilling cycle ends
-            state.drill = None
-            if state.motion in drilling.DRILL_CYCLES:  # G80: no motion mode (LinuxCNC)
-                state.motion = None
+        self._drilling_ends(line)
         cycle_here = [(c, col) for c, col in gcodes if c in CYCLES]
         if len(cycle_here) > 1:
             raise line.err(cycle_here[1][1], "two canned cycles on one line")
         line.cycle = cycle_here[0] if cycle_here else None
+
+    def _drilling_ends(self, line: Line) -> None:
+        """G80 or another motion mode ends a drilling cycle (G80: no motion mode, as
+        LinuxCNC's G80)."""
+        state = self.state
+        if line.has("G80") or (state.motion not in drilling.DRILL_CYCLES and
+                               state.drill is not None):
+            state.drill = None
+            if state.motion in drilling.DRILL_CYCLES:
+                state.motion = None
 
     # -- the steps, in LinuxCNC's order of execution
 
@@ -627,10 +637,7 @@ class Interpreter:
         state, vals = self.state, line.vals
         axes_given = [k for k in ("X", "Z") if k in vals]
         motion = state.motion
-        if motion in drilling.DRILL_CYCLES and (axes_given or "R" in vals) \
-                and not line.has("G4"):
-            self._drill(line, motion, g53)
-            line.axes_given = axes_given
+        if self._drills(line, axes_given, g53):
             return
         if axes_given and not line.has("G4"):
             if motion is None:
@@ -681,22 +688,56 @@ class Interpreter:
                            feed=feed, offset=offset), line)
         state.pos = target
 
+    def _drills(self, line: Line, axes_given: list[str], g53: bool) -> bool:
+        """A line of a drilling cycle with X, Z or R: its holes drilled (True)."""
+        motion = self.state.motion
+        if motion in drilling.DRILL_CYCLES and (axes_given or "R" in line.vals) \
+                and not line.has("G4"):
+            self._drill(line, motion, g53)
+            line.axes_given = axes_given
+            return True
+        return False
+
     def _drill(self, line: Line, code: str, g53: bool) -> None:
-        """A drilling cycle (G73, G81-G83, G85, G86, G89) under G17, along Z: R, Z, Q and P
-        kept from the cycle's earlier lines, L holes (G91: X and the levels incremental, R
-        from the initial Z, Z from R), G98/G99's return level; the approach as LinuxCNC's
-        convert_cycle_xy (up to R if below it, across at that level, down to R)."""
-        state, vals, where = self.state, line.vals, line.col_of(code) if line.has(code) \
-            else line.col
+        """A drilling cycle (G73, G81-G83, G85, G86, G89) under G17, along Z: L holes, each
+        approached as LinuxCNC's convert_cycle_xy (up to R if below it, across at that
+        level, down to R), then the cycle's moves (:func:`drilling.hole_ops`)."""
+        state = self.state
+        where = line.col_of(code) if line.has(code) else line.col
         if state.plane != "G17":
             raise line.err(where, f"{code} under G18 drills along Y, which this lathe has "
                                   "not: G17 drills along Z (rs274: \"Y value unspecified in xz "
                                   "plane canned cycle\")")
-        if state.comp is not None:
-            raise line.err(where, f"{code} with nose radius compensation on (G40 first)")
-        if g53:
-            raise line.err(where, f"{code} with G53")
+        if state.comp is not None or g53:
+            raise line.err(where, f"{code} with nose radius compensation on or G53")
+        il, words, reps, x_word = self._drill_words(line, code, where)
         u, offset = state.unit_um(), state.active_offset()
+        incremental = state.distance == "G91"  # R from the initial Z, Z from R
+        r = il + words["R"] * u if incremental else words["R"] * u + offset[1]
+        bottom = r + words["Z"] * u if incremental else words["Z"] * u + offset[1]
+        q_um, p_s = abs(words.get("Q", 0.0)) * u, words.get("P", 0.0)
+        why = drilling.check_levels(code, r, bottom, q_um)
+        if why is not None:
+            raise line.err(where, f"{code}: {why}")
+        clear = max(r, il) if state.retract == "G98" else r
+        line.feed_now = feed_um_s(line, where, code, state)
+        try:
+            ops = drilling.hole_ops(code, r, bottom, clear, q_um=q_um, p_s=p_s,
+                                    delta_um=drilling.RAPID_DELTA_UM * state.scale)
+        except ValueError as e:
+            raise line.err(where, str(e)) from None
+        x = state.pos[0]
+        for _ in range(reps):
+            if x_word is not None:
+                x = x + x_word if incremental else x_word + offset[0]
+            self._drill_approach(line, x, r)
+            for op in ops:
+                self._drill_op(line, op)
+        state.drill = (il, tuple(sorted(words.items())))
+
+    def _drill_words(self, line: Line, code: str, where: int) -> tuple:
+        """The cycle's initial Z, its R/Z/Q/P (kept from its earlier lines), L and X [um]."""
+        state, vals = self.state, line.vals
         il, sticky = state.drill if state.drill is not None else (state.pos[1], ())
         words = dict(sticky)
         for k in ("R", "Z", "Q", "P"):
@@ -706,6 +747,8 @@ class Interpreter:
             if k not in words:
                 raise line.err(where, f"{code} needs {k} ({what}); later lines of the cycle "
                                       "may leave it out")
+        if words.get("P", 0.0) < 0:
+            raise line.err(where, f"{code} P (dwell) must be >= 0, got {words['P']:g}")
         reps = 1
         if "L" in vals:
             lv, lcol = vals.pop("L")
@@ -713,42 +756,20 @@ class Interpreter:
                 raise line.err(lcol, f"{code} L (repeats) must be a whole number 1 to 10000, "
                                      f"got {lv:g}")
             reps = int(lv)
-        q_um = abs(words.get("Q", 0.0)) * u
-        p_s = words.get("P", 0.0)
-        if p_s < 0:
-            raise line.err(where, f"{code} P (dwell) must be >= 0, got {p_s:g}")
-        x_word = state.axis_um("X", vals.pop("X")[0], u) if "X" in vals else None
-        incremental = state.distance == "G91"
-        r = il + words["R"] * u if incremental else words["R"] * u + offset[1]
-        bottom = r + words["Z"] * u if incremental else words["Z"] * u + offset[1]
-        why = drilling.check_levels(code, r, bottom, q_um)
-        if why is not None:
-            raise line.err(where, f"{code}: {why}")
-        clear = max(r, il) if state.retract == "G98" else r
-        line.feed_now = feed_um_s(line, where, code, state)
-        rapid = self.limits.feed_limit_um_s
-        delta = drilling.RAPID_DELTA_UM * state.scale
-        try:
-            ops = drilling.hole_ops(code, r, bottom, clear, q_um, p_s, delta)
-        except ValueError as e:
-            raise line.err(where, str(e)) from None
-        x = state.pos[0]
-        for _ in range(reps):
-            if x_word is not None:
-                x = x + x_word if incremental else x_word + offset[0]
-            pos = state.pos
-            level = pos[1]
-            if level < r:  # below R: up to it first
-                self._emit(Segment("line", pos.copy(), np.array([pos[0], r]), rapid,
-                                   line.lineno, rapid=True), line)
-                level = r
-            for target in (np.array([x, level]), np.array([x, r])):
-                self._emit(Segment("line", state.pos.copy(), target, rapid, line.lineno,
-                                   rapid=True), line)
-                state.pos = target
-            for op in ops:
-                self._drill_op(line, op)
-        state.drill = (il, tuple(sorted(words.items())))
+        x_word = state.axis_um("X", vals.pop("X")[0], state.unit_um()) if "X" in vals else None
+        return il, words, reps, x_word
+
+    def _drill_approach(self, line: Line, x: float, r: float) -> None:
+        """To the hole at R: up to R if below it, across at that level, down to R."""
+        state, rapid = self.state, self.limits.feed_limit_um_s
+        level = state.pos[1]
+        targets = [np.array([x, max(level, r)]), np.array([x, r])]
+        if level < r:
+            targets.insert(0, np.array([state.pos[0], r]))
+        for target in targets:
+            self._emit(Segment("line", state.pos.copy(), target, rapid, line.lineno,
+                               rapid=True), line)
+            state.pos = target
 
     def _drill_op(self, line: Line, op: tuple) -> None:
         state, pos = self.state, self.state.pos

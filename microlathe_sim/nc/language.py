@@ -364,6 +364,7 @@ class _Frame:
     numbered: dict  # saved #1-#30 of the caller
     repeats: dict = field(default_factory=dict)
     return_to: tuple | None = None
+    fanuc: list | None = None  # an M98 call: [its O line's index, the passes still to run]
 
 
 def _oword(chars, where, lineno) -> _OLine | None:
@@ -382,6 +383,8 @@ def _oword(chars, where, lineno) -> _OLine | None:
     col = chars[i][0]
     key, j = _oword_key(s, i + 1, where, lineno, col)
     low = s[j:].lower()
+    if not low and not key.startswith("<"):  # "O1234" alone: a Fanuc-style program number
+        return _OLine(0, key, "fanuc", col, j)  # or subprogram (LinuxCNC 2.9 reads both)
     kw = next((w for w in sorted(KEYWORDS, key=len, reverse=True) if low.startswith(w)), None)
     if kw is None:
         what = s[j:j + 10] or "nothing"
@@ -397,6 +400,13 @@ def _inside(f: Path, folder: Path) -> bool:
         return f.resolve().is_relative_to(folder.resolve())
     except OSError:
         return False
+
+
+def _strip_quiet(text: str) -> list:
+    try:
+        return strip_comments(text, "", 0)
+    except ProgramError:
+        return []
 
 
 def _oword_key(s: str, j: int, where: str, lineno: int, col: int) -> tuple[str, int]:
@@ -419,9 +429,10 @@ def _oword_key(s: str, j: int, where: str, lineno: int, col: int) -> tuple[str, 
     return str(int(s[j:k])), k
 
 
-def _scan(source: _Source, lines_chars: list) -> None:
+def _scan(source: _Source, lines_chars: list, first_code: int) -> None:
     """Match the file's control structures and find its subroutines (LinuxCNC matches them by
-    their o-number)."""
+    their o-number); ``first_code`` is the index of the file's first line with a word (an
+    ``O1234`` there is the program's number)."""
     scan = _Scanner(source)
     for idx, chars in enumerate(lines_chars):
         if chars is None:
@@ -430,9 +441,18 @@ def _scan(source: _Source, lines_chars: list) -> None:
         if ol is None:
             continue
         ol.idx = idx
+        if ol.keyword == "fanuc" and idx == first_code:
+            ol.keyword = "number"
         source.olines[idx] = ol
         getattr(scan, "_" + ol.keyword, scan._other)(ol)
     scan.finish()
+
+
+_M99 = __import__("re").compile(r"M0*99(?![0-9.])")
+
+
+def _has_m(chars, pattern) -> bool:
+    return bool(pattern.search("".join(c for _, c in chars)))
 
 
 class _Scanner:
@@ -528,6 +548,24 @@ class _Scanner:
         if not any(t[0] == "sub" and t[1].key == ol.key for t in self.stack):
             raise self.err(ol, f"o{ol.key} return outside o{ol.key} sub")
 
+    def _fanuc(self, ol: _OLine) -> None:
+        """``O100`` past the program's first line: a Fanuc-style subprogram, to its M99."""
+        if self.stack:
+            raise self.err(ol, f"O{ol.key} (a subprogram) inside o{self.stack[-1][1].key} "
+                               f"{self.stack[-1][0]}")
+        lines = self.source.lines
+        for k in range(ol.idx + 1, len(lines)):
+            if "9" in lines[k] and _has_m(_strip_quiet(lines[k]), _M99):
+                if ol.key in self.source.subs:
+                    raise self.err(ol, f"O{ol.key} defined twice")
+                self.source.subs[ol.key] = (ol.idx, k)
+                self.source.match[ol.idx] = {"end": k, "fanuc": True}
+                return
+        raise self.err(ol, f"O{ol.key} (a subprogram) has no M99 to end it")
+
+    def _number(self, ol: _OLine) -> None:
+        """The program's number: nothing to match."""
+
     def _other(self, ol: _OLine) -> None:
         """call: nothing to match."""
 
@@ -575,7 +613,10 @@ class Reader:
         source = _Source(where, lines)
         chars_per_line = []
         percent = 0
+        first_code = -1
         for n, raw in enumerate(lines, 1):
+            if first_code < 0 and raw.strip() != "%" and _strip_quiet(raw):
+                first_code = n - 1
             if raw.strip() == "%":
                 percent += 1
                 chars_per_line.append(None)
@@ -590,7 +631,7 @@ class Reader:
                 chars_per_line.append(strip_comments(raw, where, n))
             except ProgramError:
                 chars_per_line.append(None)  # reported when the line is reached
-        _scan(source, chars_per_line)
+        _scan(source, chars_per_line, first_code)
         return source
 
     def _find_sub(self, key: str, source: _Source, col: int, line: int) -> tuple[_Source, int, int]:
@@ -732,7 +773,63 @@ class Reader:
         block = self._read_block(frame, chars, lineno)
         if block is not None:
             block.depth = len(stack)
+            m = [v for k, v, _c in block.words if k == "M"]
+            if 99 in m and frame.fanuc is None and not stack:  # M99 in the main program
+                block.words = [(k, 2.0 if (k, v) == ("M", 99) else v, c)  # ends it, as
+                               for k, v, c in block.words]  # M2 (rs274: PROGRAM_END)
+                return None, block
+            if 98 in m or 99 in m:
+                return self._fanuc_step(frame, stack, block, 98 if 98 in m else 99), None
         return None, block
+
+    def _fanuc_step(self, frame: _Frame, stack: list[_Frame], block: Block,
+                    code: int) -> _Frame:
+        """M98 P<n> L<k>: subprogram O<n> run k times (default once); M99: the subprogram's
+        end, back to the line after its M98 (LinuxCNC 2.9's Fanuc-style calls)."""
+        where, lineno = frame.source.where, block.line
+        words = {k: (v, c) for k, v, c in block.words}
+        others = [k for k in words if k not in "MPLN"] + \
+            [f"M{v:g}" for k, v, _c in block.words if k == "M" and v != code]
+        col = next(c for k, v, c in block.words if k == "M" and v == code)
+        if others:
+            raise err(where, lineno, col, f"M{code} with {', '.join(others)} on its line: "
+                                          "give them a line of their own")
+        if code == 99:
+            return self._m99(frame, stack, where, lineno, col)
+        return self._m98(frame, stack, words, (where, lineno, col))
+
+    @staticmethod
+    def _m99(frame: _Frame, stack: list[_Frame], where: str, lineno: int, col: int) -> _Frame:
+        if frame.fanuc is None:
+            raise err(where, lineno, col, "M99 in an o-word subroutine: it ends a subprogram "
+                                          "called by M98 (or the main program)")
+        start, left = frame.fanuc
+        if left > 1:  # the next of its L passes
+            frame.fanuc = [start, left - 1]
+            frame.pc = start + 1
+            return frame
+        return stack.pop()
+
+    def _m98(self, frame: _Frame, stack: list[_Frame], words: dict, at: tuple) -> _Frame:
+        where, lineno, col = at
+        if "P" not in words:
+            raise err(where, lineno, col, "M98 needs P (the subprogram's O number)")
+        p, pcol = words["P"]
+        reps, lcol = words.get("L", (1.0, col))
+        if p != int(p) or p < 0 or reps != int(reps) or not 1 <= reps <= 1_000_000:
+            raise err(where, lineno, pcol if p != int(p) or p < 0 else lcol,
+                      "M98 P and L must be whole numbers (L 1 to 1000000)")
+        if len(stack) >= MAX_CALL_DEPTH:
+            raise err(where, lineno, col, f"calls nested deeper than {MAX_CALL_DEPTH} "
+                                          "(endless recursion?)")
+        key = str(int(p))
+        sub_src, start, _end = self._find_sub(key, frame.source, pcol, lineno)
+        if not sub_src.match.get(start, {}).get("fanuc"):
+            raise err(where, lineno, pcol, f"M98 P{key}: o{key} is an o-word subroutine: "
+                                           f"call it with o{key} call")
+        frame.pc = lineno  # back to the line after the M98 (line numbers are 1-based)
+        stack.append(frame)
+        return _Frame(sub_src, start + 1, key, {}, {}, fanuc=[start, int(reps)])
 
     @staticmethod
     def _past(src: _Source, idx: int) -> int:
@@ -821,6 +918,10 @@ class Reader:
         """An O-word line executed: the frame to go on in (its ``pc`` set)."""
         step = _O_STEPS[ol.keyword]
         return step(self, frame, stack, ol, chars, lineno)
+
+    def _o_number(self, frame, stack, ol, chars, lineno) -> _Frame:
+        frame.pc = ol.idx + 1  # the program's number: read, nothing to do
+        return frame
 
     def _o_sub(self, frame, stack, ol, chars, lineno) -> _Frame:
         frame.pc = frame.source.match[ol.idx]["end"] + 1  # a definition is skipped there
@@ -928,7 +1029,8 @@ class Reader:
         return branches[-1] + 1
 
 
-_O_STEPS = {"sub": Reader._o_sub, "endsub": Reader._o_return, "return": Reader._o_return,
+_O_STEPS = {"sub": Reader._o_sub, "fanuc": Reader._o_sub, "number": Reader._o_number,
+            "endsub": Reader._o_return, "return": Reader._o_return,
             "call": Reader._o_call, "if": Reader._o_if, "elseif": Reader._o_else,
             "else": Reader._o_else, "endif": Reader._o_next, "while": Reader._o_while,
             "endwhile": Reader._o_endwhile, "do": Reader._o_next, "repeat": Reader._o_repeat,
