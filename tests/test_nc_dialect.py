@@ -5,9 +5,10 @@ its standalone ``rs274`` (quoted where a case was run)."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from microlathe_sim.nc import ProgramError, language, load, parse
+from microlathe_sim.nc import ProgramError, language, load, parse, plan
 
 
 # -- the end of a file -------------------------------------------------------------------------
@@ -268,7 +269,7 @@ def test_dialect_programs_agree_with_rs274_live(tmp_path, program):
 
 
 # -- drilling cycles on the spindle axis --------------------------------------------------------
-STORED = sorted(p for d in ("drilling", "fanuc") for p in (
+STORED = sorted(p for d in ("drilling", "fanuc", "tapping") for p in (
     __import__("pathlib").Path(__file__).parent / "data" / "linuxcnc" / d).glob("*.ngc"))
 
 
@@ -292,6 +293,8 @@ def test_drilling_cycles_and_numbered_programs_move_for_move_as_linuxcnc(program
     prog = load(program, limits=MachineLimits(**FULL), g54_mm=(0.0, 0.0))
     dwells = [s.dwell_s for s in prog.segments if s.kind == "dwell"]
     assert dwells == [float(v) for v in re.findall(r"DWELL\(([\d.]+)\)", expected)]
+    if program.parent.name != "drilling":  # (rs274 prints no reversal inside a RIGID_TAP)
+        return
     stops = expected.count("STOP_SPINDLE_TURNING") - 1  # the last is M2's
     assert sum(e.rpm == 0 for e in prog.spindle) == stops
     assert sum(e.rpm > 0 for e in prog.spindle) == expected.count("START_SPINDLE_CLOCKWISE")
@@ -333,3 +336,43 @@ def test_numbered_programs_refuse_what_linuxcnc_cannot_run(text, line, needle):
         parse(text, "p.ngc")
     assert str(info.value).startswith(f"p.ngc:{line}:") and needle in str(info.value), \
         str(info.value)
+
+
+def test_rigid_tapping_reverses_the_spindle_at_the_bottom_and_follows_it_out():
+    """G33.1 at the micro-lathe's scale: in and out synchronised at K a revolution, the
+    spindle reversed between (LinuxCNC's RIGID_TAP), and the spindle follower, fed a perfect
+    spindle that reverses at once, brings the reference back to the start Z, the bottom
+    reached on the way, the tap's pitch kept in both directions."""
+    import math
+
+    from microlathe_sim.nc.planner import SpindleFollower
+
+    prog = parse("G21 G18 G90\nM3 S1000\nG0 X0.5 Z0.1\nG33.1 Z-0.05 K0.005\nG0 X0.6\nM2\n",
+                 "tap.ngc")
+    taps = [s for s in prog.segments if s.sync_um_rev > 0]
+    assert [s.sync_um_rev for s in taps] == [5.0, 5.0]  # K0.005 mm: 5 um a revolution
+    assert np.allclose(taps[0].end, taps[1].start) and np.allclose(taps[1].end, taps[0].start)
+    rpms = [e.rpm for e in prog.spindle]
+    assert rpms == [1000.0, -1000.0, 1000.0], rpms
+    motion = plan(prog, 0.005)
+    follow = SpindleFollower(motion, 0.005)
+    z, angle = [], 0.0
+    for k, t in enumerate(motion.time_s):
+        rpm = float(np.interp(t, motion.time_s, motion.spindle_rpm))
+        omega = rpm * 2 * math.pi / 60.0
+        z.append(follow(k, omega, angle)["z"])
+        angle += omega * 0.005
+    z = np.array(z)
+    assert np.min(np.abs(z - taps[0].end[1])) <= 0.1 + 1e-9  # the bottom reached
+    assert abs(z[-1] - taps[0].start[1]) <= 0.1 + 1e-9  # one 0.1 um pulse: the reference's
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("G21 G18\nM3 S100\nG33.1 Z-1\nM2\n", "G33.1 needs K"),
+    ("G21 G18\nM3 S100\nG33.1 X1 Z-1 K0.01\nM2\n", "X must not change"),
+    ("G21 G18\nM5\nG33.1 Z-1 K0.01\nM2\n", "spindle stopped"),
+])
+def test_rigid_tapping_refuses_what_it_cannot_tap(text, needle):
+    with pytest.raises(ProgramError) as info:
+        parse(text, "p.ngc")
+    assert needle in str(info.value) and str(info.value).startswith("p.ngc:3:"), str(info.value)

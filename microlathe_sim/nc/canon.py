@@ -20,7 +20,7 @@ from microlathe_sim.nc.program import LATHE_ZERO_MM, Program
 
 _NUM = r"(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)"
 _CALL = re.compile(r"(STRAIGHT_TRAVERSE|STRAIGHT_FEED|ARC_FEED|STRAIGHT_PROBE|USE_LENGTH_UNITS|"
-                   r"SET_G5X_OFFSET|SET_G92_OFFSET)\(([^)]*)\)")
+                   r"SET_G5X_OFFSET|SET_G92_OFFSET|RIGID_TAP)\(([^)]*)\)")
 
 
 @dataclass
@@ -55,6 +55,11 @@ def read_canon(text: str, *, in_mm: bool = False) -> list[Move]:
             g92 = np.array([args[0], args[2]])
             continue
         off = g5x + g92
+        if name == "RIGID_TAP":  # (x, y, z): in to it and back out to where it started
+            back = moves[-1].end.copy() if moves else off.copy()
+            moves.append(Move("feed", np.array([args[0], args[2]]) + off))
+            moves.append(Move("feed", back))
+            continue
         if name == "ARC_FEED":
             moves.append(Move("arc", np.array([args[1], args[0]]) + off,
                               np.array([args[3], args[2]]) + off, args[4] > 0))

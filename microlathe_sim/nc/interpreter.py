@@ -49,7 +49,8 @@ from microlathe_sim.nc.tools import Tool
 
 NON_MODAL = ("G10", "G28", "G28.1", "G30", "G30.1", "G52", "G53", "G92", "G92.1", "G92.2",
              "G92.3")
-G_CODES = ("G0", "G1", "G2", "G3", "G4", "G7", "G8", "G17", "G18", "G20", "G21", "G33", "G40",
+G_CODES = ("G0", "G1", "G2", "G3", "G4", "G7", "G8", "G17", "G18", "G20", "G21", "G33", "G33.1",
+           "G40",
            "G41", "G41.1", "G42", "G42.1", "G43", "G43.1", "G49", "G61", "G61.1", "G64", "G80",
            "G73", "G81", "G82", "G83", "G85", "G86", "G89", "G98", "G99",
            "G90", "G90.1", "G91", "G91.1", "G94", "G95", "G96", "G97") + WORK_SYSTEMS + \
@@ -682,6 +683,9 @@ class Interpreter:
             self._emit(Segment("line", pos.copy(), target, feed, line.lineno), line)
         elif motion == "G33":
             self._g33(line, target, col)
+        elif motion == "G33.1":
+            self._g33_1(line, target, col)
+            return  # the tap ends where it started
         else:
             feed = feed_um_s(line, col, motion, state)
             self._emit(arc(state, motion, pos, target, vals, at=(line.where, line.lineno), u=u,
@@ -784,9 +788,8 @@ class Interpreter:
                                              dwell_s=op[1]))
         else:  # G86: the spindle stopped for the rapid out, then started again
             sign = {"M3": 1.0, "M4": -1.0, "M5": 0.0}[state.spindle]
-            rpm = 0.0 if op[0] == "spindle_stop" else sign * state.rpm_at(pos[0])
-            self.out.spindle.append(SpindleEvent(line.lineno, rpm, len(self.out.segments),
-                                                 axis_x_um=float(state.active_offset()[0])))
+            self._spindle_now(line, 0.0 if op[0] == "spindle_stop"
+                              else sign * state.rpm_at(pos[0]))
 
     def _g33(self, line: Line, target: np.ndarray, col: int) -> None:
         """G33: a move synchronised to the spindle, K a revolution."""
@@ -803,6 +806,38 @@ class Interpreter:
             raise line.err(col, "G33 with nose radius compensation on")
         self.out.segments.append(straight("sync", self.state.pos, target, line, self.state,
                                           kcol))
+
+    def _g33_1(self, line: Line, target: np.ndarray, col: int) -> None:
+        """G33.1: rigid tapping along Z, K a revolution: in synchronised to the bottom, the
+        spindle reversed, out synchronised to the start, the spindle's direction restored (as
+        LinuxCNC's RIGID_TAP; the spindle follower times both by the measured spindle)."""
+        state, vals = self.state, line.vals
+        if "K" not in vals:
+            raise line.err(col, "G33.1 needs K (the tap's pitch, a revolution)")
+        if "F" in vals:
+            raise line.err(vals["F"][1], "G33.1 takes no F: its feed is K a revolution")
+        k, kcol = vals.pop("K")
+        if k <= 0:
+            raise line.err(kcol, f"G33.1 K must be positive, got {k:g}")
+        if state.comp is not None:
+            raise line.err(col, "G33.1 with nose radius compensation on")
+        if abs(target[0] - state.pos[0]) > 1e-9:
+            raise line.err(col, "G33.1 taps along Z on the spindle axis: X must not change")
+        if state.spindle == "M5":
+            raise line.err(col, "G33.1 with the spindle stopped: start it (M3/M4 with S) first")
+        line.pitch_um = k * state.unit_um()
+        start = state.pos.copy()
+        sign = 1.0 if state.spindle == "M3" else -1.0
+        self.out.segments.append(straight("sync", start, target, line, state, kcol))
+        self._spindle_now(line, -sign * state.rpm_at(start[0]))  # reversed at the bottom
+        self.out.segments.append(straight("sync", target, start, line, state, kcol))
+        self._spindle_now(line, sign * state.rpm_at(start[0]))
+        state.pos = start
+
+    def _spindle_now(self, line: Line, rpm: float) -> None:
+        """A spindle event before the next segment (a cycle's own stop, start or reversal)."""
+        self.out.spindle.append(SpindleEvent(line.lineno, rpm, len(self.out.segments),
+                                             axis_x_um=float(self.state.active_offset()[0])))
 
     def _unused_words(self, line: Line) -> None:
         """The words no step read: refused, naming what reads them."""

@@ -21,8 +21,8 @@ UNITS_UM = {"G20": 25400.0, "G21": 1000.0}
 WORK_SYSTEMS = ("G54", "G55", "G56", "G57", "G58", "G59", "G59.1", "G59.2", "G59.3")
 """LinuxCNC's work coordinate systems, P1 to P9 of G10: G54 at LATHE_ZERO_MM, the others at
 machine zero (the start pose) until set."""
-MODAL_GROUPS = {"motion": ("G0", "G1", "G2", "G3", "G33", "G73", "G81", "G82", "G83", "G85",
-                           "G86", "G89"), "plane": ("G17", "G18"), "retract": ("G98", "G99"),
+MODAL_GROUPS = {"motion": ("G0", "G1", "G2", "G3", "G33", "G33.1", "G73", "G81", "G82", "G83",
+                           "G85", "G86", "G89"), "plane": ("G17", "G18"), "retract": ("G98", "G99"),
                 "units": ("G20", "G21"), "distance": ("G90", "G91"),
                 "arc_distance": ("G90.1", "G91.1"), "lathe": ("G7", "G8"),
                 "path": ("G61", "G61.1", "G64"), "tool_comp": ("G43", "G43.1", "G49"),
