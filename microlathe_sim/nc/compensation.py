@@ -1,23 +1,39 @@
 """Nose-radius compensation (G41/G42, G41.1/G42.1) as LinuxCNC does it on a lathe.
 
-The programmed path is the part's contour. The nose's centre runs at the nose radius r to the
+The programmed path is the part's contour; the nose's centre runs at the nose radius r to the
 left (G41) or right (G42) of the direction of travel, seen from +Y (LinuxCNC's sense in the XZ
-plane): lines shift by r, arcs keep their centre with their radius changed by r. At a convex
-corner the centre rounds the corner on an arc of radius r about it; at a concave one both
-moves are cut back to where their offsets meet (refused where they do not: the tool would
-gouge). The first move after G41/G42 is the entry: a straight line from the point where the
-tool stands to the offset end of that move, longer than r. The move after G40 is the exit: a
-straight line from the last offset point to its programmed end. The control point is the nose
-centre shifted by the tool's orientation (interp_queue.cc, latheorigin_x/_z): orientations 1, 2
-and 6 shift X by -r, 3, 4 and 8 by +r; 2, 3 and 7 shift Z by -r, 1, 4 and 5 by +r; 0 and 9 not.
+plane, whose first axis is Z). This is LinuxCNC's own algorithm, move by move (interp_convert.cc
+``convert_straight_comp1``/``comp2``, ``convert_arc_comp1``/``comp2``; interp_queue.cc
+``move_endpoint_and_flush``), so that the path agrees with its canonical output:
+
+* The entry (the first move after G41/G42) runs from where the tool stands to the end point
+  offset by r perpendicular to that move (an arc entry: the arc through the tool's point and the
+  offset end, with a straight move first that takes the control point there).
+* Each later move ends offset by r at its end (a line perpendicular to itself, an arc along its
+  radius: its radius changed by r, its centre kept). At a convex corner (the turn more than
+  TOLERANCE_CONCAVE_CORNER, 0.05 rad) an arc of radius r about the corner joins the two (a
+  straight traverse for a G0); at a concave one the moves waiting in the queue (the previous
+  one) have their end moved back to where the new move's offset starts (line-line: along the
+  previous offset by r/tan(half the corner); line-arc, arc-line, arc-arc: the offsets'
+  intersection); a move cut back past its start is refused ("cannot be reached by the tool
+  without gouging").
+* G40 (or the program's end) flushes the queue as it stands; the move after G40 runs from the
+  last offset point to its programmed end.
+
+The control point is the nose centre shifted by the tool's orientation (interp_queue.cc,
+latheorigin_x/_z): orientations 1, 2 and 6 shift X by -r, 3, 4 and 8 by +r; 2, 3 and 7 shift Z
+by -r, 1, 4 and 5 by +r; 0 and 9 not. As in LinuxCNC, the point where the tool stands when the
+compensation starts is taken as the nose centre's.
 
 Coordinates: machine coordinates [um] (x radius, z), the arcs' angles in the (z, x) plane as in
-:class:`~microlathe_sim.nc.path.Segment`.
+:class:`~microlathe_sim.nc.path.Segment`. Inside, points are (z, x): LinuxCNC's (first, second)
+axes of the XZ plane.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,6 +41,11 @@ from microlathe_sim.nc.path import Segment
 
 SHIFT_X = {1: -1, 2: -1, 6: -1, 3: 1, 4: 1, 8: 1}
 SHIFT_Z = {2: -1, 3: -1, 7: -1, 1: 1, 4: 1, 5: 1}
+SMALL = 0.05
+"""LinuxCNC's TOLERANCE_CONCAVE_CORNER [rad]: the angle below which a corner is no corner."""
+EQUAL = 1e-4
+"""LinuxCNC's TOLERANCE_EQUAL: an arc entry whose geometry degenerates below it is refused."""
+GOUGE = "cannot be reached by the tool without gouging (LinuxCNC refuses it too)"
 
 
 class CompensationError(ValueError):
@@ -38,13 +59,6 @@ class CompensationError(ValueError):
 def orientation_shift(orientation: int, r: float) -> np.ndarray:
     """The control point minus the nose centre (x, z) [um]."""
     return r * np.array([SHIFT_X.get(orientation, 0), SHIFT_Z.get(orientation, 0)], float)
-
-
-def _left(t: np.ndarray) -> np.ndarray:
-    """The left normal of a direction (x, z), seen from +Y: in the (z, x) plane a quarter turn
-    counter-clockwise, from +z towards +x."""
-    tz, tx = t[1], t[0]
-    return np.array([tz, -tx])
 
 
 def arc_segment(start, end, centre, ccw: bool, feed: float, line: int, *, rapid=False) -> Segment:
@@ -67,180 +81,352 @@ def arc_segment(start, end, centre, ccw: bool, feed: float, line: int, *, rapid=
                    radius_end=r1 if abs(r1 - r0) > 1e-9 else None)
 
 
-def _tangent(seg: Segment, at_end: bool) -> np.ndarray:
-    t = seg.tangent(at_end)
-    return np.asarray(t, float)
-
-
-def _offset(seg: Segment, d: float, index: int) -> Segment:
-    """The segment offset by d along its left normal (d < 0: to the right)."""
-    if seg.kind == "line":
-        n = _left(_tangent(seg, False))
-        return Segment("line", seg.start + d * n, seg.end + d * n, seg.feed_um_s, seg.line,
-                       rapid=seg.rapid)
-    ccw = seg.sweep > 0
-    r_new = seg.radius - d if ccw else seg.radius + d  # left of a CCW arc is its inside
-    if r_new <= 1e-9:
-        raise CompensationError(index, f"the nose radius ({abs(d) / 1000:g} mm) is not smaller "
-                                       f"than the arc's radius ({seg.radius / 1000:g} mm) it "
-                                       "runs inside")
-    c = seg.centre
-    u0 = (seg.start - c) / np.linalg.norm(seg.start - c)
-    u1 = (seg.end - c) / np.linalg.norm(seg.end - c)
-    out = arc_segment(c + r_new * u0, c + r_new * u1, c, ccw, seg.feed_um_s, seg.line,
-                      rapid=seg.rapid)
-    out.sweep = seg.sweep  # keep full turns as programmed
-    return out
-
-
-def _intersections(a: Segment, b: Segment) -> list[np.ndarray]:
-    """Points where the (infinite) line or (full) circle of a meets b's."""
-    def circle(s):
-        return s.centre, s.radius
-
-    if a.kind == "line" and b.kind == "line":
-        p, r = a.start, a.end - a.start
-        q, s = b.start, b.end - b.start
-        den = r[0] * s[1] - r[1] * s[0]
-        if abs(den) < 1e-12:
-            return []
-        t = ((q[0] - p[0]) * s[1] - (q[1] - p[1]) * s[0]) / den
-        return [p + t * r]
-    if a.kind == "line" or b.kind == "line":
-        ln, ar = (a, b) if a.kind == "line" else (b, a)
-        c, rad = circle(ar)
-        d = ln.end - ln.start
-        f = ln.start - c
-        aa, bb, cc = d @ d, 2 * f @ d, f @ f - rad * rad
-        disc = bb * bb - 4 * aa * cc
-        if disc < 0 or aa == 0:
-            return []
-        sq = math.sqrt(disc)
-        return [ln.start + t * d for t in ((-bb - sq) / (2 * aa), (-bb + sq) / (2 * aa))]
-    (c1, r1), (c2, r2) = circle(a), circle(b)
-    dvec = c2 - c1
-    dist = float(np.linalg.norm(dvec))
-    if dist < 1e-12 or dist > r1 + r2 or dist < abs(r1 - r2):
-        return []
-    x = (dist * dist + r1 * r1 - r2 * r2) / (2 * dist)
-    h = math.sqrt(max(r1 * r1 - x * x, 0.0))
-    mid = c1 + x * dvec / dist
-    perp = np.array([-dvec[1], dvec[0]]) / dist
-    return [mid + h * perp, mid - h * perp]
-
-
-def _trim(seg: Segment, start=None, end=None) -> Segment:
-    start = seg.start if start is None else np.asarray(start, float)
-    end = seg.end if end is None else np.asarray(end, float)
-    if seg.kind == "line":
-        return Segment("line", start.copy(), end.copy(), seg.feed_um_s, seg.line,
-                       rapid=seg.rapid)
-    return arc_segment(start, end, seg.centre, seg.sweep > 0, seg.feed_um_s, seg.line,
-                       rapid=seg.rapid)
-
-
 def compensate(moves: list[Segment], start: np.ndarray, side: str, r: float, orientation: int,
                exit_to: Segment | None, *, extra: float = 0.0) -> list[Segment]:
     """The control point's path for ``moves`` (the entry first) under G41 (``side`` "left")
     or G42 ("right") with nose radius r [um], from the tool's point ``start``; ``exit_to``,
     the move after G40 (a line), or None if the program ends with the compensation on.
     ``extra``: a further distance to keep off the contour (a G70 pass's), added to r."""
-    d = (r + extra) if side == "left" else -(r + extra)
-    shift = orientation_shift(orientation, r)
-    index = [i for i, s in enumerate(moves) if s.length > 1e-9]  # moves of no length drop out
-    moves = [moves[i] for i in index]
-    if not moves:
-        return [] if exit_to is None else [exit_to]
-    try:
-        off = [_offset(s, d, i) for i, s in enumerate(moves)]
-    except CompensationError as e:
-        raise CompensationError(index[e.index], str(e)) from None
-    moves, index = _entry(moves, off, index, np.asarray(start, float) - shift, d)
-    path: list[Segment] = [off[0]]
-    for i in range(1, len(off)):
-        _join(path, off[i], moves, i, d, index[i])
-    path = [s for k, s in enumerate(path) if k == 0 or s.length > 1e-9]  # corners that fit
-    return _control_path(path, start, shift, exit_to)
-
-
-def _entry(moves: list[Segment], off: list[Segment], index: list[int], centre0: np.ndarray,
-           d: float) -> tuple[list[Segment], list[int]]:
-    """The entry move, ``off[0]`` replaced (a line) or preceded (an arc) by it: from the
-    nose's centre ``centre0`` where the tool stands. Returns the moves and indices, the
-    entry's included."""
-    first = moves[0]
-    if first.kind != "line":  # an arc entry: a straight line to the offset arc's start first
-        lead = Segment("line", centre0, off[0].start, first.feed_um_s, first.line,
-                       rapid=first.rapid)
-        off.insert(0, lead)
-        return [lead, *moves], [index[0], *index]
-    # LinuxCNC's convert_straight_comp1: straight to the point where that line touches the
-    # circle of the offset about the move's end; the corner logic then takes it round onto
-    # the next move
-    dist = float(np.linalg.norm(first.end - centre0))
-    if dist <= abs(d) + 1e-9:
-        raise CompensationError(index[0], f"the entry move ({dist / 1000:g} mm from the "
-                                          "nose's centre) is not longer than the nose "
-                                          f"radius ({abs(d) / 1000:g} mm)")
-    u = (centre0 - first.end) / dist
-    theta = math.acos(abs(d) / dist)
-    perp = _left(u)
-    travel_left = _left(-u)
-    touch = [first.end + abs(d) * (math.cos(theta) * u + sg * math.sin(theta) * perp)
-             for sg in (1.0, -1.0)]
-    tangent = max(touch, key=lambda p: float((p - first.end) @ travel_left) * np.sign(d))
-    off[0] = Segment("line", centre0, tangent, first.feed_um_s, first.line, rapid=first.rapid)
-    return moves, index
-
-
-def _join(path: list[Segment], nxt: Segment, moves: list[Segment], i: int, d: float,
-          at: int) -> None:
-    """``nxt`` (the offset of ``moves[i]``) onto ``path``: a convex corner rounded by an arc,
-    a concave one cut back to the offsets' meeting point (``at``: the move named in errors)."""
-    prev = path[-1]
-    if np.allclose(prev.end, nxt.start, atol=1e-6):
-        path.append(nxt)
-        return
-    t1 = _tangent(moves[i - 1], True) if i > 1 else _tangent(prev, True)
-    t2 = _tangent(moves[i], False)
-    cross = t1[1] * t2[0] - t1[0] * t2[1]  # > 0: the path turns left (z, x plane)
-    corner = moves[i].start
-    if cross * d < 0 or abs(cross) < 1e-12 and float(t1 @ t2) > 0:  # convex: round it
-        path.append(arc_segment(prev.end, nxt.start, corner, cross > 0, nxt.feed_um_s,
-                                nxt.line, rapid=nxt.rapid))
-        path.append(nxt)
-        return
-    pts = _intersections(prev, nxt)
-    if not pts:
-        raise CompensationError(at, "a concave corner the nose cannot reach "
-                                    "without gouging (LinuxCNC refuses it too)")
-    meet = min(pts, key=lambda p: float(np.linalg.norm(p - corner)))
-    # the cut-back must not reverse either move
-    if prev.kind == "line" and float((meet - prev.start) @ (prev.end - prev.start)) < -1e-6:
-        raise CompensationError(at, "a concave corner the nose cannot reach without "
-                                    "gouging: the move before it is shorter than "
-                                    "the cut-back")
-    if nxt.kind == "line" and float((nxt.end - meet) @ (nxt.end - nxt.start)) < -1e-6:
-        raise CompensationError(at, "a concave corner the nose cannot reach without "
-                                    "gouging: the move after it is shorter than the "
-                                    "cut-back")
-    path[-1] = _trim(prev, end=meet)
-    path.append(_trim(nxt, start=meet))
-
-
-def _control_path(path: list[Segment], start: np.ndarray, shift: np.ndarray,
-                  exit_to: Segment | None) -> list[Segment]:
-    """The nose centre's path as the control point's (shifted by the orientation), from the
-    tool's ``start``, with the exit move."""
-    out = []
-    for s in path:
-        moved = _trim(s, start=s.start + shift, end=s.end + shift) if s.kind == "line" else \
-            arc_segment(s.start + shift, s.end + shift, s.centre + shift, s.sweep > 0,
-                        s.feed_um_s, s.line, rapid=s.rapid)
-        out.append(moved)
-    out[0] = Segment("line", np.asarray(start, float), out[0].end, out[0].feed_um_s,
-                     out[0].line, rapid=out[0].rapid)
+    start = np.asarray(start, float)
+    if r + extra <= 0:  # LinuxCNC compensates nothing with a radius of 0
+        out = [_copy(s) for s in moves]
+    else:
+        comp = _Comp(side == "left", r + extra, orientation, _zx(start))
+        for i, seg in enumerate(moves):
+            comp.move(seg, i)
+        comp.flush_at_current()
+        out = comp.segments(start, orientation_shift(orientation, r))
     if exit_to is not None:
-        out.append(Segment("line", out[-1].end.copy(), exit_to.end.copy(), exit_to.feed_um_s,
-                           exit_to.line, rapid=exit_to.rapid))
+        begin = out[-1].end.copy() if out else start.copy()
+        out.append(Segment("line", begin, exit_to.end.copy(), exit_to.feed_um_s, exit_to.line,
+                           rapid=exit_to.rapid, col=exit_to.col))
     return out
+
+
+def _copy(s: Segment) -> Segment:
+    if s.kind == "arc":
+        out = arc_segment(s.start, s.end, s.centre, s.sweep > 0, s.feed_um_s, s.line,
+                          rapid=s.rapid)
+        out.sweep, out.col = s.sweep, s.col
+        return out
+    return Segment(s.kind, s.start.copy(), s.end.copy(), s.feed_um_s, s.line, rapid=s.rapid,
+                   col=s.col)
+
+
+def _zx(p) -> np.ndarray:
+    """(x, z) to LinuxCNC's (first, second) axes of the XZ plane, (z, x); its own inverse."""
+    return np.array([p[1], p[0]], float)
+
+
+def _ang(v) -> float:
+    return math.atan2(v[1], v[0])
+
+
+def _dir(a: float) -> np.ndarray:
+    return np.array([math.cos(a), math.sin(a)])
+
+
+def find_turn(p1, centre, turn: int, p2) -> float:
+    """LinuxCNC's find_turn: the signed angle [rad] an arc of ``turn`` turns (> 0 CCW) sweeps
+    from p1 to p2 about centre."""
+    if turn == 0:
+        return 0.0
+    a = _ang(p1 - centre)
+    b = _ang(p2 - centre)
+    if turn > 0:
+        if b <= a:
+            b += 2 * math.pi
+        return b - a + (turn - 1) * 2 * math.pi
+    if a <= b:
+        a += 2 * math.pi
+    return b - a + (turn + 1) * 2 * math.pi
+
+
+@dataclass
+class _Queued:
+    """A move waiting in LinuxCNC's queue (its end may still move): a line with the direction
+    it was given, or an arc with its centre, turns and programmed sweep."""
+
+    kind: str  # "line" or "arc"
+    end: np.ndarray
+    seg: Segment  # the programmed move (feed, line, rapid, col)
+    index: int
+    direction: np.ndarray | None = None
+    centre: np.ndarray | None = None
+    turn: int = 0
+    original_turns: float = 0.0
+    rapid: bool = False
+
+
+class _Comp:
+    """LinuxCNC's compensation state: the nose's point (``cur``), the programmed point
+    (``prog``), the queue, its ``endpoint`` (where the queued moves start) and what has been
+    issued (``done``); all points (z, x) [um]."""
+
+    def __init__(self, left: bool, r: float, orientation: int, start: np.ndarray):
+        self.left, self.r, self.orientation = left, r, orientation
+        self.cur = start.copy()
+        self.prog = start.copy()
+        self.first = True
+        self.queue: list[_Queued] = []
+        self.endpoint = start.copy()
+        self.endpoint_valid = False
+        self.done: list[_Queued] = []
+
+    # -- the queue (interp_queue.cc)
+
+    def dequeue(self) -> None:
+        self.endpoint_valid = False
+        self.done += self.queue
+        self.queue = []
+
+    def set_endpoint(self, p: np.ndarray) -> None:
+        self.endpoint = p.copy()
+        self.endpoint_valid = True
+
+    def move_endpoint_and_flush(self, p: np.ndarray, index: int) -> None:
+        """Every queued move's end moved to p (refused where a move would run backwards or an
+        arc sweep further than programmed), then issued."""
+        if not self.queue:
+            return
+        for q in self.queue:
+            if q.kind == "arc":
+                l2 = find_turn(self.endpoint, q.centre, q.turn, p)
+                if q.original_turns and self.endpoint_valid and \
+                        abs(l2) > abs(q.original_turns) + 0.001:
+                    raise CompensationError(index, f"an arc move in a concave corner {GOUGE}")
+            elif self.endpoint_valid and float(q.direction @ (p - self.endpoint)) < 0:
+                kind = "straight traverse" if q.rapid else "straight feed"
+                raise CompensationError(index, f"a {kind} in a concave corner {GOUGE}")
+            q.end = p.copy()
+        self.dequeue()
+        self.set_endpoint(p)
+
+    def enqueue_line(self, seg: Segment, index: int, direction, end, rapid=None) -> None:
+        self.queue.append(_Queued("line", np.asarray(end, float).copy(), seg, index,
+                                  direction=np.asarray(direction, float),
+                                  rapid=seg.rapid if rapid is None else rapid))
+
+    def enqueue_arc(self, seg: Segment, index: int, turns: float, end, centre, turn) -> None:
+        self.queue.append(_Queued("arc", np.asarray(end, float).copy(), seg, index,
+                                  centre=np.asarray(centre, float).copy(), turn=turn,
+                                  original_turns=turns))
+
+    def inside(self, turn: int) -> bool:
+        """TOOL_INSIDE_ARC: the nose on the arc's inside (G41 on a CCW arc, G42 on a CW)."""
+        return (self.left and turn > 0) or (not self.left and turn < 0)
+
+    def flush_at_current(self) -> None:
+        """G40 or the program's end: the queue issued as it stands."""
+        if not self.first:
+            self.move_endpoint_and_flush(self.cur, self.queue[0].index if self.queue else 0)
+            self.dequeue()
+
+    # -- the moves (interp_convert.cc)
+
+    def move(self, seg: Segment, index: int) -> None:
+        p = _zx(seg.end)
+        if seg.kind == "arc":
+            centre = _zx(seg.centre)
+            turn = (1 if seg.sweep > 0 else -1) * max(
+                1, math.ceil(abs(seg.sweep) / (2 * math.pi) - 1e-9))
+            if self.first:
+                self.arc_comp1(seg, index, p, centre, turn)
+            else:
+                self.arc_comp2(seg, index, p, centre, turn)
+        elif self.first:
+            self.straight_comp1(seg, index, p)
+        else:
+            self.straight_comp2(seg, index, p)
+
+    def straight_comp1(self, seg: Segment, index: int, p: np.ndarray) -> None:
+        c = self.cur
+        dist = float(np.linalg.norm(p - c))
+        if dist <= self.r:
+            raise CompensationError(index, f"the entry move ({dist / 1000:g} mm) is not "
+                                           f"longer than the nose radius ({self.r / 1000:g} "
+                                           "mm)")
+        alpha = _ang(p - c) + (math.pi / 2 if self.left else -math.pi / 2)
+        end = p + self.r * _dir(alpha)
+        self.set_endpoint(c)
+        self.enqueue_line(seg, index, _dir(alpha), end)
+        self.first = False
+        self.cur, self.prog = end, p.copy()
+
+    def straight_comp2(self, seg: Segment, index: int, p: np.ndarray) -> None:
+        c, op, r = self.cur.copy(), self.prog, self.r
+        if p[0] == op[0] and p[1] == op[1]:  # no motion in the plane
+            self.enqueue_line(seg, index, p - op, c)
+            self.prog = p.copy()
+            return
+        theta, alpha = _ang(c - op), _ang(p - op)
+        if self.left:
+            if theta < alpha:
+                theta += 2 * math.pi
+            beta, gamma = theta - alpha - math.pi / 2, math.pi / 2
+        else:
+            if alpha < theta:
+                alpha += 2 * math.pi
+            beta, gamma = alpha - theta - math.pi / 2, -math.pi / 2
+        end = p + r * _dir(alpha + gamma)
+        mid = op + r * _dir(alpha + gamma)
+        front = self.queue[0] if self.queue else None
+        if beta < -SMALL or beta > math.pi + SMALL:
+            concave = True
+        else:  # an "h" shape: the tool kept above and to the side, not looped round
+            concave = (beta > math.pi - SMALL and front is not None and front.kind == "arc"
+                       and ((not self.left and front.turn > 0)
+                            or (self.left and front.turn < 0)))
+        if not concave and beta > SMALL:  # a convex corner: round it
+            self.move_endpoint_and_flush(c, index)
+            if seg.rapid:  # no arc traverse: straight to the corner arc's end
+                self.enqueue_line(seg, index, np.zeros(2), mid)
+            else:
+                self.enqueue_arc(seg, index, 0.0, mid, op, -1 if self.left else 1)
+            self.dequeue()
+            self.set_endpoint(mid)
+        elif concave:
+            if front is None or front.kind != "arc":  # line to line
+                halfcorner = (beta + math.pi) / 2
+                if halfcorner == 0.0:
+                    raise CompensationError(index, "a zero degree inside corner")
+                retreat = r / math.tan(halfcorner)
+                self.move_endpoint_and_flush(c + retreat * _dir(theta + gamma), index)
+            else:  # arc to line: the arc's offset cut where the line's starts
+                self.move_endpoint_and_flush(self.arc_line_meet(front, p, op, index), index)
+        else:  # no corner (in line, or tangent)
+            self.dequeue()
+            self.set_endpoint(c)
+        self.enqueue_line(seg, index, p - op, end)
+        self.cur, self.prog = end, p.copy()
+
+    def arc_line_meet(self, prev: _Queued, p, op, index: int) -> np.ndarray:
+        oldrad = float(np.linalg.norm(prev.centre - prev.end))
+        base = _ang(p - op)
+        theta = base + math.pi / 2 if prev.turn > 0 else base - math.pi / 2
+        phi = _ang(prev.centre - op)
+        inside = self.inside(prev.turn)
+        uncomp = oldrad + self.r if inside else oldrad - self.r
+        d = uncomp * math.cos(theta - phi)
+        ratio = (d - self.r if inside else d + self.r) / oldrad
+        if not -1.0 <= ratio <= 1.0:
+            raise CompensationError(index, "an arc to straight motion makes a corner the "
+                                           f"nose {GOUGE}")
+        sign = -1 if inside else 1
+        a = (sign if prev.turn > 0 else -sign) * math.acos(ratio) + theta + math.pi
+        return prev.centre + oldrad * _dir(a)
+
+    def arc_comp1(self, seg: Segment, index: int, p, centre, turn: int) -> None:
+        c, r = self.cur.copy(), self.r
+        if float(np.linalg.norm(p - c)) <= r:
+            raise CompensationError(index, "the entry arc's chord is not longer than the "
+                                           f"nose radius ({r / 1000:g} mm)")
+        if self.inside(turn) and float(np.linalg.norm(centre - c)) <= r:
+            raise CompensationError(index, f"the nose radius ({r / 1000:g} mm) is not smaller "
+                                           "than the radius of the arc it runs inside")
+        g = _ang(centre - p) if self.inside(turn) else _ang(p - centre)
+        self.prog = p.copy()
+        end = p + r * _dir(g)
+        b_len = float(np.linalg.norm(c - end)) / 2
+        ab = _ang(centre - end)
+        a_ang = _ang(c - end) - ab
+        if abs(math.cos(a_ang)) < EQUAL:
+            raise CompensationError(index, f"the nose radius ({r / 1000:g} mm) is not smaller "
+                                           "than the entry arc's radius")
+        new_centre = end + b_len / math.cos(a_ang) * _dir(ab)
+        if self.orientation not in (0, 9):  # the control point taken onto the nose's circle
+            self.enqueue_line(seg, index, np.zeros(2), c, rapid=False)
+            self.set_endpoint(c)
+        self.enqueue_arc(seg, index, find_turn(c, new_centre, turn, end), end, new_centre,
+                         turn)
+        self.first = False
+        self.cur = end
+
+    def arc_comp2(self, seg: Segment, index: int, p, centre, turn: int) -> None:
+        op, c, r = self.prog.copy(), self.cur.copy(), self.r
+        arc_r = float(np.linalg.norm(centre - p))
+        theta = _ang(c - op) + (-math.pi / 2 if self.left else math.pi / 2)
+        delta = _ang(centre - op)
+        alpha = delta - math.pi / 2 if turn > 0 else delta + math.pi / 2
+        beta = theta - alpha if self.left else alpha - theta
+        if beta > 1.5 * math.pi:
+            beta -= 2 * math.pi
+        elif beta < -math.pi / 2:
+            beta += 2 * math.pi
+        inside = self.inside(turn)
+        if inside:
+            g = _ang(centre - p)
+            if arc_r <= r:
+                raise CompensationError(index, f"the nose radius ({r / 1000:g} mm) is not "
+                                               f"smaller than the arc's radius "
+                                               f"({arc_r / 1000:g} mm) it runs inside")
+        else:
+            g = _ang(p - centre)
+            delta += math.pi
+        new_end = p + r * _dir(g)
+        turns = find_turn(op, centre, turn, p)
+        front = self.queue[0] if self.queue else None
+        if beta < -SMALL or beta > math.pi + SMALL or (abs(beta - math.pi) < SMALL
+                                                       and not inside):
+            if front is None or front.kind != "arc":  # line to arc
+                cy = arc_r * math.sin(beta - math.pi / 2)
+                dist = arc_r - r if inside else arc_r + r
+                ratio = (cy + r if inside else cy - r) / dist
+                if not -1.0 <= ratio <= 1.0:
+                    raise CompensationError(index, f"an arc move in a concave corner {GOUGE}")
+                if inside:
+                    a = theta + (math.asin(ratio) if turn > 0 else -math.asin(ratio))
+                else:
+                    a = theta + math.pi + (-math.asin(ratio) if turn > 0 else math.asin(ratio))
+                self.move_endpoint_and_flush(centre + dist * _dir(a), index)
+            else:  # arc to arc: the offsets' intersection
+                oldrad = float(np.linalg.norm(front.centre - front.end))
+                newrad = arc_r - r if inside else arc_r + r
+                cc = float(np.linalg.norm(front.centre - centre))
+                if oldrad == 0 or cc == 0:
+                    raise CompensationError(index, "an arc to arc motion with both arcs about "
+                                                   "the same centre")
+                cos_a = (oldrad ** 2 + cc ** 2 - newrad ** 2) / (2 * oldrad * cc)
+                if not -1.0 <= cos_a <= 1.0:
+                    raise CompensationError(index, "an arc to arc motion makes a corner the "
+                                                   f"nose {GOUGE}")
+                pull = math.acos(cos_a)
+                cc_dir = _ang(centre - front.centre)
+                plus = (turn > 0) == self.inside(front.turn)
+                d = cc_dir + pull if plus else cc_dir - pull
+                self.move_endpoint_and_flush(front.centre + oldrad * _dir(d), index)
+        elif beta > SMALL:  # convex: an arc of r round the corner first
+            mid = op + r * _dir(delta)
+            self.dequeue()
+            self.enqueue_arc(seg, index, 0.0, mid, op, -1 if self.left else 1)
+            self.dequeue()
+            self.set_endpoint(mid)
+        else:  # tangent
+            self.dequeue()
+            self.set_endpoint(c)
+        self.enqueue_arc(seg, index, turns, new_end, centre, turn)
+        self.prog, self.cur = p.copy(), new_end
+
+    # -- the issued moves as segments
+
+    def segments(self, start: np.ndarray, shift: np.ndarray) -> list[Segment]:
+        """The issued moves as the control point's segments (each from the last one's end,
+        the first from the tool's point ``start``), moves of no length left out."""
+        out: list[Segment] = []
+        pos = start.copy()
+        for q in self.done:
+            end = _zx(q.end) + shift
+            s = q.seg
+            if q.kind == "arc":
+                centre = _zx(q.centre) + shift
+                seg = arc_segment(pos, end, centre, q.turn > 0, s.feed_um_s, s.line)
+                if abs(q.turn) > 1:
+                    seg.sweep += math.copysign((abs(q.turn) - 1) * 2 * math.pi, q.turn)
+            else:
+                seg = Segment("line", pos.copy(), end, s.feed_um_s, s.line, rapid=q.rapid)
+            seg.col = s.col
+            if q.kind == "line" and seg.length <= 1e-9:
+                continue
+            out.append(seg)
+            pos = end
+        return out
