@@ -17,7 +17,7 @@ from microlathe_sim.nc.tools import Tool
 
 DATA = Path(__file__).resolve().parent / "data" / "linuxcnc"
 SCALE = 0.015  # full size they leave the +/- 2.5 mm travel; 0.015 fits them all
-ACCEPTED = ["lathe_pawn.ngc", "lathe_test.ngc", "lathecomp.ngc", "g76.ngc", "threading.ngc",
+ACCEPTED = ["lathe_pawn.ngc", "lathe_test.ngc", "lathecomp.ngc", "threading.ngc",
             "lathe_g7x_quadrants.ngc", "lathe_g7x_face_boring.ngc", "lathe_g70_71_demo.ngc",
             "G71test1.ngc"]
 
@@ -295,20 +295,39 @@ def test_compensation_errors():
         parse("G42\nG1 X1.0 Z0.05 F6\nG28\n", "t.ngc", tool_table=TOOLS)
 
 
-def test_the_nose_never_comes_closer_to_the_contour_than_its_radius():
-    """An entry onto a convex arc with the default diamond (r = 0.1 mm, orientation 2): the nose
-    centre (control point + (r, r)) stays at least r from the programmed contour everywhere,
-    entry included (the entry touches the circle of r about the first move's end, as
-    LinuxCNC's convert_straight_comp1)."""
+def test_the_nose_keeps_its_radius_off_the_contour_after_linuxcncs_entry():
+    """An entry onto a convex arc with the default diamond (r = 0.1 mm, orientation 2: nose
+    centre = control point + (r, r)). LinuxCNC's convert_straight_comp1 ends the entry one
+    radius from the first move's end (X1.0 Z0), perpendicular to the line from the tool's
+    point (X1.2 Z0.2, taken as the nose's centre) to it, on the right: the nose at
+    (1.0 + r/sqrt2, -r/sqrt2) by hand, the control point r lower in X and Z. From there on
+    (the corner arc, the offset G2, the straight) the nose centre stays at least r from the
+    programmed contour; the entry itself comes closer, as LinuxCNC's does (rs274 prints the
+    same path: tests/test_nc_linuxcnc.py)."""
     text = "G0 X1.2 Z0.2\nG42\nG1 X1.0 Z0 F10\nG2 X0.8 Z-0.2 R0.2\nG1 Z-0.5\nG40\nG0 X1.3\n"
     prog = parse(text, "t.ngc")
+    segs = [s for s in prog.segments if s.kind != "dwell"]
+    entry = next(i for i, s in enumerate(segs) if s.line == 3)
+    h = 0.1 / math.sqrt(2)
+    np.testing.assert_allclose(lathe(segs[entry].end), [1.0 + h - 0.1, -h - 0.1], atol=1e-9)
     pts = np.vstack([nc.lathe_um(s.point(np.linspace(0, s.length, 400)))
-                     for s in prog.segments if s.kind != "dwell"])
+                     for s in segs[entry + 1:-1]])
     centre = pts + 100.0
     contour = parse(text.replace("G42\n", ""), "t.ngc").segments[2:4]
     cp = np.vstack([nc.lathe_um(s.point(np.linspace(0, s.length, 500))) for s in contour])
     gap = np.min(np.linalg.norm(centre[:, None, :] - cp[None, :, :], axis=2))
     assert gap > 100.0 - 0.01  # um; the contour sampled every 0.6 um
+
+
+def test_linuxcncs_g76_sample_is_refused_as_linuxcnc_refuses_it():
+    """g76.ngc's subroutine o100 turns G41 on and makes a G0 of no length its entry
+    (``g0z1x-1`` / ``g41`` / ``g0z1``): rs274 stops there with "Length of cutter compensation
+    entry move is not greater than the tool radius"; so does check, naming line 26."""
+    res = microlathe("check", str(DATA / "g76.ngc"), "--scale", str(SCALE), "--tool-table",
+                     str(DATA / "lathe.tbl"), "--json", check=False)
+    problems = json.loads(res.stdout)["problems"]
+    assert problems and all(":26:1: G41: the entry move (0 mm) is not longer than the nose "
+                            "radius" in p for p in problems), problems
 
 
 @pytest.mark.parametrize("text, needle", [

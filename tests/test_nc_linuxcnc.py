@@ -1,7 +1,11 @@
-"""The interpreter against LinuxCNC itself: LinuxCNC's G7x regression tests (input and its
-``expected`` canonical output, tests/data/linuxcnc/<case>/) move for move, the D0 probe, and,
-where LinuxCNC's standalone interpreter ``rs274`` is installed, a live comparison."""
+"""The interpreter against LinuxCNC itself: LinuxCNC's G7x, lathe-comp (nose radius
+compensation) and G76 regression tests (input and its ``expected`` canonical output,
+tests/data/linuxcnc/<case>/) move for move, the D0 probe, a G42 entry into a concave corner
+computed by hand, and, where LinuxCNC's standalone interpreter ``rs274`` is installed, a live
+comparison."""
 
+import math
+import re
 import shutil
 import subprocess
 import sys
@@ -21,24 +25,134 @@ FULL_SIZE = MachineLimits(travel_um=1e12, feed_limit_um_s=1e12, spindle_max_rpm=
 # The expected files print 4 decimals (0.05 um of rounding at full size in mm); 1 um is the
 # issue's bar, 20 times that rounding and far below any layer or allowance (>= 40 um here).
 TOL_MM = 1e-3
+INCH_TOL_MM = TOL_MM + 25.4 * 5e-5
+"""A G20 program's canonical output prints 4 decimals of an inch: up to half a digit, 1.27 um,
+of rounding on LinuxCNC's side, then the same 1 um bar (1.27 + 1 um stays below the smallest
+difference the cases test for, a nose radius of 1.27 mm at full size)."""
 
 CASES = {"g71-with-g70": ("g71-with-g70.ngc", None),
          "g72-facing": ("g72-iterations-present.ngc", "zero.tbl"),
          "g72-missing-iteration": ("g72-iterations-missing.ngc", "zero.tbl"),
          "g71-endless-loop": ("g71-endless-loop.ngc", None),
-         "g71-endless-loop2": ("g71-endless-loop2.ngc", None)}
+         "g71-endless-loop2": ("g71-endless-loop2.ngc", None),
+         "lathe-comp": ("test.ngc", "inch:test.tbl"),
+         "g76": ("g76only.ngc", "inch-no-offsets:test.tbl")}
+"""case: (program, tool table): a table of ours (mm) by name, or LinuxCNC's own (inches, as
+rs274 reads tables) converted to mm by :func:`mm_table`, its offsets dropped where a G43
+applies one (LinuxCNC's canonical positions leave the tool length offset out)."""
+
+
+def mm_table(src: Path, out_dir: Path, *, offsets: bool = True) -> Path:
+    """A copy of one of LinuxCNC's tool tables, whose lengths rs274 reads in inches, in mm as
+    this simulator reads tables: X, Y, Z, U, V, W and D times 25.4 (angles I, J and the
+    orientation Q as they are); ``offsets=False`` leaves the offsets out (D kept)."""
+    def word(m):
+        letter, value = m.group(1), float(m.group(2))
+        if letter != "D" and not offsets:
+            return ""
+        return f"{letter}{value * 25.4:.10g}"
+
+    lines = []
+    for raw in src.read_text().splitlines():
+        body, sep, comment = raw.partition(";")
+        lines.append(re.sub(r"(?<![A-Za-z])([XYZUVWD])([-+]?[0-9.]+)", word, body) + sep +
+                     comment)
+    out = out_dir / (src.stem + "_mm.tbl")
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
+def case_table(case: str, table: str | None, tmp_path: Path) -> tuple[Path | None, float]:
+    """The tool table (mm) for a case and the tolerance its output's precision allows."""
+    if table is None or ":" not in table:
+        return (DATA / table if table else None), TOL_MM
+    kind, name = table.split(":")
+    return mm_table(DATA / case / name, tmp_path, offsets=kind == "inch"), INCH_TOL_MM
+
+
+def test_mm_table_scales_the_lengths_of_linuxcncs_inch_table(tmp_path):
+    """lathe-comp's test.tbl: T6 Z0.5 X0.5 D0.1 (inches) becomes 12.7 mm offsets and a
+    1.27 mm nose radius, its orientation 6 kept; without offsets only the nose is left."""
+    from microlathe_sim.nc.tools import load_table
+    t6 = load_table(mm_table(DATA / "lathe-comp" / "test.tbl", tmp_path))[6]
+    assert (t6.x_mm, t6.z_mm, t6.nose_radius_mm, t6.orientation) == \
+        pytest.approx((12.7, 12.7, 1.27, 6))
+    bare = load_table(mm_table(DATA / "lathe-comp" / "test.tbl", tmp_path, offsets=False))[6]
+    assert (bare.x_mm, bare.z_mm, bare.nose_radius_mm) == pytest.approx((0.0, 0.0, 1.27))
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_linuxcncs_g7x_regression_cases_move_for_move(case):
+def test_linuxcncs_regression_cases_move_for_move(case, tmp_path):
     """Every move of LinuxCNC's expected output, in order and kind, its end points (and arc
-    centres) within 1 um at full size; the same number of moves."""
+    centres) within 1 um at full size (plus the printed rounding of an inch program); the
+    same number of moves."""
     name, table = CASES[case]
     text = (DATA / case / "expected").read_text()
-    r = linuxcnc_compare.compare_file(DATA / case / name, text,
-                                      DATA / table if table else None, TOL_MM)
+    tbl, tol = case_table(case, table, tmp_path)
+    r = linuxcnc_compare.compare_file(DATA / case / name, text, tbl, tol)
     assert r["mismatch"] is None, r["mismatch"][1]
-    assert r["ours"] == r["theirs"] > 4 and r["max_difference"] < TOL_MM
+    assert r["ours"] == r["theirs"] > 4 and r["max_difference"] < tol
+
+
+@pytest.mark.parametrize("case", ["lathe-comp", "g76"])
+def test_inch_cases_print_as_linuxcnc_prints_them(case, tmp_path):
+    """Stricter than the tolerance: every end point (and arc centre) of ours, in inches rounded
+    to the 4 decimals rs274 prints, is the printed value, for all the moves."""
+    name, table = CASES[case]
+    tbl, _ = case_table(case, table, tmp_path)
+    prog = linuxcnc_compare.load(DATA / case / name, tool_table=tbl, limits=FULL_SIZE,
+                                 g54_mm=(0.0, 0.0))
+    ours = canon.drop_empty(canon.program_moves(prog, origin_mm=(0.0, 0.0)), np.zeros(2))
+    theirs = canon.read_canon((DATA / case / "expected").read_text())  # inches, as printed
+    theirs = canon.drop_empty(theirs, np.zeros(2))
+    assert len(ours) == len(theirs) > 20
+
+    def printed(m):
+        pts = [m.end] + ([m.centre] if m.kind == "arc" else [])
+        return np.round(np.concatenate(pts) / 25.4, 4)
+
+    for i, (a, b) in enumerate(zip(ours, theirs, strict=True)):
+        want = np.concatenate([b.end] + ([b.centre] if b.kind == "arc" else []))
+        assert a.kind == b.kind and np.array_equal(printed(a), np.round(want, 4)), i
+
+
+def test_lathe_comp_compares_nose_paths_not_the_contour(tmp_path):
+    """The lathe-comp comparison sees the compensation: the same program with G41/G42 taken
+    out (the contour, uncompensated) differs from LinuxCNC's expected output first at the
+    first compensated move (move 10, line 21: the G41 entry), by at least the nose radius
+    (1.27 mm; up to 2 r where the orientation's shift adds to the offset)."""
+    program = (DATA / "lathe-comp" / "test.ngc").read_text()
+    bare = tmp_path / "bare.ngc"
+    bare.write_text(re.sub(r"^g4[12]$", "", program, flags=re.M))
+    r = linuxcnc_compare.compare_file(bare, (DATA / "lathe-comp" / "expected").read_text(),
+                                      mm_table(DATA / "lathe-comp" / "test.tbl", tmp_path),
+                                      INCH_TOL_MM)
+    assert r["mismatch"] is not None and r["mismatch"][0] == 9, r["mismatch"]
+    assert 1.27 - 1e-6 <= r["max_difference"] <= 2 * 1.27 + 1e-6
+
+
+ENTRY = "G18 G20\nT2 M6\nG0 X1.5 Z1\nG42\nG1 X1 Z0.5 F100\nG1 Z-1\nG40\nG53 G0 X0.5 Z0.5\nM2\n"
+"""A G42 entry at 45 degrees into the concave corner of a straight along -Z, with tool 2 of
+LinuxCNC's sim lathe table (D0.1 inch: r = 0.05 in, orientation 2)."""
+
+
+def test_a_g42_entry_into_a_concave_corner_ends_where_linuxcnc_puts_it(tmp_path):
+    """convert_straight_comp1 ends the entry's nose r from (X1, Z0.5), perpendicular to the
+    45 degree line from the tool's point; at the concave corner (90 + 45 degrees inside)
+    convert_straight_comp2 moves that end back along the entry's offset by r tan(22.5 deg),
+    onto the Z-1 straight's offset at X1 + r. By hand: the nose at X1 + r, Z0.5 - r tan(22.5
+    deg); the control point (orientation 2) r lower in both: X1, Z0.5 - r (1 + tan(22.5 deg))
+    = 0.42929 in (rs274 prints 0.4293); the straight's end X1, Z-1 - r; the exit at G53's
+    X0.5 Z0.5."""
+    path = tmp_path / "entry.ngc"
+    path.write_text(ENTRY)
+    tbl = mm_table(DATA / "lathe.tbl", tmp_path)
+    prog = linuxcnc_compare.load(path, tool_table=tbl, limits=FULL_SIZE, g54_mm=(0.0, 0.0))
+    moves = canon.drop_empty(canon.program_moves(prog, origin_mm=(0.0, 0.0)), np.zeros(2))
+    r = 0.05 * 25.4
+    want = [(38.1, 25.4), (25.4, 12.7 - r * (1 + math.tan(math.pi / 8))), (25.4, -25.4 - r),
+            (12.7, 12.7)]
+    np.testing.assert_allclose([m.end for m in moves], want, atol=1e-9)
 
 
 def test_a_broken_path_fails_the_comparison():
@@ -90,15 +204,38 @@ LIVE_AGREE = ["lathe_pawn.ngc", "lathe_test.ngc", "g71-endless-loop2/g71-endless
 2.9.0~pre1) and this interpreter agree; docs/nc.md lists why the others differ."""
 
 
+NO_RS274 = pytest.mark.skipif(shutil.which("rs274") is None, reason="LinuxCNC's rs274 is not "
+                              "installed (apt-get install linuxcnc-uspace)")
+
+
+def live(path: Path, rs274_table: Path | None, our_table: Path | None, tol: float) -> dict:
+    """rs274 -g on the program (with LinuxCNC's table), compared with ours (with our copy)."""
+    try:
+        text = linuxcnc_compare.linuxcnc_canon(path, rs274_table)
+    except subprocess.TimeoutExpired:
+        pytest.skip(f"rs274 did not finish {path.name} in 20 s")
+    return linuxcnc_compare.compare_file(path, text, our_table, tol)
+
+
 @pytest.mark.slow
-@pytest.mark.skipif(shutil.which("rs274") is None,
-                    reason="LinuxCNC's rs274 is not installed (apt-get install linuxcnc-uspace)")
+@NO_RS274
 @pytest.mark.parametrize("name", LIVE_AGREE)
 def test_live_against_linuxcncs_rs274(name):
-    path = (DATA / name).resolve()
-    try:
-        text = linuxcnc_compare.linuxcnc_canon(path, None)
-    except subprocess.TimeoutExpired:
-        pytest.skip(f"rs274 did not finish {name} in 20 s")
-    r = linuxcnc_compare.compare_file(path, text, None, TOL_MM)
+    r = live((DATA / name).resolve(), None, None, TOL_MM)
     assert r["mismatch"] is None, r["mismatch"][1]
+
+
+@NO_RS274
+@pytest.mark.parametrize("name", ["lathecomp.ngc", "entry.ngc"])
+def test_live_nose_radius_compensation_against_rs274(name, tmp_path):
+    """lathecomp.ngc (G42 and G41 with tools 2 and 7 of the sim lathe's table) and the G42
+    entry above, rs274 given LinuxCNC's inch table, this interpreter its mm copy: move for
+    move within 1 um plus the inch output's rounding."""
+    path = DATA / name
+    if name == "entry.ngc":
+        path = tmp_path / name
+        path.write_text(ENTRY)
+    r = live(path.resolve(), DATA / "lathe.tbl", mm_table(DATA / "lathe.tbl", tmp_path),
+             INCH_TOL_MM)
+    assert r["mismatch"] is None, r["mismatch"][1]
+    assert r["ours"] == r["theirs"] >= 4
