@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from microlathe_sim.nc import MachineLimits, canon, parse
+from microlathe_sim.nc import MachineLimits, ProgramError, canon, parse
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "linuxcnc"
@@ -239,3 +239,55 @@ def test_live_nose_radius_compensation_against_rs274(name, tmp_path):
              INCH_TOL_MM)
     assert r["mismatch"] is None, r["mismatch"][1]
     assert r["ours"] == r["theirs"] >= 4
+
+
+BRANCHES = {
+    "arc_entry_g42": (
+        "G18 G21 G90\nG0 X12 Z3\nG42.1 D1 L2\nG2 X10 Z0 R3 F100\nG1 Z-5\nG3 X8 Z-7 R2\n"
+        "G1 Z-10\nG2 X12 Z-14 R4\nG1 X14\nG0 X16 Z-16\nG1 Z-20\nG40\nG0 X20\nM2\n"),
+    "g41_arcs_and_a_g0_corner": (
+        "G18 G21 G90\nG0 X5 Z5\nG41.1 D0.8 L3\nG1 X4 Z2 F100\nG1 X6 Z0\nG2 X8 Z-2 R2\n"
+        "G3 X10 Z-4 R2\nG2 X6 Z-8 R3\nG1 X6 Z-12\nG3 X10 Z-16 I4 K0\nG0 X12\nG1 Z-18\n"
+        "G2 X12 Z-22 R2.5\nG1 X8 Z-24\nG40\nG1 X15 Z-24\nM2\n"),
+    "g42_steps_and_arcs": (
+        "G18 G21 G90\nG0 X10 Z5\nG42.1 D2 L0\nG1 X8 Z2 F100\nG1 Z-3\nG1 X6\nG1 Z-6\n"
+        "G1 X9 Z-8\nG3 X9 Z-12 R2.5\nG2 X5 Z-14 R3\nG1 X5 Z-18\nG1 X9\nG40\nG0 X12 Z0\n"
+        "M2\n"),
+    "orientation_9_arc_entry": (
+        "G18 G21 G90\nG0 X2 Z10\nG41.1 D1 L9\nG3 X6 Z6 R4 F100\nG2 X10 Z2 I4 K0\n"
+        "G1 X10 Z-2\nG2 X14 Z-6 R4\nG3 X14 Z-10 R2\nG1 X16 Z-12\nM2\n"),
+    "g41_inside_a_small_arc": (
+        "G18 G21 G90\nG0 X12 Z3\nG41.1 D2 L2\nG1 X10 Z1 F100\nG3 X10 Z-1 R1.5\nG1 Z-9\n"
+        "G40\nG0 X14\nM2\n"),
+    "zero_radius_and_moves_of_no_length": (
+        "G18 G21 G90\nG0 X15 Z10\nG42.1 D0 L2\nG1 X10 Z5 F100\nG1 Z-10\nG40\nG0 X16\n"
+        "G0 X15 Z10\nG42.1 D2.5 L2\nG1 X10 Z5 F100\nG1 Z5\nG1 Z-10\nG1 X8\nG1 X8\n"
+        "G1 Z-15\nG40\nG0 X16\nM2\n"),
+}
+"""Programs that take LinuxCNC's compensation through its other branches: an arc entry (with
+and without the orientation's straight first), convex corners rounded on arcs (and a G0's
+straight traverse), concave line-line, line-arc, arc-line and arc-arc corners, the nose inside
+an arc, a nose radius of 0 (no compensation) and moves of no length (their ends moved with the
+queue's)."""
+
+
+@NO_RS274
+@pytest.mark.parametrize("name", sorted(BRANCHES))
+def test_live_compensation_branches_against_rs274(name, tmp_path):
+    path = tmp_path / f"{name}.ngc"
+    path.write_text(BRANCHES[name])
+    r = live(path, None, None, TOL_MM)
+    assert r["mismatch"] is None, r["mismatch"][1]
+    assert r["ours"] == r["theirs"] >= 6
+
+
+def test_a_slot_narrower_than_the_nose_is_refused_where_linuxcnc_refuses_it():
+    """A 0.5 mm slot under a 1 mm nose radius: rs274 stops at the slot's far wall (line 8,
+    "Straight feed in concave corner cannot be reached by the tool without gouging"), the
+    cut-back there would run the wall's move backwards; so does this interpreter."""
+    text = ("G18 G21 G90\nG0 X12 Z3\nG42.1 D2 L2\nG1 X10 Z1 F100\nG1 Z-5\nG1 X9\n"
+            "G1 Z-5.5\nG1 X10\nG1 Z-9\nG40\nG0 X14\nM2\n")
+    with pytest.raises(ProgramError, match=r"^t.ngc:8:1: G42.1: a straight feed in a concave "
+                                           r"corner cannot be reached by the tool without "
+                                           r"gouging"):
+        parse(text, "t.ngc", limits=FULL_SIZE)

@@ -207,10 +207,19 @@ class _Comp:
                                   direction=np.asarray(direction, float),
                                   rapid=seg.rapid if rapid is None else rapid))
 
-    def enqueue_arc(self, seg: Segment, index: int, turns: float, end, centre, turn) -> None:
+    def enqueue_arc(self, seg: Segment, index: int, *, turns: float, end, centre,
+                    turn: int) -> None:
         self.queue.append(_Queued("arc", np.asarray(end, float).copy(), seg, index,
                                   centre=np.asarray(centre, float).copy(), turn=turn,
                                   original_turns=turns))
+
+    def front(self) -> _Queued | None:
+        """The first queued move (LinuxCNC's qc().front())."""
+        return self.queue[0] if self.queue else None
+
+    def front_is_arc(self) -> bool:
+        q = self.front()
+        return q is not None and q.kind == "arc"
 
     def inside(self, turn: int) -> bool:
         """TOOL_INSIDE_ARC: the nose on the arc's inside (G41 on a CCW arc, G42 on a CW)."""
@@ -254,51 +263,69 @@ class _Comp:
         self.cur, self.prog = end, p.copy()
 
     def straight_comp2(self, seg: Segment, index: int, p: np.ndarray) -> None:
-        c, op, r = self.cur.copy(), self.prog, self.r
+        c, op, r = self.cur.copy(), self.prog.copy(), self.r
         if p[0] == op[0] and p[1] == op[1]:  # no motion in the plane
             self.enqueue_line(seg, index, p - op, c)
             self.prog = p.copy()
             return
-        theta, alpha = _ang(c - op), _ang(p - op)
-        if self.left:
-            if theta < alpha:
-                theta += 2 * math.pi
-            beta, gamma = theta - alpha - math.pi / 2, math.pi / 2
-        else:
-            if alpha < theta:
-                alpha += 2 * math.pi
-            beta, gamma = alpha - theta - math.pi / 2, -math.pi / 2
-        end = p + r * _dir(alpha + gamma)
-        mid = op + r * _dir(alpha + gamma)
-        front = self.queue[0] if self.queue else None
-        if beta < -SMALL or beta > math.pi + SMALL:
-            concave = True
-        else:  # an "h" shape: the tool kept above and to the side, not looped round
-            concave = (beta > math.pi - SMALL and front is not None and front.kind == "arc"
-                       and ((not self.left and front.turn > 0)
-                            or (self.left and front.turn < 0)))
-        if not concave and beta > SMALL:  # a convex corner: round it
-            self.move_endpoint_and_flush(c, index)
-            if seg.rapid:  # no arc traverse: straight to the corner arc's end
-                self.enqueue_line(seg, index, np.zeros(2), mid)
-            else:
-                self.enqueue_arc(seg, index, 0.0, mid, op, -1 if self.left else 1)
-            self.dequeue()
-            self.set_endpoint(mid)
-        elif concave:
-            if front is None or front.kind != "arc":  # line to line
-                halfcorner = (beta + math.pi) / 2
-                if halfcorner == 0.0:
-                    raise CompensationError(index, "a zero degree inside corner")
-                retreat = r / math.tan(halfcorner)
-                self.move_endpoint_and_flush(c + retreat * _dir(theta + gamma), index)
-            else:  # arc to line: the arc's offset cut where the line's starts
-                self.move_endpoint_and_flush(self.arc_line_meet(front, p, op, index), index)
+        theta, alpha, beta, gamma = self.line_turn(_ang(c - op), _ang(p - op))
+        if self.line_concave(beta):
+            self.line_concave_join(index, p, beta, theta + gamma)
+        elif beta > SMALL:  # a convex corner: round it
+            self.line_convex_join(seg, index, op + r * _dir(alpha + gamma))
         else:  # no corner (in line, or tangent)
             self.dequeue()
             self.set_endpoint(c)
+        end = p + r * _dir(alpha + gamma)
         self.enqueue_line(seg, index, p - op, end)
         self.cur, self.prog = end, p.copy()
+
+    def line_turn(self, theta: float, alpha: float) -> tuple[float, float, float, float]:
+        """convert_straight_comp2's angles: theta (from the programmed point to the nose),
+        alpha (the new line's direction), beta (the turn less a quarter: < 0 concave) and
+        gamma (the offset's quarter turn from the direction)."""
+        if self.left:
+            if theta < alpha:
+                theta += 2 * math.pi
+            return theta, alpha, theta - alpha - math.pi / 2, math.pi / 2
+        if alpha < theta:
+            alpha += 2 * math.pi
+        return theta, alpha, alpha - theta - math.pi / 2, -math.pi / 2
+
+    def line_concave(self, beta: float) -> bool:
+        """A concave corner before a line; also the "h" shape (a line straight on from an arc
+        the nose ran outside of, turning back): kept above and to the side, not looped
+        round."""
+        if beta < -SMALL or beta > math.pi + SMALL:
+            return True
+        q = self.front()
+        return beta > math.pi - SMALL and self.front_is_arc() and self.inside(-q.turn)
+
+    def line_concave_join(self, index: int, p, beta: float, back: float) -> None:
+        """The queued move's end moved back to where the new line's offset starts: a line's
+        along its offset (direction ``back``) by r / tan(half the corner), an arc's to where
+        its offset meets the line's."""
+        q = self.front()
+        if q is not None and q.kind == "arc":
+            self.move_endpoint_and_flush(self.arc_line_meet(q, p, self.prog, index), index)
+            return
+        halfcorner = (beta + math.pi) / 2
+        if halfcorner == 0.0:
+            raise CompensationError(index, "a zero degree inside corner")
+        retreat = self.r / math.tan(halfcorner)
+        self.move_endpoint_and_flush(self.cur + retreat * _dir(back), index)
+
+    def line_convex_join(self, seg: Segment, index: int, mid: np.ndarray) -> None:
+        """A convex corner before a line: an arc of r about the corner to ``mid`` (a G0: a
+        straight traverse there, there is no arc traverse)."""
+        self.move_endpoint_and_flush(self.cur, index)
+        if seg.rapid:
+            self.enqueue_line(seg, index, np.zeros(2), mid)
+        else:
+            self.enqueue_arc(seg, index, turns=0.0, end=mid, centre=self.prog,
+                             turn=-1 if self.left else 1)
+        self.dequeue()
+        self.set_endpoint(mid)
 
     def arc_line_meet(self, prev: _Queued, p, op, index: int) -> np.ndarray:
         oldrad = float(np.linalg.norm(prev.centre - prev.end))
@@ -337,75 +364,90 @@ class _Comp:
         if self.orientation not in (0, 9):  # the control point taken onto the nose's circle
             self.enqueue_line(seg, index, np.zeros(2), c, rapid=False)
             self.set_endpoint(c)
-        self.enqueue_arc(seg, index, find_turn(c, new_centre, turn, end), end, new_centre,
-                         turn)
+        self.enqueue_arc(seg, index, turns=find_turn(c, new_centre, turn, end), end=end,
+                         centre=new_centre, turn=turn)
         self.first = False
         self.cur = end
 
     def arc_comp2(self, seg: Segment, index: int, p, centre, turn: int) -> None:
-        op, c, r = self.prog.copy(), self.cur.copy(), self.r
+        op, r = self.prog.copy(), self.r
         arc_r = float(np.linalg.norm(centre - p))
-        theta = _ang(c - op) + (-math.pi / 2 if self.left else math.pi / 2)
+        theta = _ang(self.cur - op) + (-math.pi / 2 if self.left else math.pi / 2)
         delta = _ang(centre - op)
-        alpha = delta - math.pi / 2 if turn > 0 else delta + math.pi / 2
-        beta = theta - alpha if self.left else alpha - theta
-        if beta > 1.5 * math.pi:
-            beta -= 2 * math.pi
-        elif beta < -math.pi / 2:
-            beta += 2 * math.pi
+        beta = self.arc_turn(theta, delta, turn)
         inside = self.inside(turn)
-        if inside:
-            g = _ang(centre - p)
-            if arc_r <= r:
-                raise CompensationError(index, f"the nose radius ({r / 1000:g} mm) is not "
-                                               f"smaller than the arc's radius "
-                                               f"({arc_r / 1000:g} mm) it runs inside")
-        else:
-            g = _ang(p - centre)
-            delta += math.pi
-        new_end = p + r * _dir(g)
-        turns = find_turn(op, centre, turn, p)
-        front = self.queue[0] if self.queue else None
+        if inside and arc_r <= r:
+            raise CompensationError(index, f"the nose radius ({r / 1000:g} mm) is not "
+                                           f"smaller than the arc's radius "
+                                           f"({arc_r / 1000:g} mm) it runs inside")
+        g = _ang(centre - p) if inside else _ang(p - centre)
         if beta < -SMALL or beta > math.pi + SMALL or (abs(beta - math.pi) < SMALL
                                                        and not inside):
-            if front is None or front.kind != "arc":  # line to arc
-                cy = arc_r * math.sin(beta - math.pi / 2)
-                dist = arc_r - r if inside else arc_r + r
-                ratio = (cy + r if inside else cy - r) / dist
-                if not -1.0 <= ratio <= 1.0:
-                    raise CompensationError(index, f"an arc move in a concave corner {GOUGE}")
-                if inside:
-                    a = theta + (math.asin(ratio) if turn > 0 else -math.asin(ratio))
-                else:
-                    a = theta + math.pi + (-math.asin(ratio) if turn > 0 else math.asin(ratio))
-                self.move_endpoint_and_flush(centre + dist * _dir(a), index)
-            else:  # arc to arc: the offsets' intersection
-                oldrad = float(np.linalg.norm(front.centre - front.end))
-                newrad = arc_r - r if inside else arc_r + r
-                cc = float(np.linalg.norm(front.centre - centre))
-                if oldrad == 0 or cc == 0:
-                    raise CompensationError(index, "an arc to arc motion with both arcs about "
-                                                   "the same centre")
-                cos_a = (oldrad ** 2 + cc ** 2 - newrad ** 2) / (2 * oldrad * cc)
-                if not -1.0 <= cos_a <= 1.0:
-                    raise CompensationError(index, "an arc to arc motion makes a corner the "
-                                                   f"nose {GOUGE}")
-                pull = math.acos(cos_a)
-                cc_dir = _ang(centre - front.centre)
-                plus = (turn > 0) == self.inside(front.turn)
-                d = cc_dir + pull if plus else cc_dir - pull
-                self.move_endpoint_and_flush(front.centre + oldrad * _dir(d), index)
+            arc = (centre, turn, arc_r)
+            if self.front_is_arc():
+                self.arc_arc_join(index, arc)
+            else:
+                self.line_arc_join(index, arc, beta=beta, theta=theta)
         elif beta > SMALL:  # convex: an arc of r round the corner first
-            mid = op + r * _dir(delta)
+            mid = op + r * _dir(delta if inside else delta + math.pi)
             self.dequeue()
-            self.enqueue_arc(seg, index, 0.0, mid, op, -1 if self.left else 1)
+            self.enqueue_arc(seg, index, turns=0.0, end=mid, centre=op,
+                             turn=-1 if self.left else 1)
             self.dequeue()
             self.set_endpoint(mid)
         else:  # tangent
             self.dequeue()
-            self.set_endpoint(c)
-        self.enqueue_arc(seg, index, turns, new_end, centre, turn)
+            self.set_endpoint(self.cur)
+        new_end = p + r * _dir(g)
+        self.enqueue_arc(seg, index, turns=find_turn(op, centre, turn, p), end=new_end,
+                         centre=centre, turn=turn)
         self.prog, self.cur = p.copy(), new_end
+
+    def arc_turn(self, theta: float, delta: float, turn: int) -> float:
+        """convert_arc_comp2's beta: the turn from the last move onto the arc's start (its
+        tangent a quarter turn from ``delta``, the direction to its centre), between -90 and
+        270 degrees."""
+        alpha = delta - math.pi / 2 if turn > 0 else delta + math.pi / 2
+        beta = theta - alpha if self.left else alpha - theta
+        if beta > 1.5 * math.pi:
+            return beta - 2 * math.pi
+        if beta < -math.pi / 2:
+            return beta + 2 * math.pi
+        return beta
+
+    def line_arc_join(self, index: int, arc: tuple, *, beta: float, theta: float) -> None:
+        """A concave corner from a line onto an arc (``arc``: centre, turn, radius): the
+        line's end moved to where its offset meets the arc's."""
+        centre, turn, arc_r = arc
+        r = self.r
+        cy = arc_r * math.sin(beta - math.pi / 2)
+        inside = self.inside(turn)
+        dist = arc_r - r if inside else arc_r + r
+        ratio = (cy + r if inside else cy - r) / dist
+        if not -1.0 <= ratio <= 1.0:
+            raise CompensationError(index, f"an arc move in a concave corner {GOUGE}")
+        step = math.asin(ratio) if turn > 0 else -math.asin(ratio)
+        a = theta + step if inside else theta + math.pi - step
+        self.move_endpoint_and_flush(centre + dist * _dir(a), index)
+
+    def arc_arc_join(self, index: int, arc: tuple) -> None:
+        """A concave corner from an arc onto an arc: the first's end moved to where the two
+        offsets meet."""
+        centre, turn, arc_r = arc
+        front = self.front()
+        oldrad = float(np.linalg.norm(front.centre - front.end))
+        newrad = arc_r - self.r if self.inside(turn) else arc_r + self.r
+        cc = float(np.linalg.norm(front.centre - centre))
+        if oldrad == 0 or cc == 0:
+            raise CompensationError(index, "an arc to arc motion with both arcs about the "
+                                           "same centre")
+        cos_a = (oldrad ** 2 + cc ** 2 - newrad ** 2) / (2 * oldrad * cc)
+        if not -1.0 <= cos_a <= 1.0:
+            raise CompensationError(index, f"an arc to arc motion makes a corner the nose "
+                                           f"{GOUGE}")
+        pull = math.acos(cos_a) if (turn > 0) == self.inside(front.turn) else -math.acos(cos_a)
+        d = _ang(centre - front.centre) + pull
+        self.move_endpoint_and_flush(front.centre + oldrad * _dir(d), index)
 
     # -- the issued moves as segments
 
