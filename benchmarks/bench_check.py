@@ -1,5 +1,8 @@
 """How long `microlathe check` takes: LinuxCNC's lathe samples (tests/data/linuxcnc), and
-generated programs of 1k, 10k and 100k lines (is planning linear in the program's length?).
+generated programs of 1k, 10k and 100k lines (is planning linear in the program's length?);
+and the guards: an endless `while`, `repeat [1000000000]`, a G71 of a 0.1 nm layer, a program
+of 150,000 lines (under the file bound) and one of 1,000,000 (refused with its size), each in
+a fresh interpreter, its wall time and peak memory.
 
     python benchmarks/bench_check.py [--repeat 3]
     python benchmarks/bench_check.py --baseline REV [--rounds 5] [--repeat 3]
@@ -28,7 +31,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "linuxcnc"
-SAMPLES = ["lathe_pawn.ngc", "lathecomp.ngc", "g76.ngc", "threading.ngc", "G71test1.ngc",
+SAMPLES = ["lathe_pawn.ngc", "lathecomp.ngc", "threading.ngc", "G71test1.ngc",
            "lathe_g70_71_demo.ngc",
            "lathe_g7x_quadrants.ngc", "lathe_g7x_face_boring.ngc"]
 
@@ -84,6 +87,37 @@ def measure(repeat: int, report: bool) -> dict[str, float]:
     return out
 
 
+GUARDS = {
+    "endless while": "G21 G18\n#1=0\no1 while [1]\n#1=[#1+1]\no1 endwhile\nM2\n",
+    "repeat 1e9": "G21 G18\no1 repeat [1000000000]\n#1=1\no1 endrepeat\nM2\n",
+    "G71 0.1 nm layer": "G21 G18 G8\nG0 X1.2 Z0.1\no1 sub\nG1 X1 Z0\nG1 X1.1 Z-1\no1 endsub\n"
+                        "G71 Q1 X1.2 Z0.1 D0 I0.0000001 R0.05 F10\nM2\n",
+}
+_CHILD = ("import resource, sys, time; t = time.perf_counter()\n"
+          "from microlathe_sim.nc.check import check\n"
+          "r = check(sys.argv[1], max_duration_s=1e9)\n"
+          "print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,"
+          " len(r['problems']), r['moves'])")
+
+
+def guards() -> None:
+    """Each guard case in a fresh interpreter: wall time (imports included) and peak memory."""
+    print(f"\n{'guard case':32s} {'time [s]':>9s} {'peak [MB]':>10s} {'problems':>9s} "
+          f"{'moves':>8s}")
+    with tempfile.TemporaryDirectory() as tmp:
+        cases = dict(GUARDS)
+        for n in (150_000, 1_000_000):
+            cases[f"{n} lines"] = generated(n)
+        for name, text in cases.items():
+            path = Path(tmp) / "case.ngc"
+            path.write_text(text)
+            done = subprocess.run([sys.executable, "-c", _CHILD, str(path)], cwd=ROOT,
+                                  capture_output=True, text=True, check=True)
+            t, kb, problems, moves = done.stdout.split()
+            print(f"{name:32s} {float(t):9.2f} {int(kb) / 1024:10.0f} {problems:>9s} "
+                  f"{moves:>8s}")
+
+
 def _run_in(tree: Path, repeat: int) -> dict[str, float]:
     """:func:`measure` in a new interpreter importing ``microlathe_sim`` from ``tree``."""
     env = dict(os.environ, PYTHONPATH=str(tree))
@@ -129,6 +163,7 @@ def main() -> None:
         compare(args.baseline, args.rounds, args.repeat)
     else:
         measure(args.repeat, report=True)
+        guards()
 
 
 if __name__ == "__main__":
