@@ -376,3 +376,16 @@ def test_rigid_tapping_refuses_what_it_cannot_tap(text, needle):
     with pytest.raises(ProgramError) as info:
         parse(text, "p.ngc")
     assert needle in str(info.value) and str(info.value).startswith("p.ngc:3:"), str(info.value)
+
+
+def test_a_percent_line_delimits_a_file_only_from_its_first_line(tmp_path):
+    """rs274: a '%' after a comment line is "Bad character '%' used"; blank lines before the
+    first '%' are allowed (rs274 reads such a file)."""
+    bad = tmp_path / "late.ngc"
+    bad.write_text("( a comment first )\n%\nG21 G18\nG0 X1\n%\n")
+    with pytest.raises(ProgramError) as info:
+        load(bad)
+    assert str(info.value).startswith(f"{bad}:2:1: a '%' line after the file's first line")
+    good = tmp_path / "blank.ngc"
+    good.write_text("\n%\nG21 G18\nG0 X1\n%\n")
+    assert len(load(good).segments) == 1

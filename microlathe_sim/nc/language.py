@@ -728,6 +728,11 @@ class Reader:
             self._count(src, idx + 1)
             raw = src.lines[idx]
             if raw.strip() == "%":
+                if src is self.main and not self.opening_percent:
+                    raise err(src.where, idx + 1, raw.index("%") + 1,
+                              "a '%' line after the file's first line: '%' delimits a file "
+                              "only when its first line is one (LinuxCNC: \"Bad character "
+                              "'%' used\")")
                 if idx > 0 and src is self.main and any(
                         ln.strip() == "%" for ln in src.lines[:idx]):
                     self.closing_percent = True
