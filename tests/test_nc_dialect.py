@@ -389,3 +389,29 @@ def test_a_percent_line_delimits_a_file_only_from_its_first_line(tmp_path):
     good = tmp_path / "blank.ngc"
     good.write_text("\n%\nG21 G18\nG0 X1\n%\n")
     assert len(load(good).segments) == 1
+
+
+# -- the examples, as LinuxCNC runs them -------------------------------------------------------
+EXAMPLES = sorted((__import__("pathlib").Path(__file__).parents[1] / "examples").glob("*.ngc"))
+
+
+@pytest.mark.parametrize("program", EXAMPLES, ids=lambda p: p.stem)
+def test_every_example_moves_as_linuxcnc_moves_it(program):
+    """rs274's output for each example (stored: tests/data/linuxcnc/examples, started at the
+    micro-lathe's start pose with the examples' tool table), move for move. rs274 prints mm to
+    4 decimals, so our moves are rounded to the same 0.1 um grid before moves of no length are
+    dropped (a sine's 0.01 um steps at its crest print as repeats); the ends must then agree
+    to within that grid's rounding (0.05 um, plus float noise)."""
+    from microlathe_sim.nc import MachineLimits, canon
+
+    expected = (program.parents[1] / "tests" / "data" / "linuxcnc" / "examples"
+                / f"{program.stem}.expected").read_text()
+    prog = load(program, tool_table=program.parent / "tool.tbl", limits=MachineLimits(**FULL))
+    ours = canon.program_moves(prog, origin_mm=(0.0, 0.0))
+    for m in ours:
+        m.end = np.round(m.end, 4)
+        m.centre = None if m.centre is None else np.round(m.centre, 4)
+    ours = canon.drop_empty(ours, [0.0, 0.0])
+    theirs = canon.drop_empty(canon.read_canon(expected, in_mm=True), [0.0, 0.0])
+    r = canon.compare(ours, theirs, 5e-5 + 1e-9)
+    assert r["mismatch"] is None and r["ours"] == r["theirs"] >= 1, r
