@@ -1,8 +1,10 @@
 """The controllers' names, decoded in one place: the registry and :class:`ControllerSpec`.
 
 A controller's name is a small language: a base (``pi``, ``rm``, ``rm_adaptive``, ...) or a
-user's class (``module:Name``), then wrappers around it (``_ilc``, ``_dob``, ``_hc``, ``_r1``
-after a base; ``+ilc`` after a user's class). :meth:`ControllerSpec.parse` reads it once, at
+user's class (``module:Name``), then wrappers around it, innermost first (``_ilc``, ``_dob``,
+``_hc``, ``_r1``, ``_ff``, ``_ff_ilc`` after a base; ``+ilc``, ``+ff``, ``+ff+ilc``, ``+ccc``
+after a user's class); ``ccc_`` before a base couples its two axes (cross-coupled contour
+control, ``ccc_pi``). :meth:`ControllerSpec.parse` reads it once, at
 the edge (the command line, a study spec, an experiment's argument); everything downstream
 asks the spec (its settings families, label, colour, whether it may cut, whether it learns).
 Pure data: importing this module loads neither scipy nor MuJoCo.
@@ -51,6 +53,7 @@ class Wrapper:
         cuts: whether a cut (``microlathe machine``) may use it.
         learns: it learns over the periods of a periodic reference (a trajectory with a
             period; not a part program).
+        two_axis: it couples the two axes of a path (the circle, a part program).
     """
 
     family: str | None
@@ -58,12 +61,14 @@ class Wrapper:
     colours: dict
     cuts: bool = True
     learns: bool = False
+    two_axis: bool = False
 
 
 BASES: dict[str, Base] = {
-    "pi": Base("controllers.pi:PI", "pi", "PI", "#1f77b4", ("ilc", "dob", "hc")),
+    "pi": Base("controllers.pi:PI", "pi", "PI", "#1f77b4",
+               ("ilc", "dob", "hc", "ff", "ff_ilc")),
     "rm": Base("controllers.reference_model:ReferenceModel", "rm", "RM eq. 12", "#d62728",
-               ("ilc", "dob", "hc", "r1")),
+               ("ilc", "dob", "hc", "r1", "ff")),
     "none": Base("controllers.openloop:OpenLoop", None, "open loop", "#7f7f7f"),
     "rm_adaptive": Base("controllers.adaptive:AdaptiveReferenceModel", "rm", "adaptive RM",
                         "#8c564b"),
@@ -72,24 +77,49 @@ BASES: dict[str, Base] = {
 """The built-in controllers, by name."""
 
 WRAPPERS: dict[str, Wrapper] = {
-    "ilc": Wrapper("ilc", "+ILC", {"pi": "#17becf", "rm": "#e377c2"}, cuts=False, learns=True),
+    "ilc": Wrapper("ilc", "+ILC", {"pi": "#17becf", "rm": "#e377c2", "pi_ff": "#9467bd"},
+                   cuts=False, learns=True),
     "dob": Wrapper("dob", "+DOB", {"pi": "#393b79", "rm": "#bcbd22"}),
     "hc": Wrapper(None, "+HC", {"pi": "#6b6ecf", "rm": "#e7969c"}),
     "r1": Wrapper(None, "+R1", {"rm": "#ff7f0e"}),
+    "ff": Wrapper("ff", "+FF", {"pi": "#2ca02c", "rm": "#98df8a"}),
+    "ccc": Wrapper("ccc", "+CCC", {"pi": "#ffbb78", "rm": "#ff9896", "pi_ff": "#c5b0d5"},
+                   two_axis=True),
 }
 """The wrappers: iterative learning (``ilc``), a disturbance observer (``dob``), the drive's
 hysteresis compensation (``hc``: the drive's per-cycle curve identified on the machine first,
 ``experiments.drive_curve``), the cutting-force rejection R1 of the paper's eq. 4 (``r1``, on a
-cut only: it needs the cut's predicted forces)."""
+cut only: it needs the cut's predicted forces), velocity and acceleration feedforward with
+preview (``ff``, ``controllers.feedforward``) and cross-coupled contour control of the two axes
+(``ccc``, ``controllers.contouring``: always the outermost, written as the prefix ``ccc_``)."""
+
+CROSS_COUPLED = ("pi", "rm", "pi_ff")
+"""The axis controllers ``ccc_`` is offered around (``ccc_pi``, ``ccc_rm``, ``ccc_pi_ff``)."""
+
+USER_WRAPPERS = ("ff", "ilc", "ccc")
+"""The wrappers a user's class takes after ``+`` (``ccc`` last)."""
 
 OFFERED_ORDER = ("pi", "rm", "none", "pi_ilc", "rm_ilc", "rm_adaptive", "pi_dob", "rm_dob",
-                 "pi_hc", "rm_hc", "pi_adaptive", "rm_r1")
+                 "pi_hc", "rm_hc", "pi_adaptive", "rm_r1", "pi_ff", "rm_ff", "pi_ff_ilc",
+                 "ccc_pi", "ccc_rm", "ccc_pi_ff")
+
+
+def _table() -> dict[str, tuple[str, tuple[str, ...]]]:
+    """Every built-in name -> (its base, its wrappers innermost first)."""
+    out = {b: (b, ()) for b in BASES}
+    out.update({f"{b}_{chain}": (b, tuple(chain.split("_")))
+                for b, base in BASES.items() for chain in base.wrappers})
+    out.update({f"ccc_{inner}": (out[inner][0], (*out[inner][1], "ccc"))
+                for inner in CROSS_COUPLED})
+    return out
+
+
+_TABLE = _table()
 
 
 def _offered() -> tuple[str, ...]:
-    names = [*BASES, *(f"{b}_{w}" for b, base in BASES.items() for w in base.wrappers)]
     order = {n: i for i, n in enumerate(OFFERED_ORDER)}
-    return tuple(sorted(names, key=lambda n: order.get(n, len(order))))
+    return tuple(sorted(_TABLE, key=lambda n: order.get(n, len(order))))
 
 
 NAMES: tuple[str, ...] = _offered()
@@ -143,14 +173,14 @@ class ControllerSpec:
             if not (module and klass.isidentifier()
                     and all(p.isidentifier() for p in module.split("."))):
                 return None
-            if plus and wrapper != "ilc":
+            chain = tuple(wrapper.split("+")) if plus else ()
+            if (any(w not in USER_WRAPPERS for w in chain) or len(set(chain)) < len(chain)
+                    or "ccc" in chain[:-1]):
                 return None
-            return cls(name, None, user, ("ilc",) if plus else ())
-        if name in BASES:
-            return cls(name, name)
-        base, _, wrapper = name.rpartition("_")
-        if base in BASES and wrapper in BASES[base].wrappers:
-            return cls(name, base, None, (wrapper,))
+            return cls(name, None, user, chain)
+        if name in _TABLE:
+            base, wrappers = _TABLE[name]
+            return cls(name, base, None, wrappers)
         return None
 
     @property
@@ -175,8 +205,19 @@ class ControllerSpec:
         return all(WRAPPERS[w].cuts for w in self.wrappers)
 
     @property
+    def two_axis(self) -> bool:
+        """It couples the two axes (cross-coupled contour control)."""
+        return any(WRAPPERS[w].two_axis for w in self.wrappers)
+
+    @property
     def hysteresis_compensated(self) -> bool:
         return "hc" in self.wrappers
+
+    @property
+    def needs_drive_curve(self) -> bool:
+        """It uses the drive's curve identified on the machine (``hc``; ``ff`` unless
+        ``ff.drive_curve=false``)."""
+        return "hc" in self.wrappers or "ff" in self.wrappers
 
     @property
     def label(self) -> str:
@@ -214,7 +255,8 @@ def colour(name: str) -> str | None:
         return None
     if not spec.wrappers:
         return BASES[spec.base].colour
-    return WRAPPERS[spec.wrappers[-1]].colours.get(spec.base)
+    colours = WRAPPERS[spec.wrappers[-1]].colours
+    return colours.get("_".join((spec.base, *spec.wrappers[:-1])), colours.get(spec.base))
 
 
 def parse(name, option: str = "--controller", *, cutting: bool = False) -> ControllerSpec:

@@ -11,7 +11,8 @@ Each name says where its value goes:
 * ``machine``: a :class:`~microlathe_sim.machine.MachineParams` field, applied to the ``MjSpec``
   before compiling (joint frictionloss, actuator gains, geom masses, numerics);
 * ``run``: a :class:`~microlathe_sim.servo.RunConfig` field;
-* ``pi`` / ``rm`` / ``ilc`` / ``dob``: a keyword argument of a controller's constructor;
+* ``pi`` / ``rm`` / ``ilc`` / ``dob`` / ``ff`` / ``ccc``: a keyword argument of a
+  controller's constructor;
 * ``ctl``: a keyword of a user's ``module:Name`` controller (``ctl.KEY``).
 """
 
@@ -234,6 +235,23 @@ REGISTRY: dict[str, Param] = {p.name: p for p in [
        doc="the observer's nominal eq. 10 alpha1 (default 6.67e-6)"),
     _P("dob.alpha2", "dob", "alpha2", lower=1e-6, lower_open=False, upper=10.0,
        doc="the observer's nominal eq. 10 alpha2 (default 0.0033)"),
+    _P("ff.ff1", "ff", "ff1", lower_open=False, upper=2.0,
+       doc="velocity feedforward gain of pi_ff/rm_ff (1: the model's inverse, LinuxCNC's FF1)"),
+    _P("ff.ff2", "ff", "ff2", lower_open=False, upper=10.0,
+       doc="acceleration feedforward gain (1: eq. 10's alpha1 term, LinuxCNC's FF2)"),
+    _P("ff.preview_s", "ff", "preview_s", lower=-0.05, lower_open=False, upper=0.05,
+       doc="how far ahead the feedforward reads the reference [s] (default: the command "
+           "latency plus half a servo period)"),
+    _P("ff.alpha1", "ff", "alpha1", lower_open=False, upper=1.0,
+       doc="the feedforward's eq. 10 alpha1 (default 6.67e-6)"),
+    _P("ff.alpha2", "ff", "alpha2", lower=1e-6, lower_open=False, upper=10.0,
+       doc="the feedforward's eq. 10 alpha2, used without a drive curve (default 0.0033)"),
+    _P("ff.drive_curve", "ff", "drive_curve", kind="bool", lower=None,
+       doc="the velocity term through the drive's curve identified on the machine "
+           "(drive-curve; true) or eq. 10's alpha2 (false)"),
+    _P("ccc.gain", "ccc", "gain", lower_open=False, upper=20.0,
+       doc="cross-coupled contour control's gain (ccc_pi, ccc_rm): the contour error falls "
+           "by 1 / (1 + gain) where the axes follow"),
 ]}
 
 

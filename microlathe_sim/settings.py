@@ -54,7 +54,7 @@ def _run_config(**fields) -> RunConfig:
     return RunConfig(**fields)
 
 
-CONTROLLER_TARGETS = ("pi", "rm", "ilc", "dob", "ctl")
+CONTROLLER_TARGETS = ("pi", "rm", "ilc", "dob", "ff", "ccc", "ctl")
 
 
 @dataclass(frozen=True)
@@ -144,7 +144,8 @@ class Settings:
         for name in self.values:
             target = lookup(name).target
             if target in CONTROLLER_TARGETS and target not in used:
-                owner = {"ilc": "pi_ilc or rm_ilc", "ctl": "module:Name"}.get(target, target)
+                owner = {"ilc": "pi_ilc or rm_ilc", "ctl": "module:Name", "ff": "pi_ff or rm_ff",
+                         "ccc": "ccc_pi or ccc_rm"}.get(target, target)
                 raise MicrolatheError(f"--set {name} applies to {option} {owner}, not "
                                       f"{controller.name}")
 

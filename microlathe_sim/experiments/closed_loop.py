@@ -112,13 +112,17 @@ class Experiment:
 
 
 def identify_drives(spec: ControllerSpec, machine: Machine, config: RunConfig,
-                    axes) -> dict:
+                    axes, feedforward: Mapping[str, object] | None = None) -> dict:
     """The drive models a controller needs before it can be built: for a hysteresis-
-    compensated one (``pi_hc``, ``rm_hc``), each axis's per-cycle curve identified on
-    ``machine`` with ``config``'s servo settings (:func:`~microlathe_sim.experiments.
-    drive_curve.identify_drive`, a ladder of open-loop runs); none for the others. Identify
-    once and hand the result to every run on the same machine and settings (``drives=``)."""
-    if not spec.hysteresis_compensated:
+    compensated one (``pi_hc``, ``rm_hc``) and a feedforward (``pi_ff``, ``rm_ff``, unless its
+    ``feedforward`` settings say ``drive_curve=False``), each axis's per-cycle curve
+    identified on ``machine`` with ``config``'s servo settings
+    (:func:`~microlathe_sim.experiments.drive_curve.identify_drive`, a ladder of open-loop
+    runs); none for the others. Identify once and hand the result to every run on the same
+    machine and settings (``drives=``)."""
+    spec = controller_spec.parse(spec)
+    if not spec.needs_drive_curve or (not spec.hysteresis_compensated and
+                                      not (feedforward or {}).get("drive_curve", True)):
         return {}
     from microlathe_sim.experiments.drive_curve import identify_drive
 
@@ -130,13 +134,15 @@ def make_controller(name, machine: Machine, config: RunConfig,
                     learning: Mapping[str, object] | None = None,
                     reference_period_s: float | None = None,
                     observer: Mapping[str, object] | None = None, axis: str = "x",
-                    drive=None):
+                    drive=None, feedforward: Mapping[str, object] | None = None):
     """Build the controller ``name`` (a name or a :class:`ControllerSpec`) with its keyword
     arguments: its base, then each wrapper around it: learning (``ilc``: the
     IterativeLearning arguments ``learning``, over the reference's period
     ``reference_period_s``), a disturbance observer (``dob``: ``observer``), the hysteresis
     compensation (``hc``: ``drive``, the axis's identified drive model, see
-    :func:`identify_drives`; identified here when not given).
+    :func:`identify_drives`; identified here when not given), the feedforward with preview
+    (``ff``: ``feedforward``, the ``ff.*`` settings; the same drive model for its velocity
+    term). Cross-coupling (``ccc``) joins two axes' controllers: :func:`couple`.
 
     Unless given, ``period_s`` is the run's servo period and ``output_limit`` the drive's
     saturation command (the full step), as a servo's command range would be.
@@ -157,6 +163,10 @@ def make_controller(name, machine: Machine, config: RunConfig,
             elif wrapper == "dob":
                 ctl = DisturbanceObserver(ctl, period_s=config.servo_period_s,
                                           **(observer or {}))
+            elif wrapper == "ff":
+                ctl = _feedforward(ctl, spec, machine, config, axis, drive, feedforward)
+            elif wrapper == "ccc":
+                continue  # joins the axes: couple()
             elif wrapper == "ilc":
                 ctl = IterativeLearning(ctl, reference_period_s,
                                         servo_period_s=config.servo_period_s,
@@ -167,6 +177,45 @@ def make_controller(name, machine: Machine, config: RunConfig,
         except ValueError as err:
             raise MicrolatheError(f"{spec.name}: {err}") from None
     return ctl
+
+
+def _feedforward(ctl, spec: ControllerSpec, machine: Machine, config: RunConfig, axis: str,
+                 drive, kwargs):
+    """``ctl`` with the feedforward of :mod:`controllers.feedforward` around it: the eq. 10
+    model of the ``ff.*`` settings (default the paper's), the drive's identified curve for the
+    velocity term unless ``ff.drive_curve=false``, the preview default from the run's latency."""
+    from controllers.feedforward import Eq10, Feedforward
+
+    kw = dict(kwargs or {})
+    model = Eq10(kw.pop("alpha1", Eq10.alpha1), kw.pop("alpha2", Eq10.alpha2))
+    if kw.pop("drive_curve", True):
+        if drive is None:
+            drive = identify_drives(spec, machine, config, (axis,))[axis]
+    else:
+        drive = None
+    return Feedforward(ctl, model, kw.pop("preview_s", None), drive=drive,
+                       period_s=config.servo_period_s,
+                       latency_s=config.resolve(machine).command_latency_s,
+                       cycle_s=machine.cycle_period_s,
+                       output_limit=full_stroke_command(machine, config, axis), **kw)
+
+
+def couple(spec, controllers: dict, kwargs: Mapping[str, object] | None = None) -> dict:
+    """The axes' controllers joined by cross-coupled contour control when ``spec`` asks for
+    it (``ccc_pi``: :class:`controllers.contouring.CrossCoupled` with the ``ccc.*`` settings);
+    else ``controllers`` as they are."""
+    spec = controller_spec.parse(spec, "controller")
+    if not spec.two_axis:
+        return controllers
+    from controllers.contouring import CrossCoupled
+
+    if len(controllers) != 2:
+        raise MicrolatheError(f"--controller {spec.name} couples the two axes of a path: use "
+                              "it with --trajectory circle or a part program")
+    try:
+        return CrossCoupled(controllers, **dict(kwargs or {})).controllers
+    except ValueError as err:
+        raise MicrolatheError(f"{spec.name}: {err}") from None
 
 
 def _make_base(spec: ControllerSpec, machine: Machine, config: RunConfig, kwargs,
@@ -241,8 +290,12 @@ def _prepare(trajectory: str, controller, *, axis: str = "x", duration_s=None,
     config = settings.run_config(
         machine, duration_s if duration_s is not None else traj.default_duration_s)
     axes = AXES if traj.two_axis else (axis,)
+    if spec.two_axis and not traj.two_axis:
+        raise MicrolatheError(f"--controller {spec.name} couples the two axes of a path: use "
+                              "it with --trajectory circle or a part program")
     if drives is None:
-        drives = identify_drives(spec, machine, config, axes)
+        drives = identify_drives(spec, machine, config, axes,
+                                 settings.controller_kwargs("ff"))
     ctl_kwargs = settings.controller_kwargs(spec)
     controllers = {}
     with warnings.catch_warnings(record=True) as w:
@@ -254,7 +307,9 @@ def _prepare(trajectory: str, controller, *, axis: str = "x", duration_s=None,
                                              learning=settings.controller_kwargs("ilc"),
                                              reference_period_s=traj.period_s,
                                              observer=settings.controller_kwargs("dob"),
-                                             axis=a, drive=drives.get(a))
+                                             axis=a, drive=drives.get(a),
+                                             feedforward=settings.controller_kwargs("ff"))
+        controllers = couple(spec, controllers, settings.controller_kwargs("ccc"))
     caught = sorted({str(x.message) for x in w})
     refs = traj.references(axis)
     return _Prepared(trajectory, spec.name, axes, machine, ServoLoop(machine, config),
@@ -486,15 +541,17 @@ def program_setup(path, controller, *, scale: float = 1.0,
                          max_duration_s=max_duration_s + margin, limits=limits)
     config = settings.run_config(machine, motion.time_s[-1])
     spec = controller_spec.parse(controller)
-    drives = identify_drives(spec, machine, config, AXES)
+    drives = identify_drives(spec, machine, config, AXES, settings.controller_kwargs("ff"))
     ctl_kwargs = settings.controller_kwargs(spec)
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         controllers = {a: make_controller(spec, machine, config, ctl_kwargs,
                                           learning=settings.controller_kwargs("ilc"),
                                           observer=settings.controller_kwargs("dob"),
-                                          axis=a, drive=drives.get(a))
+                                          axis=a, drive=drives.get(a),
+                                          feedforward=settings.controller_kwargs("ff"))
                        for a in AXES}
+        controllers = couple(spec, controllers, settings.controller_kwargs("ccc"))
     caught = sorted({str(x.message) for x in w}) + program.warnings
     return ProgramSetup(program, machine, motion, config, controllers, settings, caught,
                         limits)

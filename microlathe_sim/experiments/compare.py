@@ -52,9 +52,11 @@ def _tasks(many: list[tuple]) -> list:
 
 
 def applies(controller, trajectory: str) -> bool:
-    """Learning needs a periodic reference."""
-    return (not controller_spec.parse(controller).learns
-            or TRAJECTORIES[trajectory].period_s is not None)
+    """Learning needs a periodic reference; cross-coupling a two-axis path (the circle)."""
+    spec = controller_spec.parse(controller)
+    traj = TRAJECTORIES[trajectory]
+    return ((not spec.learns or traj.period_s is not None)
+            and (not spec.two_axis or traj.two_axis))
 
 
 def check_controllers(controllers) -> None:
@@ -78,12 +80,13 @@ def simulated_seconds(controllers, periods: int) -> float:
 
 
 def _drives(machine, controllers, run_fields) -> dict:
-    """The drive models of the hysteresis-compensated controllers among ``controllers``,
-    identified once on ``machine`` with the runs' settings (they do not depend on the base)."""
+    """The drive models of the hysteresis-compensated and feedforward controllers among
+    ``controllers``, identified once on ``machine`` with the runs' settings (they do not
+    depend on the base)."""
     from microlathe_sim.settings import Settings
 
     specs = [controller_spec.parse(c) for c in controllers]
-    wanted = [s for s in specs if s.hysteresis_compensated]
+    wanted = [s for s in specs if s.needs_drive_curve]
     if not wanted:
         return {}
     settings = Settings().with_run(**(run_fields or {}))

@@ -276,6 +276,7 @@ class ServoLoop:
         self.controllers = dict(controllers)
         for c in self.controllers.values():
             c.reset()
+        self._observers = self._hand_over(references)
         self._rec = {a: {k: np.zeros(n) for k in ("measured", "true", "command", "move")}
                      for a in AXES}
         self._modes = {a: np.zeros(n, dtype=np.int8) for a in AXES}
@@ -292,6 +293,39 @@ class ServoLoop:
         self.k = 0
         self._wall = 0.0
         self._open = True
+
+    def _hand_over(self, references: Mapping[str, Reference]) -> list:
+        """Give each controller, and each controller a wrapper holds as ``base``, what it
+        asks for: ``set_reference_ahead(reference_ahead)`` receives its axis's reference as a
+        function of time (the trajectory's function, or the sampled reference interpolated,
+        held at its ends: an NC plan); an ``observe_axes(measured)`` is returned, to be
+        called with every axis's encoder reading before the updates of each sample. A
+        controller that has neither is called as before."""
+        observers, seen = [], set()
+        for a, ctl in self.controllers.items():
+            ahead = self._ahead_function(references.get(a, 0.0), a)
+            layer, depth = ctl, 0
+            while layer is not None and depth < 32:
+                hook = getattr(layer, "set_reference_ahead", None)
+                if callable(hook):
+                    hook(ahead)
+                observe = getattr(layer, "observe_axes", None)
+                if callable(observe) and id(layer) not in seen:
+                    seen.add(id(layer))
+                    observers.append(observe)
+                layer, depth = getattr(layer, "base", None), depth + 1
+        return observers
+
+    def _ahead_function(self, spec: Reference, axis: str):
+        """``reference_ahead(t)`` of ``axis``: its function where it has one, else its
+        samples (the live array: a warp's rewritten samples included) interpolated."""
+        if callable(spec):
+            def ahead(t, spec=spec):
+                t = np.asarray(t, dtype=float)
+                return np.broadcast_to(np.asarray(spec(t), dtype=float), t.shape)
+            return ahead
+        ref, times = self._ref[axis], self.time_s
+        return lambda t: np.interp(t, times, ref)
 
     @property
     def done(self) -> bool:
@@ -355,6 +389,8 @@ class ServoLoop:
                     self._ref[a][k] = got[a]
             if "spindle_v" in got and self._volts is not None:
                 self._volts[k] = got["spindle_v"]
+        for observe in self._observers:  # a coupled controller sees every axis first
+            observe(measured)
         for a in AXES:
             ctl = self.controllers.get(a)
             if ctl is None:
