@@ -11,7 +11,11 @@ of eq. 10), ``analysis`` (closed-loop poles and margins against the sampled eq. 
 ``learning`` (iterative learning around any controller), ``adaptive`` (eq. 10 identified
 online by RLS; the adaptive RM and PI), ``observer`` (a disturbance observer) and
 ``hysteresis`` (Prandtl-Ishlinskii models, their inverse, the step-feed drive's per-cycle
-model and its compensation). It imports numpy and scipy only, never the simulator
+model and its compensation), ``feedforward`` (velocity and acceleration feedforward with
+preview of the reference, through eq. 10's inverse and the drive's curve) and ``contouring``
+(cross-coupled contour control of two axes). A controller that has ``set_reference_ahead``
+or ``observe_axes`` is handed the reference ahead or every axis's reading by the servo loop.
+It imports numpy and scipy only, never the simulator
 (``microlathe_sim``), MuJoCo or rerun: any layer of the simulator may import it.
 """
 
