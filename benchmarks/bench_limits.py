@@ -1,10 +1,11 @@
-"""Benchmark: what limits issue 17's targets, one idealisation of the machine at a time.
+"""Benchmark: what limits the controllers' targets, one idealisation of the machine at a time.
 
     python benchmarks/bench_limits.py [--targets sine,circle,linear] [--variants A,B,...]
-                                      [--periods 10] [--json]
+                                      [--controllers C,D,...] [--periods 10] [--json]
 
-Each target's controller (sine and circle: pi_ilc after ``--periods`` periods; linear: pi and
-rm_adaptive) runs on the shipped machine (baseline) and with one mechanism removed at a time:
+Each target's controllers (sine and circle: pi_ilc after ``--periods`` periods, and the
+feedforward and cross-coupled ones; linear: pi, rm_adaptive and pi_ff; ``--controllers``
+picks some) run on the shipped machine (baseline) and with one mechanism removed at a time:
 no command latency, a 1 nm encoder, rigid contacts (no pre-sliding), no PZT hysteresis, no
 fine mode (every move a step) or a wider one, a 10x stiffer PZT, a tenth of the guide friction;
 then all of the first four together. The mechanism whose removal moves a figure most is what
@@ -38,9 +39,9 @@ VARIANTS = {  # name -> (registry settings, RunConfig overrides)
     "all four": (dict(IDEAL), {"command_latency_s": 0.0}),
 }
 TARGETS = {  # trajectory -> (controllers, figure, target [um])
-    "sine": (("pi_ilc",), "last-period RMS", 0.0625),
-    "circle": (("pi_ilc",), "last-period max radial", 0.1),
-    "linear": (("pi", "rm_adaptive"), "max after 0.1 s", 0.3),
+    "sine": (("pi_ilc", "pi_ff", "pi_ff_ilc"), "last-period RMS", 0.0625),
+    "circle": (("pi_ilc", "ccc_pi", "ccc_pi_ff"), "last-period max radial", 0.1),
+    "linear": (("pi", "rm_adaptive", "pi_ff"), "max after 0.1 s", 0.3),
 }
 
 
@@ -57,9 +58,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--targets", default="sine,circle,linear")
     ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--controllers", default="")
     ap.add_argument("--periods", type=int, default=10)
     ap.add_argument("--json", action="store_true")
     opts = ap.parse_args()
+    picked = [c for c in opts.controllers.split(",") if c]
     targets = [t for t in opts.targets.split(",") if t]
     variants = [v for v in opts.variants.split(",") if v]
     for name in targets:
@@ -73,7 +76,7 @@ def main() -> int:
     for traj in targets:
         ctrls, label, target = TARGETS[traj]
         duration = {"sine": 1.0, "circle": 2.0}.get(traj)
-        for c in ctrls:
+        for c in [c for c in ctrls if not picked or c in picked]:
             rows = out.setdefault(traj, {}).setdefault(c, {})
             for v in variants:
                 settings, overrides = VARIANTS[v]

@@ -16,10 +16,15 @@ monolithic loop it replaced: ``--baseline-rev REV`` (default the last commit bef
 change) loads that revision's ``microlathe_sim/servo.py`` with ``git show``, rewrites its imports
 to today's modules and runs it interleaved with the rest, on the same compiled model (skipped
 outside a git checkout). ``external loop`` is a user's own loop over ``step_command()``.
+``wrappers``: the loop's wall time following the circle with PI on both axes, against the same
+with the feedforward (``Feedforward``, the drive's curve from the design's model) and with the
+feedforward cross-coupled (``CrossCoupled``): what the wrappers and the loop's hand-over of the
+reference ahead cost, in per cent of the servo loop (``--wrappers-only`` measures this alone).
 
 The runs are interleaved ``--repeat`` times and medians compared, so machine noise hits all alike.
 
-    python benchmarks/bench_servo.py [--duration 2] [--repeat 5] [--baseline-rev REV] [--json]
+    python benchmarks/bench_servo.py [--duration 2] [--repeat 5] [--baseline-rev REV]
+                                     [--wrappers-only] [--json]
 """
 
 from __future__ import annotations
@@ -135,15 +140,66 @@ def servo_external(machine: Machine, duration_s: float) -> float:
     return loop.result().sim_s / wall
 
 
+def servo_wrapped(machine: Machine, duration_s: float, wrap: str) -> float:
+    """Wall time [s] of the loop following the circle with PI on both axes, ``wrap`` = "none",
+    "ff" (each PI in a Feedforward) or "ccc" (those cross-coupled)."""
+    from controllers import PI
+    from controllers.contouring import CrossCoupled
+    from controllers.feedforward import Feedforward
+    from microlathe_sim.experiments.trajectories import circle_x, circle_z
+
+    cfg = RunConfig(duration_s=duration_s)
+    limit = full_stroke_command(machine, cfg)
+    ctls = {a: PI(output_limit=limit) for a in AXES}
+    if wrap in ("ff", "ccc"):
+        ctls = {a: Feedforward(c, latency_s=machine.design.drive_command_latency_s)
+                for a, c in ctls.items()}
+    if wrap == "ccc":
+        ctls = CrossCoupled(ctls, 1.0).controllers
+    loop = ServoLoop(machine, cfg)
+    t0 = time.perf_counter()
+    loop.run(ctls, references={"x": circle_x, "z": circle_z})
+    return time.perf_counter() - t0
+
+
+def wrapper_costs(machine: Machine, duration_s: float, repeat: int) -> dict:
+    """Median wall time of each wrapping and its cost over the bare PI, in per cent."""
+    walls = {w: [] for w in ("none", "ff", "ccc")}
+    servo_wrapped(machine, 0.05, "ccc")  # warm up
+    for _ in range(repeat):
+        for w in walls:
+            walls[w].append(servo_wrapped(machine, duration_s, w))
+    med = {w: statistics.median(v) for w, v in walls.items()}
+    return {"wall_s": med, "runs": walls,
+            "ff_cost_pct": 100.0 * (med["ff"] / med["none"] - 1.0),
+            "ccc_ff_cost_pct": 100.0 * (med["ccc"] / med["none"] - 1.0)}
+
+
+def print_wrappers(w: dict) -> None:
+    m = w["wall_s"]
+    print(f"wrappers, circle, PI     wall {m['none']:.3f} s; Feedforward {m['ff']:.3f} s "
+          f"({w['ff_cost_pct']:+.2f} %); CrossCoupled(Feedforward) {m['ccc']:.3f} s "
+          f"({w['ccc_ff_cost_pct']:+.2f} %)  (target < 5 %)")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
     p.add_argument("--repeat", type=int, default=5, help="interleaved repetitions")
     p.add_argument("--baseline-rev", default="29abca2", metavar="REV",
                    help="git revision of the monolithic loop to compare (default 29abca2)")
+    p.add_argument("--wrappers-only", action="store_true",
+                   help="measure only the wrappers' cost (Feedforward, CrossCoupled)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
     machine = Machine.load()
+    if args.wrappers_only:
+        w = wrapper_costs(machine, args.duration, args.repeat)
+        if args.json:
+            print(json.dumps(w, indent=2))
+        else:
+            print_wrappers(w)
+        return
     rigid = Machine.load(params=MachineParams(guide_presliding_um=0.0))
     # friction variants: (label, machine, friction mode); each against its own model's replay
     variants = [("default", machine, "native"), ("presliding_off", rigid, "native"),
@@ -180,6 +236,7 @@ def main() -> None:
         "step_api_cost_pct": (100.0 * (med(rl) / variant_out["presliding_off"]["servo_rtf"] - 1.0)
                               if rl else None),
         "runs": {"bare_rest": rb, "external": re_, "legacy": rl, **runs},
+        "wrappers": wrapper_costs(machine, args.duration, args.repeat),
     }
     if args.json:
         print(json.dumps(out, indent=2))
@@ -204,6 +261,7 @@ def main() -> None:
               "(wall time over the monolithic loop, rigid contacts; target <= 2 %)")
     else:
         print(f"monolithic loop          not measured (no git revision {args.baseline_rev})")
+    print_wrappers(out["wrappers"])
 
 
 if __name__ == "__main__":
