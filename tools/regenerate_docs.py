@@ -21,7 +21,9 @@ each one's worst case, ``compare --robustness``: the better part of the hour), `
 same without the worst cases: minutes, but COMPARE.md then loses its robustness section, so
 only when named), ``machining`` (``machine --compare`` of the finishing
 pass), ``drive`` (``feed`` and ``hold``), ``drive_curve`` (the hysteresis experiment),
-``analysis`` (the linear analysis of RM's discretisations: no simulation), ``studies`` (the
+``analysis`` (the linear analysis of RM's discretisations: no simulation), ``contouring`` (the
+targets of the feedforward and cross-coupled controllers and what limits them: the
+benchmarks ``bench_controllers.py`` and ``bench_limits.py``, half an hour), ``studies`` (the
 specs of ``STUDIES``).
 """
 
@@ -138,6 +140,114 @@ def run_drive() -> None:
 def run_drive_curve() -> None:
     microlathe("drive-curve", "--axis", "x", "--band", "--out", "docs/results/drive_curve",
                "--json", json_out=RUNS / "drive_curve.json")
+
+
+CONTOURING_LIMITS = (("linear", "pi_ff", 10), ("circle", "ccc_pi_ff", 2), ("sine", "pi_ff_ilc", 10))
+"""What ``bench_limits.py`` measures for the contouring results: (target, controller, periods)."""
+
+
+def _bench(script: str, *args: str) -> dict:
+    cmd = [sys.executable, f"benchmarks/{script}", *args, "--json"]
+    print("$ python", " ".join(cmd[1:]), flush=True)
+    return json.loads(subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.PIPE,
+                                     text=True).stdout)
+
+
+def run_contouring() -> None:
+    """The targets (``bench_controllers.py``) and, for the feedforward and cross-coupled
+    controllers, what limits them (``bench_limits.py``, one mechanism at a time)."""
+    from microlathe_sim.machine import Machine
+
+    data = {"targets": _bench("bench_controllers.py"), "limits": {},
+            "latency_s": Machine.load().design.drive_command_latency_s}
+    for target, controller, periods in CONTOURING_LIMITS:
+        got = _bench("bench_limits.py", "--targets", target, "--controllers", controller,
+                     "--periods", str(periods))
+        data["limits"].setdefault(target, {})[controller] = {"periods": periods,
+                                                             "rows": got[target][controller]}
+    (RESULTS_DIR / "contouring").mkdir(parents=True, exist_ok=True)
+    (RESULTS_DIR / "contouring" / "contouring.json").write_text(json.dumps(data, indent=2)
+                                                                + "\n")
+
+
+TARGET_UM = {"sine": 0.0625, "circle": 0.1, "linear": 0.3}
+FIGURE_NAME = {"sine": "last-period RMS error", "circle": "last-period max radial error",
+               "linear": "max error after 0.1 s, reversal included"}
+FEEDBACK_ONLY = ("pi", "rm", "pi_ilc", "rm_ilc", "pi_hc", "rm_hc", "rm_adaptive", "pi_adaptive",
+                 "pi_dob", "rm_dob")
+
+
+def render_contouring() -> dict[Path, str]:
+    """The targets met or their limit: every controller's figure, the best before and with
+    the feedforward and cross-coupled controllers, and what limits those one mechanism at a
+    time (from ``contouring/contouring.json``)."""
+    from microlathe_sim.experiments.trajectories import LINEAR_SPEED_UM_S, reversal_bound_um
+
+    data = _load(RESULTS_DIR / "contouring" / "contouring.json")
+    t = data["targets"]
+    period = 0.005
+    latency = data["latency_s"]
+    dv = 2 * LINEAR_SPEED_UM_S
+    feedback_bound = reversal_bound_um(dv, period)
+    ideal = dv * latency * (period - latency) / period
+    lines = [
+        "# Contouring: the targets met or their limit",
+        "",
+        "Rendered by `python tools/regenerate_docs.py --only contouring` from "
+        "`contouring/contouring.json`, written by `python benchmarks/bench_controllers.py "
+        "--json` and `python benchmarks/bench_limits.py --json` on the shipped machine (5 ms "
+        "servo, its command latency, 62.5 nm encoders, friction and pre-sliding); sine and "
+        f"circle after {t['periods']} periods.",
+        "",
+        "| test | figure | target [um] | best without preview | best with feedforward or "
+        "cross-coupling | met |",
+        "|---|---|---|---|---|---|",
+    ]
+    for test in ("sine", "circle", "linear"):
+        figs = t[test]
+        old = {c: v for c, v in figs.items() if c in FEEDBACK_ONLY}
+        new = {c: v for c, v in figs.items() if c not in FEEDBACK_ONLY}
+        if not old or not new:
+            continue
+        bo, bn = min(old, key=old.get), min(new, key=new.get)
+        met = "yes" if min(figs.values()) <= TARGET_UM[test] else "no"
+        lines.append(f"| {test} | {FIGURE_NAME[test]} | {TARGET_UM[test]:g} | `{bo}` "
+                     f"{old[bo]:.3f} | `{bn}` {new[bn]:.3f} | {met} |")
+    lines += ["", "Every controller measured:", "",
+              "| controller | sine RMS [um] | circle radial max [um] | linear max [um] | "
+              "linear reversal peak [um] |", "|---|---|---|---|---|"]
+    names = list(dict.fromkeys([*t["sine"], *t["circle"], *t["linear"]]))
+
+    def cell(test, c):
+        v = t[test].get(c)
+        return "" if v is None else f"{v:.3f}"
+
+    for c in names:
+        lines.append(f"| `{c}` | {cell('sine', c)} | {cell('circle', c)} | "
+                     f"{cell('linear', c)} | {cell('linear_reversal', c)} |")
+    lines += ["", f"The linear test's reversal: any loop that only reacts errs there by at "
+              f"least dv x T = {feedback_bound:.3f} um (dv = {dv:g} um/s, T = 5 ms); an exact "
+              "feedforward on an ideal delayed integrator still errs by dv tau (T - tau) / T = "
+              f"{ideal:.3f} um at the sample the reversal falls on (tau = {1e3 * latency:g} ms, "
+              "the command latency: the slide moves between the instants tau after each "
+              "sample, `tests/test_feedforward.py`).", ""]
+    for test, per in data["limits"].items():
+        for c, got in per.items():
+            rows = got["rows"]
+            base = rows["baseline"]
+            lines += [f"What limits `{c}` on the {test} test ({FIGURE_NAME[test]}, "
+                      f"{got['periods']} periods where periodic), one mechanism removed at a "
+                      "time:", "", "| machine | figure [um] | change |", "|---|---|---|"]
+            for v, x in rows.items():
+                rel = "" if v == "baseline" else f"{100 * (x / base - 1):+.0f} %"
+                lines.append(f"| {v} | {x:.3f} | {rel} |")
+            single = {v: x for v, x in rows.items() if v not in ("baseline", "all four")}
+            worst = min(single, key=single.get)
+            lines += ["", f"The largest single gain: {worst}, {base:.3f} -> "
+                      f"{single[worst]:.3f} um; all four idealisations together: "
+                      f"{rows.get('all four', float('nan')):.3f} um "
+                      f"(target {TARGET_UM[test]:g}).", ""]
+    return {RESULTS_DIR / "contouring.md": "\n".join(lines).rstrip() + "\n"}
 
 
 FIT_ARGS = ("examples/logs/fit_a.csv", "examples/logs/fit_b.csv", "--params",
@@ -446,6 +556,8 @@ RESULTS: dict[str, Result] = {
     "drive": Result(run_drive, render_drive, "microlathe feed (4 runs), microlathe hold"),
     "drive_curve": Result(run_drive_curve, render_drive_curve, "microlathe drive-curve"),
     "analysis": Result(None, render_analysis, "(no command: controllers.closed_loop)"),
+    "contouring": Result(run_contouring, render_contouring,
+                         "python benchmarks/bench_controllers.py, bench_limits.py"),
     "fit": Result(run_fit, render_fit, "microlathe fit (the README's worked example)"),
     "studies": Result(run_studies, render_studies,
                       "microlathe study studies/{" + ",".join(STUDIES) + "}.toml"),
@@ -546,6 +658,7 @@ QUOTES = [
           (("Friction and fine positioning", ()),), False),
     Quote("docs/controllers.md", "compare", "docs/results/compare/COMPARE.md", (("", ()),)),
     Quote("docs/controllers.md", "analysis", "docs/results/analysis.md", (("", ()),)),
+    Quote("docs/controllers.md", "contouring", "docs/results/contouring.md", (("", ()),)),
     Quote("docs/machine.md", "drive", "docs/results/drive.md", (("", ()),)),
     Quote("docs/machine.md", "drive_curve", "docs/results/drive_curve.md", (("", ()),)),
     Quote("docs/fit.md", "fit", "docs/results/fit/FIT.md", (("Values", ()), ("Validation", ()))),

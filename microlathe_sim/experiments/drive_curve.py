@@ -64,13 +64,15 @@ def fit_drive(d_um, moves_um, *, command_gain_um: float, fine_threshold_um: floa
     d = np.asarray(d_um, dtype=float)
     m = np.maximum(np.asarray(moves_um, dtype=float), 0.0)  # a move backwards is noise
     fine = d < fine_threshold_um
-    if fine.sum() < 1 or (~fine).sum() < 2:
+    if (fine.sum() < 1 and fine_threshold_um > 0) or (~fine).sum() < 2:
         raise ValueError("the ladder needs fine moves and at least two steps")
-    fine_gain = float(d[fine] @ m[fine] / (d[fine] @ d[fine]))
+    # no fine mode (a threshold of 0): every move is a step, the fine gain is never used
+    fine_gain = float(d[fine] @ m[fine] / (d[fine] @ d[fine])) if fine.any() else 1.0
     thresholds = np.linspace(0.0, full_step_um, STEP_THRESHOLDS, endpoint=False)
     step = fit_play_model(d[~fine], m[~fine], thresholds)
     return StepFeedModel(command_gain_um=command_gain_um, fine_threshold_um=fine_threshold_um,
-                         fine_gain=fine_gain, fine_max_move_um=float(m[fine].max()),
+                         fine_gain=fine_gain,
+                         fine_max_move_um=float(m[fine].max()) if fine.any() else 0.0,
                          step=step, full_step_um=full_step_um)
 
 
