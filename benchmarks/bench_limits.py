@@ -40,7 +40,7 @@ VARIANTS = {  # name -> (registry settings, RunConfig overrides)
 }
 TARGETS = {  # trajectory -> (controllers, figure, target [um])
     "sine": (("pi_ilc", "pi_ff", "pi_ff_ilc"), "last-period RMS", 0.0625),
-    "circle": (("pi_ilc", "ccc_pi", "ccc_pi_ff"), "last-period max radial", 0.1),
+    "circle": (("pi_ilc", "pi_ff_ilc", "ccc_pi", "ccc_pi_ff"), "last-period max radial", 0.1),
     "linear": (("pi", "rm_adaptive", "pi_ff"), "max after 0.1 s", 0.3),
 }
 

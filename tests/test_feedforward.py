@@ -297,3 +297,20 @@ def test_the_command_line_runs_the_new_controllers_and_refuses_a_coupling_of_one
     bad = microlathe("run", "--trajectory", "linear", "--controller", "pi", "--set",
                      "ccc.gain=1", check=False)
     assert bad.returncode == 2 and "ccc_pi" in bad.stderr
+
+
+def test_a_drive_without_fine_mode_is_fitted_from_its_steps_alone():
+    """``drive.fine_threshold_um=0`` (every move a step, a variant of bench_limits.py): the
+    drive's curve is fitted from the steps, and its inverse asks for the d whose step makes
+    the move (a linear curve of slope 1.2 here: d = move / 1.2 over the command gain)."""
+    from microlathe_sim.experiments.drive_curve import fit_drive
+
+    d = np.array([0.3, 0.6, 0.9, 1.2, 1.5])
+    model = fit_drive(d, 1.2 * d, command_gain_um=1.32, fine_threshold_um=0.0,
+                      full_step_um=1.68)
+    assert model.fine_max_move_um == 0.0
+    # the NNLS fit of an exactly linear curve: its weights sum to the slope to 1e-9
+    assert model.move_um(1.0) == pytest.approx(1.2, rel=1e-6)
+    want_um = 0.9
+    u = model.command_for(want_um / (model.command_gain_um * model.target_gain))
+    assert model.move_um(u * model.command_gain_um) == pytest.approx(want_um, rel=1e-6)

@@ -23,7 +23,7 @@ only when named), ``machining`` (``machine --compare`` of the finishing
 pass), ``drive`` (``feed`` and ``hold``), ``drive_curve`` (the hysteresis experiment),
 ``analysis`` (the linear analysis of RM's discretisations: no simulation), ``contouring`` (the
 targets of the feedforward and cross-coupled controllers and what limits them: the
-benchmarks ``bench_controllers.py`` and ``bench_limits.py``, half an hour), ``studies`` (the
+benchmarks ``bench_controllers.py`` and ``bench_limits.py``, most of an hour), ``studies`` (the
 specs of ``STUDIES``).
 """
 
@@ -142,7 +142,7 @@ def run_drive_curve() -> None:
                "--json", json_out=RUNS / "drive_curve.json")
 
 
-CONTOURING_LIMITS = (("linear", "pi_ff", 10), ("circle", "ccc_pi_ff", 2), ("sine", "pi_ff_ilc", 10))
+CONTOURING_LIMITS = (("linear", "pi_ff", 10), ("circle", "pi_ff_ilc", 10))
 """What ``bench_limits.py`` measures for the contouring results: (target, controller, periods)."""
 
 
