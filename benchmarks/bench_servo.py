@@ -16,10 +16,10 @@ monolithic loop it replaced: ``--baseline-rev REV`` (default the last commit bef
 change) loads that revision's ``microlathe_sim/servo.py`` with ``git show``, rewrites its imports
 to today's modules and runs it interleaved with the rest, on the same compiled model (skipped
 outside a git checkout). ``external loop`` is a user's own loop over ``step_command()``.
-``wrappers``: the loop's wall time following the circle with PI on both axes, against the same
-with the feedforward (``Feedforward``, the drive's curve from the design's model) and with the
-feedforward cross-coupled (``CrossCoupled``): what the wrappers and the loop's hand-over of the
-reference ahead cost, in per cent of the servo loop (``--wrappers-only`` measures this alone).
+``wrappers``: what the feedforward (``Feedforward`` around PI) and the cross-coupling
+(``CrossCoupled`` around those) cost, in per cent of the servo loop's time: the circle run once
+with both (the loop's wall time), then its samples replayed through each controller alone and
+the bare PI's time taken from theirs (``--wrappers-only`` measures this alone).
 
 The runs are interleaved ``--repeat`` times and medians compared, so machine noise hits all alike.
 
@@ -140,15 +140,13 @@ def servo_external(machine: Machine, duration_s: float) -> float:
     return loop.result().sim_s / wall
 
 
-def servo_wrapped(machine: Machine, duration_s: float, wrap: str) -> float:
-    """Wall time [s] of the loop following the circle with PI on both axes, ``wrap`` = "none",
-    "ff" (each PI in a Feedforward) or "ccc" (those cross-coupled)."""
+def _circle_controllers(machine: Machine, cfg: RunConfig, wrap: str) -> dict:
+    """PI on both axes, each in a Feedforward (``wrap`` "ff") and those cross-coupled
+    ("ccc"), or bare ("none")."""
     from controllers import PI
     from controllers.contouring import CrossCoupled
     from controllers.feedforward import Feedforward
-    from microlathe_sim.experiments.trajectories import circle_x, circle_z
 
-    cfg = RunConfig(duration_s=duration_s)
     limit = full_stroke_command(machine, cfg)
     ctls = {a: PI(output_limit=limit) for a in AXES}
     if wrap in ("ff", "ccc"):
@@ -156,30 +154,65 @@ def servo_wrapped(machine: Machine, duration_s: float, wrap: str) -> float:
                 for a, c in ctls.items()}
     if wrap == "ccc":
         ctls = CrossCoupled(ctls, 1.0).controllers
-    loop = ServoLoop(machine, cfg)
+    return ctls
+
+
+def _replay_s(ctls: dict, refs: dict, samples: dict, times) -> float:
+    """Wall time of the controllers' own work over a run's samples, as the loop calls them:
+    the hand-over, then per sample every ``observe_axes`` and each axis's ``update``."""
     t0 = time.perf_counter()
-    loop.run(ctls, references={"x": circle_x, "z": circle_z})
+    observers = []
+    for a, c in ctls.items():
+        c.reset()
+        for layer in (c, getattr(c, "base", None), getattr(getattr(c, "base", None), "base",
+                                                               None)):
+            if layer is None:
+                continue
+            if hasattr(layer, "set_reference_ahead"):
+                layer.set_reference_ahead(refs[a])
+            if hasattr(layer, "observe_axes"):
+                observers.append(layer.observe_axes)
+    r = {a: refs[a](times) for a in ctls}
+    for k in range(len(times)):
+        measured = {a: float(samples[a][k]) for a in ctls}
+        for obs in observers:
+            obs(measured)
+        for a, c in ctls.items():
+            c.update(float(r[a][k]), measured[a])
     return time.perf_counter() - t0
 
 
 def wrapper_costs(machine: Machine, duration_s: float, repeat: int) -> dict:
-    """Median wall time of each wrapping and its cost over the bare PI, in per cent."""
+    """What the wrappers cost, in per cent of the servo loop's time: the circle run once with
+    PI + Feedforward + CrossCoupled (the loop's wall time), then its samples replayed through
+    each controller alone, the median over ``repeat`` replays of the wrapped controllers'
+    time less the bare PI's, over the loop's."""
+    from microlathe_sim.experiments.trajectories import circle_x, circle_z
+
+    refs = {"x": circle_x, "z": circle_z}
+    cfg = RunConfig(duration_s=duration_s)
+    loop = ServoLoop(machine, cfg)
+    t0 = time.perf_counter()
+    result = loop.run(_circle_controllers(machine, cfg, "ccc"), references=refs)
+    loop_s = time.perf_counter() - t0
+    samples = {a: result.axes[a].measured_um for a in AXES}
     walls = {w: [] for w in ("none", "ff", "ccc")}
-    servo_wrapped(machine, 0.05, "ccc")  # warm up
     for _ in range(repeat):
         for w in walls:
-            walls[w].append(servo_wrapped(machine, duration_s, w))
+            walls[w].append(_replay_s(_circle_controllers(machine, cfg, w), refs, samples,
+                                      result.time_s))
     med = {w: statistics.median(v) for w, v in walls.items()}
-    return {"wall_s": med, "runs": walls,
-            "ff_cost_pct": 100.0 * (med["ff"] / med["none"] - 1.0),
-            "ccc_ff_cost_pct": 100.0 * (med["ccc"] / med["none"] - 1.0)}
+    return {"loop_wall_s": loop_s, "controllers_wall_s": med, "runs": walls,
+            "ff_cost_pct": 100.0 * (med["ff"] - med["none"]) / loop_s,
+            "ccc_ff_cost_pct": 100.0 * (med["ccc"] - med["none"]) / loop_s}
 
 
 def print_wrappers(w: dict) -> None:
-    m = w["wall_s"]
-    print(f"wrappers, circle, PI     wall {m['none']:.3f} s; Feedforward {m['ff']:.3f} s "
-          f"({w['ff_cost_pct']:+.2f} %); CrossCoupled(Feedforward) {m['ccc']:.3f} s "
-          f"({w['ccc_ff_cost_pct']:+.2f} %)  (target < 5 %)")
+    m = w["controllers_wall_s"]
+    print(f"wrappers, circle         loop {w['loop_wall_s']:.3f} s; the controllers' own time: "
+          f"PI {m['none']:.4f} s, Feedforward(PI) {m['ff']:.4f} s "
+          f"({w['ff_cost_pct']:+.2f} % of the loop), CrossCoupled(Feedforward(PI)) "
+          f"{m['ccc']:.4f} s ({w['ccc_ff_cost_pct']:+.2f} %)  (target < 5 %)")
 
 
 def main() -> None:
