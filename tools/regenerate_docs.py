@@ -173,6 +173,12 @@ def run_contouring() -> None:
 TARGET_UM = {"sine": 0.0625, "circle": 0.1, "linear": 0.3}
 FIGURE_NAME = {"sine": "last-period RMS error", "circle": "last-period max radial error",
                "linear": "max error after 0.1 s, reversal included"}
+MECHANISMS = {"no latency": "the command latency", "1 nm encoder": "the encoder's count",
+              "rigid contacts": "the contacts' pre-sliding, whose elastic lag a reversal "
+                                "must take up", "no hysteresis": "the PZT's hysteresis",
+              "no fine mode": "the fine mode", "fine mode to 1 um": "the fine mode's threshold",
+              "PZT 1e8 N/m": "the PZT's compliance", "friction 0.02": "the guide friction"}
+"""The mechanism each of ``bench_limits.py``'s variants removes."""
 FEEDBACK_ONLY = ("pi", "rm", "pi_ilc", "rm_ilc", "pi_hc", "rm_hc", "rm_adaptive", "pi_adaptive",
                  "pi_dob", "rm_dob")
 
@@ -235,18 +241,24 @@ def render_contouring() -> dict[Path, str]:
         for c, got in per.items():
             rows = got["rows"]
             base = rows["baseline"]
-            lines += [f"What limits `{c}` on the {test} test ({FIGURE_NAME[test]}, "
-                      f"{got['periods']} periods where periodic), one mechanism removed at a "
-                      "time:", "", "| machine | figure [um] | change |", "|---|---|---|"]
+            periods = "" if test == "linear" else f"after {got['periods']} periods, "
+            lines += [f"What limits `{c}` on the {test} test ({FIGURE_NAME[test]}; "
+                      f"{periods}one mechanism removed at a time):", "",
+                      "| machine | figure [um] | change |", "|---|---|---|"]
             for v, x in rows.items():
                 rel = "" if v == "baseline" else f"{100 * (x / base - 1):+.0f} %"
                 lines.append(f"| {v} | {x:.3f} | {rel} |")
             single = {v: x for v, x in rows.items() if v not in ("baseline", "all four")}
             worst = min(single, key=single.get)
+            target = TARGET_UM[test]
+            alone = [v for v, x in single.items() if x <= target]
+            verdict = (f"alone it meets the target: {MECHANISMS.get(worst, worst)} is the "
+                       "limit" if worst in alone else "no single mechanism's removal meets "
+                       "the target: the gap is theirs together")
             lines += ["", f"The largest single gain: {worst}, {base:.3f} -> "
-                      f"{single[worst]:.3f} um; all four idealisations together: "
-                      f"{rows.get('all four', float('nan')):.3f} um "
-                      f"(target {TARGET_UM[test]:g}).", ""]
+                      f"{single[worst]:.3f} um; {verdict}; all four idealisations together "
+                      f"(no latency, a 1 nm encoder, rigid contacts, no hysteresis): "
+                      f"{rows.get('all four', float('nan')):.3f} um (target {target:g}).", ""]
     return {RESULTS_DIR / "contouring.md": "\n".join(lines).rstrip() + "\n"}
 
 
