@@ -252,9 +252,10 @@ def render_contouring() -> dict[Path, str]:
             worst = min(single, key=single.get)
             target = TARGET_UM[test]
             alone = [v for v, x in single.items() if x <= target]
-            verdict = (f"alone it meets the target: {MECHANISMS.get(worst, worst)} is the "
-                       "limit" if worst in alone else "no single mechanism's removal meets "
-                       "the target: the gap is theirs together")
+            verdict = (f"alone it meets the target, so the limit is "
+                       f"{MECHANISMS.get(worst, worst)}" if worst in alone else
+                       "no single mechanism's removal meets the target: the gap is theirs "
+                       "together")
             lines += ["", f"The largest single gain: {worst}, {base:.3f} -> "
                       f"{single[worst]:.3f} um; {verdict}; all four idealisations together "
                       f"(no latency, a 1 nm encoder, rigid contacts, no hysteresis): "
