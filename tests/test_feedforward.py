@@ -314,3 +314,16 @@ def test_a_drive_without_fine_mode_is_fitted_from_its_steps_alone():
     want_um = 0.9
     u = model.command_for(want_um / (model.command_gain_um * model.target_gain))
     assert model.move_um(u * model.command_gain_um) == pytest.approx(want_um, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_compare_runs_the_feedforward_on_every_test_and_the_coupling_on_the_circle(tmp_path):
+    from microlathe_sim.experiments.compare import DEFAULT_CONTROLLERS
+    from tests.helpers import microlathe, strict_loads
+
+    assert {"pi_ff", "rm_ff", "pi_ff_ilc", "ccc_pi", "ccc_rm"} <= set(DEFAULT_CONTROLLERS)
+    out = microlathe("compare", "--controllers", "pi_ff,ccc_pi", "--periods", "1", "--out",
+                     tmp_path / "c", "--workers", "2", "--no-progress", "--json", timeout=600)
+    runs = strict_loads(out.stdout)["runs"]
+    assert {t for t, r in runs.items() if "pi_ff" in r} == {"linear", "step", "sine", "circle"}
+    assert {t for t, r in runs.items() if "ccc_pi" in r} == {"circle"}
