@@ -8,8 +8,9 @@ feedforward and cross-coupled ones; linear: pi, rm_adaptive and pi_ff; ``--contr
 picks some) run on the shipped machine (baseline) and with one mechanism removed at a time:
 no command latency, a 1 nm encoder, rigid contacts (no pre-sliding), no PZT hysteresis, no
 fine mode (every move a step) or a wider one, a 10x stiffer PZT, a tenth of the guide friction;
-then all of the first four together. The mechanism whose removal moves a figure most is what
-limits it. Prints one table per target; about 45 minutes for everything on one core.
+then the latency and the pre-sliding together, and all of the first four together. The
+mechanism whose removal moves a figure most is what limits it. Prints one table per target;
+about an hour for everything on one core.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ VARIANTS = {  # name -> (registry settings, RunConfig overrides)
     "fine mode to 1 um": ({"drive.fine_threshold_um": 1.0}, {}),
     "PZT 1e8 N/m": ({"pzt.stiffness_n_per_m": 1e8}, {}),
     "friction 0.02": ({"guide.friction": 0.02}, {}),
+    "no latency + rigid contacts": ({"guide.presliding_um": 0.0}, {"command_latency_s": 0.0}),
     "all four": (dict(IDEAL), {"command_latency_s": 0.0}),
 }
 TARGETS = {  # trajectory -> (controllers, figure, target [um])

@@ -248,7 +248,9 @@ def render_contouring() -> dict[Path, str]:
             for v, x in rows.items():
                 rel = "" if v == "baseline" else f"{100 * (x / base - 1):+.0f} %"
                 lines.append(f"| {v} | {x:.3f} | {rel} |")
-            single = {v: x for v, x in rows.items() if v not in ("baseline", "all four")}
+            single = {v: x for v, x in rows.items()
+                      if v not in ("baseline", "all four") and " + " not in v}
+            pairs = {v: x for v, x in rows.items() if " + " in v}
             worst = min(single, key=single.get)
             target = TARGET_UM[test]
             alone = [v for v, x in single.items() if x <= target]
@@ -259,7 +261,14 @@ def render_contouring() -> dict[Path, str]:
             lines += ["", f"The largest single gain: {worst}, {base:.3f} -> "
                       f"{single[worst]:.3f} um; {verdict}; all four idealisations together "
                       f"(no latency, a 1 nm encoder, rigid contacts, no hysteresis): "
-                      f"{rows.get('all four', float('nan')):.3f} um (target {target:g}).", ""]
+                      f"{rows.get('all four', float('nan')):.3f} um (target {target:g})."]
+            for v, x in pairs.items():
+                lines[-1] += (f" Two together, {v}: {x:.3f} um, "
+                              + ("which meets it: " + " and ".join(
+                                  MECHANISMS.get(m, m) for m in v.split(" + "))
+                                 + " are the limit together." if x <= target
+                                 else "which does not meet it."))
+            lines.append("")
     return {RESULTS_DIR / "contouring.md": "\n".join(lines).rstrip() + "\n"}
 
 
