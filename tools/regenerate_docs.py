@@ -174,8 +174,8 @@ TARGET_UM = {"sine": 0.0625, "circle": 0.1, "linear": 0.3}
 FIGURE_NAME = {"sine": "last-period RMS error", "circle": "last-period max radial error",
                "linear": "max error after 0.1 s, reversal included"}
 MECHANISMS = {"no latency": "the command latency", "1 nm encoder": "the encoder's count",
-              "rigid contacts": "the contacts' pre-sliding, whose elastic lag a reversal "
-                                "must take up", "no hysteresis": "the PZT's hysteresis",
+              "rigid contacts": "the contacts' pre-sliding (the elastic lag a reversal "
+                                "must take up)", "no hysteresis": "the PZT's hysteresis",
               "no fine mode": "the fine mode", "fine mode to 1 um": "the fine mode's threshold",
               "PZT 1e8 N/m": "the PZT's compliance", "friction 0.02": "the guide friction"}
 """The mechanism each of ``bench_limits.py``'s variants removes."""
@@ -256,8 +256,8 @@ def render_contouring() -> dict[Path, str]:
             alone = [v for v, x in single.items() if x <= target]
             verdict = (f"alone it meets the target, so the limit is "
                        f"{MECHANISMS.get(worst, worst)}" if worst in alone else
-                       "no single mechanism's removal meets the target: the gap is theirs "
-                       "together")
+                       "no single mechanism's removal meets the target: the gap is several "
+                       "mechanisms' together")
             lines += ["", f"The largest single gain: {worst}, {base:.3f} -> "
                       f"{single[worst]:.3f} um; {verdict}; all four idealisations together "
                       f"(no latency, a 1 nm encoder, rigid contacts, no hysteresis): "
