@@ -327,3 +327,16 @@ def test_compare_runs_the_feedforward_on_every_test_and_the_coupling_on_the_circ
     runs = strict_loads(out.stdout)["runs"]
     assert {t for t, r in runs.items() if "pi_ff" in r} == {"linear", "step", "sine", "circle"}
     assert {t for t, r in runs.items() if "ccc_pi" in r} == {"circle"}
+
+
+def test_a_hook_that_raises_is_one_line_naming_the_controller(machine):
+    from microlathe_sim.errors import MicrolatheError
+    from microlathe_sim.servo import RunConfig, ServoLoop
+
+    class Broken(UserProportional):
+        def observe_axes(self, measured):
+            raise KeyError("y")
+
+    with pytest.raises(MicrolatheError, match=r"controller Broken raised KeyError in "
+                                              r"observe_axes: 'y' at t=0 s"):
+        ServoLoop(machine, RunConfig(duration_s=0.02)).run({"x": Broken()})

@@ -308,7 +308,12 @@ class ServoLoop:
             while layer is not None and depth < 32:
                 hook = getattr(layer, "set_reference_ahead", None)
                 if callable(hook):
-                    hook(ahead)
+                    try:
+                        hook(ahead)
+                    except Exception as err:  # noqa: BLE001 - a (user's) controller: say where
+                        raise MicrolatheError(
+                            f"controller {type(layer).__name__} of axis {a} raised "
+                            f"{type(err).__name__} in set_reference_ahead: {err}") from None
                 observe = getattr(layer, "observe_axes", None)
                 if callable(observe) and id(layer) not in seen:
                     seen.add(id(layer))
@@ -390,7 +395,13 @@ class ServoLoop:
             if "spindle_v" in got and self._volts is not None:
                 self._volts[k] = got["spindle_v"]
         for observe in self._observers:  # a coupled controller sees every axis first
-            observe(measured)
+            try:
+                observe(measured)
+            except Exception as err:  # noqa: BLE001 - a (user's) controller failed: say where
+                owner = type(getattr(observe, "__self__", observe)).__name__
+                raise MicrolatheError(f"controller {owner} raised "
+                                      f"{type(err).__name__} in observe_axes: {err} at "
+                                      f"t={self.time_s[k]:g} s") from None
         for a in AXES:
             ctl = self.controllers.get(a)
             if ctl is None:
