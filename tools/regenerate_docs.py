@@ -237,6 +237,16 @@ def render_contouring() -> dict[Path, str]:
               f"{ideal:.3f} um at the sample the reversal falls on (tau = {1e3 * latency:g} ms, "
               "the command latency: the slide moves between the instants tau after each "
               "sample, `tests/test_feedforward.py`).", ""]
+    previews = t.get("linear_preview") or {}
+    if previews:
+        default_s = latency + period / 2
+        lines += ["`pi_ff`'s linear figure against its preview (`ff.preview_s`; the default is "
+                  f"the latency plus half a period, {1e3 * default_s:g} ms):", "",
+                  "| preview [ms] | max error after 0.1 s [um] |", "|---|---|"]
+        for key, v in previews.items():
+            ms = 1e3 * (default_s if key == "default" else float(key))
+            lines.append(f"| {ms:g}{' (default)' if key == 'default' else ''} | {v:.3f} |")
+        lines.append("")
     for test, per in data["limits"].items():
         for c, got in per.items():
             rows = got["rows"]
