@@ -16,10 +16,15 @@ monolithic loop it replaced: ``--baseline-rev REV`` (default the last commit bef
 change) loads that revision's ``microlathe_sim/servo.py`` with ``git show``, rewrites its imports
 to today's modules and runs it interleaved with the rest, on the same compiled model (skipped
 outside a git checkout). ``external loop`` is a user's own loop over ``step_command()``.
+``wrappers``: what the feedforward (``Feedforward`` around PI) and the cross-coupling
+(``CrossCoupled`` around those) cost, in per cent of the servo loop's time: the circle run once
+with both (the loop's wall time), then its samples replayed through each controller alone and
+the bare PI's time taken from theirs (``--wrappers-only`` measures this alone).
 
 The runs are interleaved ``--repeat`` times and medians compared, so machine noise hits all alike.
 
-    python benchmarks/bench_servo.py [--duration 2] [--repeat 5] [--baseline-rev REV] [--json]
+    python benchmarks/bench_servo.py [--duration 2] [--repeat 5] [--baseline-rev REV]
+                                     [--wrappers-only] [--json]
 """
 
 from __future__ import annotations
@@ -135,15 +140,99 @@ def servo_external(machine: Machine, duration_s: float) -> float:
     return loop.result().sim_s / wall
 
 
+def _circle_controllers(machine: Machine, cfg: RunConfig, wrap: str) -> dict:
+    """PI on both axes, each in a Feedforward (``wrap`` "ff") and those cross-coupled
+    ("ccc"), or bare ("none")."""
+    from controllers import PI
+    from controllers.contouring import CrossCoupled
+    from controllers.feedforward import Feedforward
+
+    limit = full_stroke_command(machine, cfg)
+    ctls = {a: PI(output_limit=limit) for a in AXES}
+    if wrap in ("ff", "ccc"):
+        ctls = {a: Feedforward(c, latency_s=machine.design.drive_command_latency_s)
+                for a, c in ctls.items()}
+    if wrap == "ccc":
+        ctls = CrossCoupled(ctls, 1.0).controllers
+    return ctls
+
+
+def _replay_s(ctls: dict, refs: dict, samples: dict, times) -> float:
+    """Wall time of the controllers' own work over a run's samples, as the loop calls them:
+    the hand-over, then per sample every ``observe_axes`` and each axis's ``update``."""
+    t0 = time.perf_counter()
+    observers = []
+    for a, c in ctls.items():
+        c.reset()
+        for layer in (c, getattr(c, "base", None), getattr(getattr(c, "base", None), "base",
+                                                               None)):
+            if layer is None:
+                continue
+            if hasattr(layer, "set_reference_ahead"):
+                layer.set_reference_ahead(refs[a])
+            if hasattr(layer, "observe_axes"):
+                observers.append(layer.observe_axes)
+    r = {a: refs[a](times) for a in ctls}
+    for k in range(len(times)):
+        measured = {a: float(samples[a][k]) for a in ctls}
+        for obs in observers:
+            obs(measured)
+        for a, c in ctls.items():
+            c.update(float(r[a][k]), measured[a])
+    return time.perf_counter() - t0
+
+
+def wrapper_costs(machine: Machine, duration_s: float, repeat: int) -> dict:
+    """What the wrappers cost, in per cent of the servo loop's time: the circle run once with
+    PI + Feedforward + CrossCoupled (the loop's wall time), then its samples replayed through
+    each controller alone, the median over ``repeat`` replays of the wrapped controllers'
+    time less the bare PI's, over the loop's."""
+    from microlathe_sim.experiments.trajectories import circle_x, circle_z
+
+    refs = {"x": circle_x, "z": circle_z}
+    cfg = RunConfig(duration_s=duration_s)
+    loop = ServoLoop(machine, cfg)
+    t0 = time.perf_counter()
+    result = loop.run(_circle_controllers(machine, cfg, "ccc"), references=refs)
+    loop_s = time.perf_counter() - t0
+    samples = {a: result.axes[a].measured_um for a in AXES}
+    walls = {w: [] for w in ("none", "ff", "ccc")}
+    for _ in range(repeat):
+        for w in walls:
+            walls[w].append(_replay_s(_circle_controllers(machine, cfg, w), refs, samples,
+                                      result.time_s))
+    med = {w: statistics.median(v) for w, v in walls.items()}
+    return {"loop_wall_s": loop_s, "controllers_wall_s": med, "runs": walls,
+            "ff_cost_pct": 100.0 * (med["ff"] - med["none"]) / loop_s,
+            "ccc_ff_cost_pct": 100.0 * (med["ccc"] - med["none"]) / loop_s}
+
+
+def print_wrappers(w: dict) -> None:
+    m = w["controllers_wall_s"]
+    print(f"wrappers, circle         loop {w['loop_wall_s']:.3f} s; the controllers' own time: "
+          f"PI {m['none']:.4f} s, Feedforward(PI) {m['ff']:.4f} s "
+          f"({w['ff_cost_pct']:+.2f} % of the loop), CrossCoupled(Feedforward(PI)) "
+          f"{m['ccc']:.4f} s ({w['ccc_ff_cost_pct']:+.2f} %)  (target < 5 %)")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
     p.add_argument("--repeat", type=int, default=5, help="interleaved repetitions")
     p.add_argument("--baseline-rev", default="29abca2", metavar="REV",
                    help="git revision of the monolithic loop to compare (default 29abca2)")
+    p.add_argument("--wrappers-only", action="store_true",
+                   help="measure only the wrappers' cost (Feedforward, CrossCoupled)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
     machine = Machine.load()
+    if args.wrappers_only:
+        w = wrapper_costs(machine, args.duration, args.repeat)
+        if args.json:
+            print(json.dumps(w, indent=2))
+        else:
+            print_wrappers(w)
+        return
     rigid = Machine.load(params=MachineParams(guide_presliding_um=0.0))
     # friction variants: (label, machine, friction mode); each against its own model's replay
     variants = [("default", machine, "native"), ("presliding_off", rigid, "native"),
@@ -180,6 +269,7 @@ def main() -> None:
         "step_api_cost_pct": (100.0 * (med(rl) / variant_out["presliding_off"]["servo_rtf"] - 1.0)
                               if rl else None),
         "runs": {"bare_rest": rb, "external": re_, "legacy": rl, **runs},
+        "wrappers": wrapper_costs(machine, args.duration, args.repeat),
     }
     if args.json:
         print(json.dumps(out, indent=2))
@@ -204,6 +294,7 @@ def main() -> None:
               "(wall time over the monolithic loop, rigid contacts; target <= 2 %)")
     else:
         print(f"monolithic loop          not measured (no git revision {args.baseline_rev})")
+    print_wrappers(out["wrappers"])
 
 
 if __name__ == "__main__":
