@@ -82,18 +82,20 @@ def test_recording_holds_every_series_equal_to_the_result(tmp_path, machine, cir
     clamp = _flat(column(chunks, "/run/cycle/z/clamp_engaged", "Scalars:scalars"))
     np.testing.assert_array_equal(clamp, res.trace.clamp_engaged["z"].astype(float))
     assert len(column(chunks, "/run/cycle/phase", "Scalars:scalars")) == steps
-    # the 3D scene: static geoms and body poses over time (slides magnified x100)
+    # the 3D scene: static geoms and body poses over time (the slides at 1:1; the tool-tip
+    # error magnified x100)
     assert column(chunks, "/run/scene/x_main/x_main_slide", "Boxes3D:half_sizes")
     assert column(chunks, "/run/scene/spindle/workpiece", "Cylinders3D:radii")
     pos = np.array(column(chunks, "/run/scene/x_main", "Transform3D:translation")).reshape(-1, 3)
     assert pos.shape == (n, 3)
     x0 = machine.model.body("x_main").pos[0]
-    np.testing.assert_allclose(pos[:, 0] - x0, res.axes["x"].true_um * 1e-6 * 100, atol=1e-6)
+    np.testing.assert_allclose(pos[:, 0] - x0, res.axes["x"].true_um * 1e-6, atol=1e-9)
     # the circle in the plane
     assert column(chunks, "/run/circle/reference", "LineStrips2D:strips")
     assert len(column(chunks, "/run/circle/position", "Points2D:positions")) == n
     assert "magnified x100 " in _scalar(column(chunks, "/run/scene/magnification",
                                                "TextDocument:text"))
+    assert column(chunks, "/run/scene/z_main/tool_tip_trail", "LineStrips3D:strips")
 
 
 def layout(path):
@@ -162,11 +164,12 @@ def test_circle_layout_every_view_shows_data_errors_apart(tmp_path, machine, cir
     views, chunks = check_layout(path)
     kinds = [v["kind"] for v in views]
     names = " | ".join(v["name"] for v in views)
-    assert kinds.count("3D") == 1 and kinds.count("2D") == 1
+    # the lathe and the close-up of the cut; the circle
+    assert kinds.count("3D") == 2 and kinds.count("2D") == 1
     # per axis a position and an error view; command, spindle, radial error; three cycle views
     assert kinds.count("TimeSeries") == 2 * 2 + 3 + 3
     for needle in ("x position", "z error", "circle, x across, z up", "radial error [um]",
-                   "command u (saturates at", "spindle speed", "slides x100)",
+                   "command u (saturates at", "spindle speed", "tool-tip error x100 ",
                    "phase and clamps", "PI run"):
         assert needle in names, needle
     # the error view's scale is the error's: the range holds the tracking error after 0.1 s
@@ -277,16 +280,11 @@ def test_view_without_a_display_says_how_to_open_it(tmp_path):
     assert missing.returncode == 2 and "does not exist" in missing.stderr
 
 
-def test_auto_magnification_keeps_the_lathe_together(machine, circle_run):
-    from microlathe_sim.output.recording import auto_magnification
+def test_error_magnification_shows_the_error_as_a_third_of_a_millimetre():
+    from microlathe_sim.output.views import error_magnification
 
-    def mag(reach_um):
-        res = circle_run.result
-        axes = {a: type(tr)(**{**tr.__dict__, "true_um": tr.true_um * 0 + reach_um})
-                for a, tr in res.axes.items()}
-        fake = type(res)(**{**res.__dict__, "axes": axes})
-        return auto_magnification([RecordedRun("/run", machine, fake)])
-
-    assert mag(40.0) == 50.0  # the circle: 40 um shows as 2 mm
-    assert mag(500.0) == 5.0  # a 0.5 mm cut: 2.5 mm
-    assert mag(0.01) == 1000.0 and mag(10000.0) == 1.0
+    # the 1-2-5 factor at or below 0.3 mm / p99.5 of |error|
+    assert error_magnification([np.full(10, 0.5)]) == 500.0  # 0.5 um: 0.25 mm
+    assert error_magnification([np.full(10, 3.0)]) == 100.0  # 3 um: 0.3 mm
+    assert error_magnification([np.zeros(3)]) == 10000.0
+    assert error_magnification([np.full(3, 1e4)]) == 1.0

@@ -137,6 +137,7 @@ def _runs(cuts, ctrls, compare: bool) -> list:
 
     return [RecordedRun(f"/{c}" if compare else "/run", cuts[c].experiment.machine,
                         cuts[c].experiment.result, program=cuts[c].experiment.program,
+                        motion=getattr(cuts[c].experiment, "motion", None),
                         cut=cuts[c], controller=cuts[c].metrics["controller"],
                         error_percentile=95.0)
             for c in ctrls]

@@ -241,7 +241,8 @@ def _run_program(args, outcome, settings) -> dict:
     write_traces(args, outcome, ex.result, settings, meta={"program": args.program})
     if args.rrd:
         record(args, outcome, recorded(ex.machine, ex.result, program=ex.program,
-                                       controller=ex.controller, error_percentile=95.0))
+                                       motion=ex.motion, controller=ex.controller,
+                                       error_percentile=95.0))
     return _run_result(ex, settings, program=args.program, scale=args.scale)
 
 

@@ -27,7 +27,6 @@ A default blueprint is saved in the recording.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,15 +39,13 @@ import rerun.blueprint as rrb
 from microlathe_sim.experiments.trajectories import (
     CIRCLE_CENTRE_UM,
     CIRCLE_RADIUS_UM,
-    radial_error_um,
 )
 from microlathe_sim.machine import AXES, Machine
-from microlathe_sim.output import palette
+from microlathe_sim.output import palette, views
 from microlathe_sim.servo.result import RunResult
 
 APPLICATION_ID = "microlathe"
 SERIES = ("reference", "measured", "true", "error", "command")
-CIRCLE_MAGNIFICATION = 20.0
 
 
 @dataclass(frozen=True)
@@ -62,6 +59,7 @@ class RecordedRun:
     circle: bool = False
     controller: str = ""  # palette key (pi, rm, rm_tustin, ...); "" or "none": open loop
     program: object | None = None  # an nc.Program: its path is logged beside the true path
+    motion: object | None = None  # the program's nc.Motion (its planned spindle speed)
     cut: object | None = None  # a machining.CutResult: surface and cutting forces
     error_from_s: float = 0.1  # the error view's scale from here on (a step: once arrived)
     error_percentile: float = 99.5  # ... and of which percentile of |error| (programs: 95,
@@ -80,18 +78,29 @@ def _rgba(rgba) -> list[int]:
 def log_scene_static(rec: rr.RecordingStream, machine: Machine, prefix: str,
                      magnification: float) -> None:
     """The lathe's geoms, static, each under its body's entity with its local pose."""
-    m = machine.model
     rec.log(f"{prefix}/scene", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(f"{prefix}/scene/magnification",
-            rr.TextDocument(f"Slide displacements are magnified x{magnification:g} in this "
-                            "3D view (the spindle's rotation is not). Lengths in metres."),
+            rr.TextDocument(f"The lathe moves at 1:1 (its true kinematics). The tool tip's "
+                            f"error (tool tip minus commanded path) is magnified x"
+                            f"{magnification:g} and drawn as the tool-tip trail, beside the "
+                            "commanded path (grey). Lengths in metres."),
             static=True)
+    _log_geoms(rec, machine, f"{prefix}/scene")
+
+
+def _log_geoms(rec: rr.RecordingStream, machine: Machine, base: str,
+               bodies: Sequence[str] | None = None, geoms: Sequence[str] | None = None) -> None:
+    """The visible geoms (of ``bodies``, or only ``geoms``), each under ``base/<body>``."""
+    m = machine.model
     for g in range(m.ngeom):
         if m.geom_group[g] > 2:
             continue
         body = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g]) or "world"
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
-        path = f"{prefix}/scene/{body}/{name}"
+        if (bodies is not None and body not in bodies) or (geoms is not None
+                                                            and name not in geoms):
+            continue
+        path = f"{base}/{body}/{name}"
         q = m.geom_quat[g]
         rec.log(path, rr.Transform3D(translation=m.geom_pos[g],
                                      quaternion=[q[1], q[2], q[3], q[0]]), static=True)
@@ -109,6 +118,38 @@ def log_scene_static(rec: rr.RecordingStream, machine: Machine, prefix: str,
         elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
             rec.log(path, rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], colors=color),
                     static=True)
+
+
+CLOSEUP_SCALE = 10.0
+"""The close-up's copy of the cut is drawn x10 about the tool's tip (the viewer clips what is
+nearer its eye than about 1 cm); seen from 10 x 3 mm it looks as a camera 3 mm away sees it."""
+CLOSEUP_GEOMS = ("workpiece", "chuck", "chuck_jaw", "diamond_tool", "tool_shank")
+
+
+def tool_tip_world(machine: Machine) -> np.ndarray:
+    tip, _ = tool_tip_local(machine)
+    m = machine.model
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    zm = m.body("z_main").id
+    return d.xpos[zm] + d.xmat[zm].reshape(3, 3) @ tip
+
+
+def log_closeup(rec: rr.RecordingStream, run: RecordedRun, idx, trans, quat) -> None:
+    """``P/closeup``: the work, the chuck and the tool at their true poses, drawn x10 about
+    the tool's tip (``P/closeup/world`` carries the scale), with the trail and the commanded
+    path beside the work."""
+    m = run.machine.model
+    base = f"{run.prefix}/closeup/world"
+    tip = tool_tip_world(run.machine)
+    rec.log(base, rr.Transform3D(translation=-CLOSEUP_SCALE * tip, scale=CLOSEUP_SCALE),
+            static=True)
+    _log_geoms(rec, run.machine, base, geoms=CLOSEUP_GEOMS)
+    for name in ("z_main", "spindle", "tool_holder"):
+        b = m.body(name).id
+        rec.send_columns(f"{base}/{name}", indexes=[idx[0]],
+                         columns=rr.Transform3D.columns(translation=trans[:, b],
+                                                        quaternion=quat[:, b]))
 
 
 def body_poses(machine: Machine, qpos: np.ndarray, magnification: float):
@@ -166,18 +207,130 @@ def command_limit(run: RecordedRun) -> float:
     return run.result.meta["command_limit"]
 
 
-def log_run(rec: rr.RecordingStream, run: RecordedRun, *, magnification: float) -> None:
-    """Every array of one run, columnar, under ``run.prefix``, each series with its style."""
+def _group(prefix: str) -> str:
+    """The tab a run's prefix belongs to (``/sine/pi`` -> ``/sine``; ``/run`` alone)."""
+    return prefix.rsplit("/", 1)[0] if prefix.count("/") > 1 else prefix
+
+
+@dataclass
+class Scales:
+    """What the views of a recording share, computed once from all its runs."""
+
+    error_k: float  # the 3D view's error magnification
+    circle: dict  # group -> (radial-error gain k, largest |radial error| [um])
+    programs: dict  # prefix -> views.ProgramView
+
+
+def scales(runs: Sequence[RecordedRun], magnification: float | None = None) -> Scales:
+    circle: dict[str, list] = {}
+    for r in runs:
+        if r.circle:
+            circle.setdefault(_group(r.prefix), []).append(
+                (r.result.axes["x"].true_um, r.result.axes["z"].true_um))
+    gains = {}
+    for g, xz in circle.items():
+        peak = views.max_radial_error_um(xz)
+        gains[g] = (views.circle_gain(peak), peak)
+    programs = {}
+    for r in runs:
+        if r.program is not None:
+            programs[r.prefix] = views.program_view(r.program, r.result.axes["x"].reference_um,
+                                                    r.result.axes["z"].reference_um)
+    if magnification is None:
+        errs = []
+        for r in runs:
+            if is_open_loop(r):
+                continue
+            keep = _settled(r, programs.get(r.prefix))
+            errs += [np.hypot(*[r.result.axes[a].error_um[keep] for a in active_axes(r)]
+                              + ([np.zeros(keep.sum())] if len(active_axes(r)) == 1 else []))]
+        magnification = views.error_magnification(errs)
+    return Scales(float(magnification), gains, programs)
+
+
+def _settled(run: RecordedRun, pv=None) -> np.ndarray:
+    """The samples an error scale is taken from: after ``error_from_s`` (a step once arrived)
+    and, in a program, on cutting (feed) moves only."""
+    t = run.result.time_s
+    keep = t >= min(run.error_from_s, t[-1])
+    if pv is not None and (~pv.rapid & keep).any():
+        keep &= ~pv.rapid
+    return keep
+
+
+def tool_tip_local(machine: Machine) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The diamond's cutting point in the frame of ``z_main`` (the body that carries the
+    spindle, translated by both slides) at the start pose [m], and each slide's direction of
+    motion in that frame."""
+    m = machine.model
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    g = m.geom("diamond_tool").id
+    tip = d.geom_xpos[g] - d.geom_xmat[g].reshape(3, 3)[:, 0] * m.geom_size[g][0]
+    zm = m.body("z_main").id
+    rot = d.xmat[zm].reshape(3, 3)
+    local = rot.T @ (tip - d.xpos[zm])
+    dirs = {a: rot.T @ d.xaxis[m.joint(f"{a}_main").id] for a in AXES}
+    return local, dirs
+
+
+def tool_tip_paths(run: RecordedRun, k: float):
+    """The commanded, true and magnified tool tip (n, 3) [m] in the frame of ``z_main``: the
+    tool is fixed and the work moves, so the tip relative to the work is the start pose minus
+    the slides' displacement. Magnified = commanded + k (true - commanded) = commanded + k e,
+    e the error (reference minus true) of each axis (0 on an axis not driven)."""
+    tip0, dirs = tool_tip_local(run.machine)
+    n = run.result.time_s.size
+    ref, true = np.zeros((n, 3)), np.zeros((n, 3))
+    for a in AXES:
+        if a not in run.result.axes:
+            continue
+        tr = run.result.axes[a]
+        t_um = tr.true_um
+        r_um = tr.reference_um if a in active_axes(run) and not is_open_loop(run) else t_um
+        ref += np.outer(r_um * 1e-6, dirs[a])
+        true += np.outer(t_um * 1e-6, dirs[a])
+    cmd, tru = tip0 - ref, tip0 - true
+    return cmd, tru, cmd + k * (tru - cmd)
+
+
+def log_tool_trail(rec: rr.RecordingStream, run: RecordedRun, idx, k: float, base: str
+                   ) -> None:
+    """The commanded path (grey) and the tool tip with its error magnified x``k`` (a trail and
+    a point over time) in the moving work's frame, from ``error_from_s`` on."""
+    cmd, _, mag = tool_tip_paths(run, k)
+    keep = run.result.time_s >= min(run.error_from_s, run.result.time_s[-1])
+    col = palette.color(run.controller or "none")
+    rec.log(f"{base}/commanded_path", rr.LineStrips3D(
+        [cmd[keep]], colors=[_hex(palette.REFERENCE_COLOR)], radii=[rr.Radius.ui_points(1.0)]),
+        static=True)
+    rec.log(f"{base}/tool_tip_trail", rr.LineStrips3D(
+        [mag[keep]], colors=[_hex(col)], radii=[rr.Radius.ui_points(1.5)]), static=True)
+    rec.send_columns(f"{base}/tool_tip", indexes=idx,
+                     columns=rr.Points3D.columns(positions=mag))
+    rec.log(f"{base}/tool_tip", rr.Points3D.from_fields(
+        colors=[_hex(col)], radii=[rr.Radius.ui_points(5.0)]), static=True)
+
+
+def log_run(rec: rr.RecordingStream, run: RecordedRun, *, magnification: float,
+            shared: Scales | None = None) -> None:
+    """Every array of one run, columnar, under ``run.prefix``, each series with its style.
+    The lathe moves at 1:1; ``magnification`` is the tool-tip error's in the 3D view."""
+    shared = shared or scales([run], magnification)
     p, res, mach = run.prefix, run.result, run.machine
     idx = _times(res)
     log_scene_static(rec, mach, p, magnification)
-    trans, quat = body_poses(mach, res.qpos, magnification)
+    trans, quat = body_poses(mach, res.qpos, 1.0)
     m = mach.model
     for b in range(1, m.nbody):
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
         rec.send_columns(f"{p}/scene/{name}", indexes=[idx[0]],
                          columns=rr.Transform3D.columns(translation=trans[:, b],
                                                         quaternion=quat[:, b]))
+    log_closeup(rec, run, idx, trans, quat)
+    if not is_open_loop(run):
+        for base in (f"{p}/scene/z_main", f"{p}/closeup/world/z_main"):
+            log_tool_trail(rec, run, idx, magnification, base)
     col, who = palette.color(run.controller or "none"), palette.name(run.controller or "none")
     lim = command_limit(run)
     for axis in active_axes(run):
@@ -212,9 +365,9 @@ def log_run(rec: rr.RecordingStream, run: RecordedRun, *, magnification: float) 
     if res.trace is not None and res.trace.time_s.size:
         log_cycle(rec, p, res)
     if run.circle:
-        log_circle(rec, run, idx)
+        log_circle(rec, run, idx, *shared.circle[_group(p)])
     if run.program is not None:
-        log_program(rec, run, idx)
+        log_program(rec, run, idx, shared.programs[p])
     if run.cut is not None:
         log_cut(rec, p, run.cut, magnification=magnification, color=col, who=who)
 
@@ -329,80 +482,136 @@ def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
                                                 (2 * np.pi)))
 
 
-def program_stretch(program) -> float:
-    """The factor on x (radius) that keeps the program-path view from being a sliver: a long
-    pass 10 um deep over 500 um would be one pixel high at 1:1. 1 when the path's x extent is
-    at least a quarter of its z extent; else the 1-2-5 factor that brings it near that."""
-    pts = np.vstack([seg.point(np.linspace(0.0, seg.length, 3)) for seg in program.segments
-                     if seg.kind != "dwell"] or [np.zeros((1, 2))])
-    ex, ez = np.ptp(pts[:, 0]), np.ptp(pts[:, 1])
-    if ex <= 0 or ez <= 0 or ex >= ez / 4:
-        return 1.0
-    return palette.nice_factor(ez / 4 / ex)
-
-
-def log_program(rec: rr.RecordingStream, run: RecordedRun, idx) -> None:
-    """The programmed path and the true tool path in the x-z plane [um]: z across, x down (as
-    LinuxCNC's preview of a front-tool lathe), x stretched when the path is long and shallow;
-    the contour error (distance from the programmed path) over time."""
+def log_program(rec: rr.RecordingStream, run: RecordedRun, idx, pv) -> None:
+    """The program view in the program's own coordinates, as LinuxCNC's Axis preview: program
+    Z across (Z+ to the right) and X down (a front-tool lathe) in mm, X a diameter under G7;
+    feeds solid and rapids dashed as separate entities; the stock and the finished part's
+    outlines; the true tool path and its position over time; the DRO per servo tick; the
+    contour error (distance from the programmed path) over time."""
     from microlathe_sim.nc import contour_error_um
 
     prefix, res, program = run.prefix, run.result, run.program
-    k = program_stretch(program)
-    strips = []
-    for seg in program.segments:
+    feeds, rapids = [], []
+    for seg, dia in zip(program.segments, pv.seg_diameter, strict=True):
         if seg.kind == "dwell":
             continue
-        n = max(2, int(np.ceil(seg.length / 0.5)) + 1) if seg.kind == "arc" else 2
-        pts = seg.point(np.linspace(0.0, seg.length, n))
-        strips.append(np.c_[pts[:, 1], k * pts[:, 0]])
-    rec.log(f"{prefix}/program/path", rr.LineStrips2D(strips, colors=[_hex(
-        palette.REFERENCE_COLOR)], radii=[rr.Radius.ui_points(1.0)]), static=True)
+        xz = views.program_mm(views.segment_points(seg), dia)
+        (rapids if seg.rapid else feeds).append(np.c_[xz[:, 1], xz[:, 0]])
+    lo, hi = program_bounds_mm(run, pv)
+    dash = 0.012 * float(np.max(hi - lo))
+    grey = _hex(palette.REFERENCE_COLOR)
+    rec.log(f"{prefix}/program/feeds", rr.LineStrips2D(
+        feeds, colors=[grey], radii=[rr.Radius.ui_points(1.2)],
+        labels=None), static=True)
+    rec.log(f"{prefix}/program/rapids", rr.LineStrips2D(
+        [d for r in rapids for d in views.dashes(r, dash)], colors=[_hex("#d9a300")],
+        radii=[rr.Radius.ui_points(0.8)]), static=True)
+    r_mm, length_mm = stock_mm(run.machine)
+    dia = bool(np.any(pv.seg_diameter))
+    sx = 2.0 if dia else 1.0
+    stock = np.array([[0.0, 0.0], [0.0, sx * r_mm], [-length_mm, sx * r_mm],
+                      [-length_mm, 0.0]])
+    rec.log(f"{prefix}/program/stock", rr.LineStrips2D(
+        [stock], colors=[_hex("#b08d57")], radii=[rr.Radius.ui_points(1.0)],
+        labels=[f"stock, {2 * r_mm:g} mm pin"]), static=True)
+    rec.log(f"{prefix}/program/spindle_axis", rr.LineStrips2D(
+        views.dashes(np.array([[-length_mm, 0.0], [0.0, 0.0]]), dash),
+        colors=[_hex("#666666")], radii=[rr.Radius.ui_points(0.6)]), static=True)
+    outline = views.part_outline_mm(program, pv.seg_diameter, r_mm, length_mm)
+    rec.log(f"{prefix}/program/part", rr.LineStrips2D(
+        [outline], colors=[_hex("#e8c07a")], radii=[rr.Radius.ui_points(1.5)],
+        labels=["finished part"]), static=True)
     x, z = res.axes["x"].true_um, res.axes["z"].true_um
+    xz = views.program_mm(np.c_[x, z], pv.diameter)
     col = palette.color(run.controller or "none")
-    rec.log(f"{prefix}/program/actual", rr.LineStrips2D([np.c_[z, k * x]], colors=[_hex(col)],
-                                                        radii=[rr.Radius.ui_points(1.5)]),
-            static=True)
+    rec.log(f"{prefix}/program/actual", rr.LineStrips2D(
+        [np.c_[xz[:, 1], xz[:, 0]]], colors=[_hex(col)], radii=[rr.Radius.ui_points(1.0)]),
+        static=True)
     rec.send_columns(f"{prefix}/program/position", indexes=idx,
-                     columns=rr.Points2D.columns(positions=np.c_[z, k * x]))
+                     columns=rr.Points2D.columns(positions=np.c_[xz[:, 1], xz[:, 0]]))
     rec.log(f"{prefix}/program/position", rr.Points2D.from_fields(
         colors=[_hex(col)], radii=[rr.Radius.ui_points(4.0)]), static=True)
+    rpm = res.spindle_speed_rpm
+    motion = run.motion
+    planned = None if motion is None else np.asarray(motion.spindle_rpm)
+    texts = ["```text\n" + views.dro_text(
+        pv, k, xz[k, 0], xz[k, 1], program, float(rpm[k]),
+        None if planned is None else float(planned[min(k, planned.size - 1)])) + "\n```"
+        for k in range(x.size)]
+    rec.send_columns(f"{prefix}/program/dro", indexes=idx,
+                     columns=rr.TextDocument.columns(text=texts,
+                                                     media_type=["text/markdown"] * len(texts)))
     _line(rec, f"{prefix}/program/contour_error_um", col,
           f"{palette.name(run.controller or 'none')} contour error", palette.WIDTHS["true"])
     rec.send_columns(f"{prefix}/program/contour_error_um", indexes=idx,
                      columns=rr.Scalars.columns(scalars=contour_error_um(program, x, z)))
 
 
-def log_circle(rec: rr.RecordingStream, run: RecordedRun, idx) -> None:
+def stock_mm(machine: Machine) -> tuple[float, float]:
+    """The pin's radius and stick-out [mm], from the model's workpiece cylinder."""
+    size = machine.model.geom_size[machine.model.geom("workpiece").id]
+    return 1e3 * float(size[0]), 2e3 * float(size[1])
+
+
+def program_bounds_mm(run: RecordedRun, pv) -> tuple[np.ndarray, np.ndarray]:
+    """The program view's fixed bounds, (Z, X) [mm] low and high: the whole path (rapids and
+    feeds) and the start pose, with a margin of a tenth of the larger extent."""
+    pts = [views.program_mm(np.zeros(2), bool(pv.diameter[0]) if pv.diameter.size else False)]
+    for seg, dia in zip(run.program.segments, pv.seg_diameter, strict=True):
+        if seg.kind != "dwell":
+            pts.append(views.program_mm(views.segment_points(seg, 5.0), dia))
+    allp = np.vstack([np.atleast_2d(p) for p in pts])[:, ::-1]  # (Z, X)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    pad = 0.1 * max(float(np.max(hi - lo)), 0.01)
+    return lo - pad, hi + pad
+
+
+def log_circle(rec: rr.RecordingStream, run: RecordedRun, idx, k: float, peak_um: float
+               ) -> None:
     """The circle in the x-z plane of the slides, x across and z up as in circle.png (rerun's
-    2D y axis points down, so z is drawn negated), the radial error magnified; the radial
-    error over time."""
+    2D y axis points down, so z is drawn negated): the reference, the true path, the radial
+    error magnified by ``k`` as a band about the reference (one segment per sample from the
+    reference out to R + k e, and its outline), guide rings at +/-0.5 and +/-1 um (where
+    they fit), a scale bar; the radial error over time."""
     prefix, res = run.prefix, run.result
     col = palette.color(run.controller or "none")
-    th = np.linspace(0, 2 * np.pi, 361)
-    cx, cz, r0 = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"], CIRCLE_RADIUS_UM
+    r0 = CIRCLE_RADIUS_UM
 
-    def up(x, z):
-        return np.c_[x, -np.asarray(z)]
+    def up(xz):
+        return np.c_[xz[:, 0], -xz[:, 1]]
 
-    rec.log(f"{prefix}/circle/reference",
-            rr.LineStrips2D([up(cx + r0 * np.cos(th), cz + r0 * np.sin(th))],
-                            colors=[_hex(palette.REFERENCE_COLOR)],
-                            radii=[rr.Radius.ui_points(1.0)]), static=True)
+    rec.log(f"{prefix}/circle/reference", rr.LineStrips2D(
+        [up(views.ring_xz(r0))], colors=[_hex(palette.REFERENCE_COLOR)],
+        radii=[rr.Radius.ui_points(1.0)]), static=True)
+    rings = []
+    for e in views.guide_rings_um(k):
+        for sign in (1.0, -1.0):
+            rings.append(up(views.ring_xz(r0 + sign * k * e)))
+    rec.log(f"{prefix}/circle/guide_rings", rr.LineStrips2D(
+        rings, colors=[_hex("#b0b0b0")], radii=[rr.Radius.ui_points(0.5)],
+        labels=[f"{'+' if i % 2 == 0 else '-'}{e:g} um"
+                for e in views.guide_rings_um(k) for i in range(2)]), static=True)
     x, z = res.axes["x"].true_um, res.axes["z"].true_um
     rec.log(f"{prefix}/circle/actual", rr.LineStrips2D(
-        [up(x, z)], colors=[_hex(palette.light(col))], radii=[rr.Radius.ui_points(1.0)]),
-        static=True)
-    er = radial_error_um(x, z)
-    ang = np.arctan2(z - cz, x - cx)
-    k = CIRCLE_MAGNIFICATION
-    rec.log(f"{prefix}/circle/radial_error",
-            rr.LineStrips2D([up(cx + (r0 + k * er) * np.cos(ang),
-                                cz + (r0 + k * er) * np.sin(ang))],
-                            colors=[_hex(col)], radii=[rr.Radius.ui_points(2.0)]),
-            static=True)
+        [up(np.c_[x, z])], colors=[_hex(palette.light(col, 0.6))],
+        radii=[rr.Radius.ui_points(0.5)]), static=True)
+    _, ring, outer, er = views.circle_band(x, z, k)
+    rec.log(f"{prefix}/circle/band", rr.LineStrips2D(
+        np.stack([up(ring), up(outer)], axis=1), colors=[_hex(palette.light(col, 0.5))],
+        radii=[rr.Radius.ui_points(0.5)]), static=True)
+    rec.log(f"{prefix}/circle/radial_error", rr.LineStrips2D(
+        [up(outer)], colors=[_hex(col)], radii=[rr.Radius.ui_points(1.2)]), static=True)
+    bar = views.scale_bar_um(k)
+    cx, cz = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"]
+    bx, bz = cx + 1.35 * r0, cz - 1.25 * r0
+    rec.log(f"{prefix}/circle/scale_bar", rr.LineStrips2D(
+        [up(np.array([[bx, bz], [bx, bz + k * bar]]))], colors=[_hex("#dddddd")],
+        radii=[rr.Radius.ui_points(2.0)], labels=[f"{bar:g} um error"]), static=True)
+    rec.log(f"{prefix}/circle/scale", rr.TextDocument(
+        f"{palette.name(run.controller or 'none')}: {views.circle_note(k, peak_um)}; this "
+        f"run's max |e| {np.max(np.abs(er)):.2f} um.\n\ngain: {k:g}"), static=True)
     rec.send_columns(f"{prefix}/circle/position", indexes=idx,
-                     columns=rr.Points2D.columns(positions=up(x, z)))
+                     columns=rr.Points2D.columns(positions=up(np.c_[x, z])))
     rec.log(f"{prefix}/circle/position", rr.Points2D.from_fields(
         colors=[_hex(col)], radii=[rr.Radius.ui_points(4.0)]), static=True)
     _line(rec, f"{prefix}/circle/radial_error_um", col,
@@ -412,15 +621,17 @@ def log_circle(rec: rr.RecordingStream, run: RecordedRun, idx) -> None:
 
 
 # -- the default layout ------------------------------------------------------------------------
-def _error_axis(members: Sequence[RecordedRun], axis: str) -> tuple[float, float]:
+def _error_axis(members: Sequence[RecordedRun], axis: str,
+                shared: Scales | None = None) -> tuple[float, float]:
     """(half-range, peak) of the error view: the errors after each run's ``error_from_s``
-    (tracking, or a step once arrived) at their own scale; the peak, if larger, is named."""
+    (tracking, or a step once arrived; in a program, on cutting moves only) at their own
+    scale; the peak, if larger, is named."""
     errs, peak = [], 0.0
     for r in members:
         if is_open_loop(r) or axis not in active_axes(r):
             continue
-        t, tr = r.result.time_s, r.result.axes[axis]
-        keep = t >= min(r.error_from_s, t[-1])
+        tr = r.result.axes[axis]
+        keep = _settled(r, shared.programs.get(r.prefix) if shared else None)
         errs += [tr.error_um[keep], tr.measured_error_um[keep]]
         whole = np.abs(np.r_[tr.error_um, tr.measured_error_um])  # the peak: the whole run
         peak = max(peak, float(np.max(whole[np.isfinite(whole)], initial=0.0)))
@@ -459,15 +670,26 @@ def scene_camera(machine: Machine) -> rrb.EyeControls3D:
                              eye_up=[0.0, 0.0, 1.0])
 
 
-def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Blueprint:
+def closeup_camera(machine: Machine, distance_m: float = 0.003) -> rrb.EyeControls3D:
+    """The close-up's eye, ``distance_m`` from the tool's tip (in the close-up's x10 drawing),
+    above and beyond the workpiece's free end on the operator's side, looking at the tip."""
+    direction = np.array([0.35, 0.55, 0.75])
+    eye = CLOSEUP_SCALE * distance_m * direction / np.linalg.norm(direction)
+    return rrb.EyeControls3D(position=eye.tolist(), look_target=[0.0, 0.0, 0.0],
+                             eye_up=[0.0, 0.0, 1.0])
+
+
+def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None,
+              shared: Scales | None = None) -> rrb.Blueprint:
     """The default layout, one tab per group of runs (one group for a single run; one per
     trajectory in reproduce, its controllers overlaid in their colours), plus a tab for the
     clamp/push cycle. Only views with data are made: the axes a run drove, error views for
     closed loops, circle or program views where there is one, the cut's views for a cut."""
+    shared = shared or scales(runs, magnification)
+    magnification = shared.error_k
     groups: dict[str, list[RecordedRun]] = {}
     for r in runs:
-        groups.setdefault(r.prefix.rsplit("/", 1)[0] if r.prefix.count("/") > 1 else r.prefix,
-                          []).append(r)
+        groups.setdefault(_group(r.prefix), []).append(r)
     tabs, cycle_tab = [], None
     for group, members in groups.items():
         first = members[0]
@@ -490,8 +712,10 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
                                              name=f"{title}: {a} position [um]{also}",
                                              contents=pos, plot_legend=_legend()))
             if ref:
-                lim, peak = _error_axis(members, a)
+                lim, peak = _error_axis(members, a, shared)
                 note = f", peaks to {peak:.3g} off scale" if peak > lim else ""
+                if any(r.program is not None for r in closed):
+                    note += ", scaled from cutting moves only"
                 middle.append(rrb.TimeSeriesView(
                     origin=group, name=f"{title}: {a} error, reference - position [um]"
                                        f" (+/-{lim:.3g}{note})",
@@ -510,25 +734,45 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
                                                       for r in members],
                                             plot_legend=_legend()))
         circles = [r for r in members if r.circle]
+        circle_views = []
         if circles:
-            right.append(rrb.Spatial2DView(
-                origin=group, name=f"{title}: circle, x across, z up [um]; radial error "
-                                   f"x{CIRCLE_MAGNIFICATION:g}",
-                contents=[f"+ {circles[0].prefix}/circle/reference"] +
-                         [f"+ {r.prefix}/circle/{k}" for r in circles
-                          for k in ("actual", "radial_error", "position")]))
+            k, peak = shared.circle[group]
+            c, half = CIRCLE_CENTRE_UM, views.CIRCLE_HALF_VIEW * CIRCLE_RADIUS_UM
+            bounds = rrb.VisualBounds2D(x_range=[c["x"] - half, c["x"] + half],
+                                        y_range=[-c["z"] - half, -c["z"] + half])
+            for r in circles:
+                circle_views.append(rrb.Spatial2DView(
+                    origin=group, name=f"{title}: {palette.name(r.controller or 'none')} "
+                                       f"circle, x across, z up [um]; radial error x{k:g}",
+                    contents=[f"+ {r.prefix}/circle/{q}" for q in
+                              ("reference", "guide_rings", "actual", "band", "radial_error",
+                               "scale_bar", "position")],
+                    visual_bounds=bounds))
             right.append(rrb.TimeSeriesView(
                 origin=group, name=f"{title}: radial error [um]",
                 contents=[f"+ {r.prefix}/circle/radial_error_um" for r in circles],
                 plot_legend=_legend()))
+            right.append(rrb.TextDocumentView(
+                origin=group, name=f"{title}: circle scale",
+                contents=[f"+ {circles[0].prefix}/circle/scale"]))
         programs = [r for r in members if r.program is not None]
+        program_views = []
         if programs:
-            k = program_stretch(programs[0].program)
-            stretch = f", x stretched x{k:g}" if k != 1 else ""
-            right.append(rrb.Spatial2DView(
-                origin=group, name=f"{title}: program path, z across, x down [um]{stretch}",
-                contents=[f"+ {r.prefix}/program/{k}" for r in programs
-                          for k in ("path", "actual", "position")]))
+            for r in programs:
+                pv = shared.programs[r.prefix]
+                lo, hi = program_bounds_mm(r, pv)
+                mode = "X diameter (G7)" if np.any(pv.seg_diameter) else "X radius"
+                program_views.append(rrb.Spatial2DView(
+                    origin=group, name=f"{title}: program, Z across (Z+ right), {mode} down "
+                                       "[mm]; feeds solid, rapids dashed",
+                    contents=[f"+ {r.prefix}/program/{q}" for q in
+                              ("stock", "spindle_axis", "part", "feeds", "rapids", "actual",
+                               "position")],
+                    visual_bounds=rrb.VisualBounds2D(x_range=[lo[0], hi[0]],
+                                                     y_range=[lo[1], hi[1]])))
+                program_views.append(rrb.TextDocumentView(
+                    origin=group, name=f"{title}: DRO ({palette.name(r.controller or 'none')})",
+                    contents=[f"+ {r.prefix}/program/dro"]))
             right.append(rrb.TimeSeriesView(
                 origin=group, name=f"{title}: contour error [um]",
                 contents=[f"+ {r.prefix}/program/contour_error_um" for r in programs],
@@ -545,12 +789,25 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float) -> rrb.Bluep
                 contents=[f"+ {r.prefix}/cutting/chip_thickness_um" for r in cuts],
                 plot_legend=_legend()))
         skin = f"; {_skin_name(cuts[0])}" if cuts else ""
+        closed_first = next((r for r in members if not is_open_loop(r)), None)
+        trail = (f"true motion 1:1; tool-tip error x{magnification:g} as a trail"
+                 if closed_first is not None else "true motion 1:1")
         scene = rrb.Spatial3DView(
-            origin=f"{first.prefix}/scene",
-            name=f"{title}: lathe 3D (slides x{magnification:g}{skin})",
+            origin=f"{first.prefix}/scene", name=f"{title}: lathe 3D ({trail}{skin})",
             eye_controls=scene_camera(first.machine))
-        tabs.append(rrb.Horizontal(scene, rrb.Vertical(*middle), rrb.Vertical(*right),
-                                   column_shares=[1.0, 1.3, 1.1], name=title))
+        close = rrb.Spatial3DView(
+            origin=f"{first.prefix}/closeup",
+            name=f"{title}: the cut, 3 mm from the tool tip ({trail})",
+            eye_controls=closeup_camera(first.machine))
+        left = rrb.Vertical(scene, close, *program_views, row_shares=[
+            1.0, 1.0, *[1.4 if i % 2 == 0 else 0.6 for i in range(len(program_views))]])
+        cols = [left, rrb.Vertical(*middle), rrb.Vertical(*right)]
+        shares = [1.0, 1.3, 1.1]
+        if circle_views:
+            cols.append(rrb.Grid(*circle_views, grid_columns=2 if len(circle_views) > 2
+                                 else 1))
+            shares.append(1.0)
+        tabs.append(rrb.Horizontal(*cols, column_shares=shares, name=title))
         traced = next((r for r in members if r.result.trace is not None
                        and r.result.trace.time_s.size), None)
         if cycle_tab is None and traced is not None:
@@ -586,34 +843,22 @@ def _cycle_tab(run: RecordedRun, title: str):
         name=f"cycle ({who})")
 
 
-def auto_magnification(runs: Sequence[RecordedRun], *, target_mm: float = 3.0) -> float:
-    """A 1-2-5 magnification that shows the largest slide excursion as about ``target_mm``
-    (between x1 and x1000): large enough to see, small enough that the lathe holds together."""
-    reach_um = max((float(np.max(np.abs(tr.true_um))) for r in runs
-                    for tr in r.result.axes.values()), default=0.0)
-    if reach_um <= 0:
-        return 1000.0
-    k = min(max(target_mm * 1e3 / reach_um, 1.0), 1000.0)
-    decade = 10 ** math.floor(math.log10(k))
-    return float(max(m * decade for m in (1, 2, 5) if m * decade <= k))
-
-
 def write_recording(path: str | Path, runs: Sequence[RecordedRun], *,
                     magnification: float | None = None, recording_id: str | None = None) -> Path:
     """Write ``runs`` into one .rrd file with a default blueprint; return its path.
 
-    ``magnification`` of the slides in the 3D view: default :func:`auto_magnification`.
+    ``magnification`` of the tool tip's error in the 3D view (the lathe itself moves at
+    1:1): default :func:`views.error_magnification` of the runs' tracking errors.
     """
-    if magnification is None:
-        magnification = auto_magnification(runs)
+    shared = scales(runs, magnification)
     path = Path(path)
     if path.parent and not path.parent.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
     try:
-        rec.save(str(path), default_blueprint=blueprint(runs, magnification=magnification))
+        rec.save(str(path), default_blueprint=blueprint(runs, shared=shared))
         for run in runs:
-            log_run(rec, run, magnification=magnification)
+            log_run(rec, run, magnification=shared.error_k, shared=shared)
         rec.flush()
     finally:
         rec.disconnect()

@@ -1,0 +1,193 @@
+"""The recordings' views read back with rerun's own reader: the circle's radial-error scale, the
+3D view's true kinematics and magnified tool-tip error, the program view in the program's own
+coordinates with its DRO."""
+
+import re
+
+import mujoco
+import numpy as np
+import pytest
+from test_recording import column, layout, read
+
+from microlathe_sim.experiments.closed_loop import run_program, run_trajectory
+from microlathe_sim.experiments.trajectories import CIRCLE_CENTRE_UM, CIRCLE_RADIUS_UM
+from microlathe_sim.output.recording import RecordedRun, write_recording
+
+
+def _strips(chunks, entity):
+    """The strips of a static LineStrips2D/3D entity, as float arrays."""
+    (rows,) = [r for r in (column(chunks, entity, "LineStrips2D:strips")
+                           or [column(chunks, entity, "LineStrips3D:strips")]) if r]
+    return [np.array(s, dtype=float) for s in rows]
+
+
+@pytest.fixture(scope="module")
+def circle_runs(machine):
+    """PI and RM on the circle, 0.6 s: RM's chatter (about +/-1 um) has set in by then."""
+    return {c: run_trajectory("circle", c, machine=machine, duration_s=0.6).result
+            for c in ("pi", "rm")}
+
+
+@pytest.fixture(scope="module")
+def circle_rrd(tmp_path_factory, machine, circle_runs):
+    path = tmp_path_factory.mktemp("views") / "circle.rrd"
+    write_recording(path, [RecordedRun(f"/circle/{c}", machine, r, circle=True, controller=c)
+                           for c, r in circle_runs.items()])
+    return path
+
+
+def _radial_error(res):
+    """The oracle: distance from the circle's centre minus the radius, from the true x, z."""
+    x, z = res.axes["x"].true_um, res.axes["z"].true_um
+    return np.hypot(x - CIRCLE_CENTRE_UM["x"], z - CIRCLE_CENTRE_UM["z"]) - CIRCLE_RADIUS_UM
+
+
+def test_circle_gain_keeps_the_largest_error_within_a_third_of_the_radius(circle_rrd,
+                                                                          circle_runs):
+    chunks, _ = read(circle_rrd)
+    r0 = CIRCLE_RADIUS_UM
+    peak = max(np.max(np.abs(_radial_error(r))) for r in circle_runs.values())
+    assert peak > 1.0  # RM's chatter: at the old fixed x20 it would reach past the centre
+    gains = set()
+    for c, res in circle_runs.items():
+        text = column(chunks, f"/circle/{c}/circle/scale", "TextDocument:text")[0]
+        text = text[0] if isinstance(text, list) else text
+        k = float(re.search(r"gain: ([\d.]+)", text).group(1))
+        gains.add(k)
+        (trace,) = _strips(chunks, f"/circle/{c}/circle/radial_error")
+        # drawn with z negated (rerun's y points down): back to (x, z)
+        drawn = np.hypot(trace[:, 0] - CIRCLE_CENTRE_UM["x"],
+                         -trace[:, 1] - CIRCLE_CENTRE_UM["z"]) - r0
+        # the band's outline is the radial error magnified k times (float32 coordinates of
+        # about 40 um: 5e-6 um resolution, over k)
+        np.testing.assert_allclose(drawn / k, _radial_error(res), atol=1e-4 / k + 1e-5)
+        assert np.max(np.abs(drawn)) <= 0.3 * r0 + 1e-4
+        # guide rings at R +/- k x 0.5 and 1 um, where they fit within R/2
+        rings = sorted(np.hypot(s[0, 0] - CIRCLE_CENTRE_UM["x"],
+                                -s[0, 1] - CIRCLE_CENTRE_UM["z"])
+                       for s in _strips(chunks, f"/circle/{c}/circle/guide_rings"))
+        want = sorted(r0 + sgn * k * e for e in (0.5, 1.0) if k * e <= r0 / 2
+                      for sgn in (1, -1))
+        np.testing.assert_allclose(rings, want, atol=1e-4)
+    (k,) = gains  # one scale for every controller of the tab
+    # the largest 1-2-5 factor that keeps the peak within 0.3 R: the next one up would not
+    nxt = {1: 2, 2: 5, 5: 10}[int(round(k / 10 ** np.floor(np.log10(k))))] * \
+        10 ** np.floor(np.log10(k))
+    assert k * peak <= 0.3 * r0 < nxt * peak
+    # one small view per controller, with the same bounds, named with the gain
+    views = [v for v in layout(circle_rrd) if v["kind"] == "2D"]
+    assert len(views) == 2 and all(f"radial error x{k:g}" in v["name"] for v in views)
+    assert {"PI", "RM eq. 12"} == {v["name"].split(": ")[1].rsplit(" circle", 1)[0]
+                                   for v in views}
+
+
+def test_circle_views_share_their_bounds(circle_rrd):
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(circle_rrd))
+    ranges = []
+    for entry in reader.blueprints():
+        for ch in reader.store(store=entry).stream():
+            rb = ch.to_record_batch()
+            for name in rb.schema.names:
+                if name.startswith("VisualBounds2D:"):
+                    ranges.append(rb.column(name).to_pylist()[0])
+    assert len(ranges) == 2 and ranges[0] == ranges[1]
+    box = ranges[0][0] if isinstance(ranges[0], list) else ranges[0]
+    # the bounds hold the circle and its rings (R + 0.5 R) about the centre
+    (x0, x1), (y0, y1) = box["x_range"], box["y_range"]
+    cx, cz, r0 = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"], CIRCLE_RADIUS_UM
+    assert x0 < cx - 1.5 * r0 and x1 > cx + 1.5 * r0
+    assert y0 < -cz - 1.5 * r0 and y1 > -cz + 1.5 * r0
+
+
+def test_3d_lathe_moves_at_one_to_one_and_the_tool_tip_shows_the_magnified_error(
+        circle_rrd, circle_runs, machine):
+    chunks, _ = read(circle_rrd)
+    res = circle_runs["rm"]
+    m = machine.model
+    # the slides at 1:1: x_main's world translation minus its start is the true x [m]
+    pos = np.array(column(chunks, "/circle/rm/scene/x_main",
+                          "Transform3D:translation")).reshape(-1, 3)
+    np.testing.assert_allclose(pos[:, 0] - m.body("x_main").pos[0],
+                               res.axes["x"].true_um * 1e-6, atol=1e-9)
+    # the tool tip, from the MJCF: the diamond's face towards the work, in z_main's frame
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    g = m.geom("diamond_tool").id
+    tip0 = d.geom_xpos[g] - np.array([m.geom_size[g][0], 0, 0]) - d.xpos[m.body("z_main").id]
+    x, z = res.axes["x"], res.axes["z"]
+    # the work moves (slide x along world X, z along world Y); the tool stands: the tip
+    # relative to the work is tip0 minus the slides' displacement
+    commanded = tip0 - 1e-6 * np.c_[x.reference_um, z.reference_um, 0 * x.reference_um]
+    true = tip0 - 1e-6 * np.c_[x.true_um, z.true_um, 0 * x.true_um]
+    name = next(v["name"] for v in layout(circle_rrd) if v["name"].startswith("circle: lathe"))
+    k = float(re.search(r"tool-tip error x([\d.]+)", name).group(1))
+    assert k >= 10
+    shown = np.array(column(chunks, "/circle/rm/scene/z_main/tool_tip",
+                            "Points3D:positions")).reshape(-1, 3)
+    # displaced from its true pose by the magnified error, not by the magnified motion
+    # (float32 positions of about 20 mm: 2e-9 m)
+    np.testing.assert_allclose(shown - commanded, k * (true - commanded), atol=5e-9)
+    motion = np.linalg.norm(true - true[0], axis=1).max()
+    assert np.linalg.norm(shown - true, axis=1).max() < 0.5 * k * motion
+
+
+PROGRAM = """G18 G21 G90 G94 G8
+M3 S12000
+G0 X0.995 Z0.02
+G1 Z-0.03 F12
+G7
+G0 X2.05
+M30
+"""
+
+
+@pytest.fixture(scope="module")
+def program_rrd(tmp_path_factory, machine):
+    folder = tmp_path_factory.mktemp("program")
+    src = folder / "p.ngc"
+    src.write_text(PROGRAM)
+    ex = run_program(src, "pi", machine=machine, tail_s=0.1)
+    path = write_recording(folder / "p.rrd", [RecordedRun(
+        "/run", ex.machine, ex.result, program=ex.program, motion=ex.motion, controller="pi",
+        error_percentile=95.0)])
+    return path, ex
+
+
+def test_program_view_speaks_the_programs_coordinates(program_rrd):
+    path, ex = program_rrd
+    chunks, _ = read(path)
+    # (Z, X) in mm: the G0 X0.995 Z0.02 ends at Z 0.02, X 0.995 (not at the slide's +10 um)
+    rapids = _strips(chunks, "/run/program/rapids")
+    feeds = _strips(chunks, "/run/program/feeds")
+    ends = np.vstack([r[-1] for r in rapids])
+    assert np.any(np.all(np.abs(ends - [0.02, 0.995]) < 1e-6, axis=1))
+    (feed,) = feeds  # G1 Z-0.03: the one feed, at X 0.995 from Z 0.02 to -0.03
+    np.testing.assert_allclose(feed[:, 1], 0.995, atol=1e-6)
+    np.testing.assert_allclose(feed[[0, -1], 0], [0.02, -0.03], atol=1e-6)
+    # under G7 X is a diameter: G0 X2.05 reads 2.05
+    assert np.any(np.abs(ends[:, 1] - 2.05) < 1e-6)
+    # rapids dashed: no dash is longer than the feed
+    assert len(rapids) > 3
+    # the DRO, one text per servo tick: X and Z of the true position, F and the line
+    dro = column(chunks, "/run/program/dro", "TextDocument:text")
+    dro = [t[0] if isinstance(t, list) else t for t in dro]
+    assert len(dro) == ex.result.time_s.size
+    x_um, z_um = ex.result.axes["x"].true_um, ex.result.axes["z"].true_um
+    z_ref = 0.100 - ex.result.axes["z"].reference_um / 1000  # program Z of the reference
+    k = int(np.flatnonzero(z_ref < -0.01)[0])  # on the feed of line 4
+    assert "line 4: G1 Z-0.03 F12" in dro[k] and "F 12.0 mm/min" in dro[k]
+    # the oracle: the start pose is X 1.005 (radius), Z 0.1 (model/README.md); the slides
+    # move the work, so program = start minus slide displacement
+    x_dro = float(re.search(r"X\s+(-?[\d.]+) mm", dro[k]).group(1))
+    z_dro = float(re.search(r"Z\s+(-?[\d.]+) mm", dro[k]).group(1))
+    assert x_dro == pytest.approx(1.005 - x_um[k] / 1000, abs=6e-5)  # printed to 0.1 um
+    assert z_dro == pytest.approx(0.100 - z_um[k] / 1000, abs=6e-5)
+    last = dro[-1]
+    assert "diameter, G7" in last and float(re.search(r"X\s+([\d.]+)", last).group(1)) == \
+        pytest.approx(2 * (1.005 - x_um[-1] / 1000), abs=1e-4)
+    views = {v["name"]: v for v in layout(path)}
+    assert any(n.startswith("run: DRO") for n in views)
+    assert any("Z+ right" in n and "rapids dashed" in n for n in views)
+    assert any("scaled from cutting moves only" in n for n in views)
