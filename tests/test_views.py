@@ -191,3 +191,43 @@ def test_program_view_speaks_the_programs_coordinates(program_rrd):
     assert any(n.startswith("run: DRO") for n in views)
     assert any("Z+ right" in n and "rapids dashed" in n for n in views)
     assert any("scaled from cutting moves only" in n for n in views)
+
+
+def test_circle_png_shares_its_axes_and_one_radial_error_scale(tmp_path, circle_runs):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from types import SimpleNamespace
+
+    import matplotlib.pyplot as plt
+
+    from microlathe_sim.output import figures
+
+    captured = {}
+    real_close = plt.close
+    plt.close = lambda fig=None: captured.setdefault("fig", fig)  # keep the figure to read
+    try:
+        figures.circle_figure({"design": {"rm": {"omega_n_best": 320.0}}},
+                              {("circle", c): SimpleNamespace(result=r)
+                               for c, r in circle_runs.items()}, tmp_path / "circle.png")
+    finally:
+        plt.close = real_close
+    fig = captured["fig"]
+    assert (tmp_path / "circle.png").stat().st_size > 10_000
+    top = [a for a in fig.axes if a.get_aspect() == 1.0]
+    assert len(top) == 2
+    assert top[0].get_xlim() == top[1].get_xlim() and top[0].get_ylim() == top[1].get_ylim()
+    low = [a for a in fig.axes if a not in top]
+    assert low[0].get_ylim() == low[1].get_ylim()  # the radial errors on one axis
+    ks = set()
+    r0 = CIRCLE_RADIUS_UM
+    for ax, (c, res) in zip(top, circle_runs.items(), strict=True):
+        (line,) = [ln for ln in ax.get_lines() if ln.get_label().startswith("radial error x")]
+        k = float(line.get_label().rsplit("x", 1)[1])
+        ks.add(k)
+        drawn = np.hypot(line.get_xdata() - CIRCLE_CENTRE_UM["x"],
+                         line.get_ydata() - CIRCLE_CENTRE_UM["z"]) - r0
+        np.testing.assert_allclose(drawn / k, _radial_error(res), atol=1e-9)
+        assert np.max(np.abs(drawn)) <= 0.3 * r0 + 1e-9
+    assert len(ks) == 1 and f"radial error x{ks.pop():g}" in fig._suptitle.get_text()
+    real_close(fig)

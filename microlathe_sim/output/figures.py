@@ -19,11 +19,8 @@ from microlathe_sim.experiments.reproduce import (  # noqa: E402
 from microlathe_sim.experiments.trajectories import (  # noqa: E402
     CIRCLE_CENTRE_UM,
     CIRCLE_RADIUS_UM,
-    radial_error_um,
 )
-from microlathe_sim.output import palette  # noqa: E402
-
-CIRCLE_MAGNIFICATION = 20.0
+from microlathe_sim.output import palette, views  # noqa: E402
 
 
 def _labels(summary):
@@ -115,36 +112,65 @@ def trajectory_figure(summary, experiments, trajectory: str, path: Path) -> Path
 
 
 def circle_figure(summary, experiments, path: Path) -> Path:
+    """The circle per controller, on shared axes and at one radial-error scale: the error
+    magnified by the largest 1-2-5 factor k with max|e| k <= 0.3 R over every controller,
+    drawn as a band about the reference with +/-0.5 and +/-1 um guide rings and a scale bar;
+    below, the radial error against time on one shared axis."""
+    from matplotlib.collections import LineCollection
+
     labels = _labels(summary)
     ctrls = [c for c in labels if ("circle", c) in experiments]
-    fig, axes = plt.subplots(2, len(ctrls), figsize=(4.2 * len(ctrls), 8.0), squeeze=False,
-                             gridspec_kw={"height_ratios": [3, 1.4]})
-    k = CIRCLE_MAGNIFICATION
-    th = np.linspace(0, 2 * np.pi, 400)
+    paths = {c: (experiments[("circle", c)].result.axes["x"].true_um,
+                 experiments[("circle", c)].result.axes["z"].true_um) for c in ctrls}
+    peak = views.max_radial_error_um(paths.values())
+    k = views.circle_gain(peak)
+    fig, axes = plt.subplots(2, len(ctrls), figsize=(3.6 * len(ctrls), 6.6), squeeze=False,
+                             gridspec_kw={"height_ratios": [3, 1.2]}, sharey="row")
     cx, cz, r0 = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"], CIRCLE_RADIUS_UM
+    half = views.CIRCLE_HALF_VIEW * r0
+    bar = views.scale_bar_um(k)
     for j, c in enumerate(ctrls):
-        ex = experiments[("circle", c)]
-        x, z = ex.result.axes["x"].true_um, ex.result.axes["z"].true_um
-        er = radial_error_um(x, z)
-        ang = np.arctan2(z - cz, x - cx)
+        x, z = paths[c]
+        _, ring, outer, er = views.circle_band(x, z, k)
+        col = palette.color(c)
         ax = axes[0, j]
-        ax.plot(cx + r0 * np.cos(th), cz + r0 * np.sin(th), "--", color=palette.REFERENCE_COLOR,
+        for i, e in enumerate(views.guide_rings_um(k)):
+            for sign in (1, -1):
+                g = views.ring_xz(r0 + sign * k * e)
+                ax.plot(g[:, 0], g[:, 1], ":", color="0.6", lw=0.7)
+            at = np.deg2rad(50 - 22 * i)  # the labels apart, outside the rings
+            ax.text(cx + (r0 + k * e) * np.cos(at), cz + (r0 + k * e) * np.sin(at),
+                    f" +/-{e:g} um", fontsize=6, color="0.35", va="bottom")
+        g = views.ring_xz(r0)
+        ax.plot(g[:, 0], g[:, 1], "--", color=palette.REFERENCE_COLOR,
                 lw=palette.WIDTHS["reference"], label="reference")
-        ax.plot(x, z, color=palette.light(palette.color(c)), lw=1.0, label="true path")
-        ax.plot(cx + (r0 + k * er) * np.cos(ang), cz + (r0 + k * er) * np.sin(ang),
-                color=palette.color(c), lw=1.2, label=f"radial error x{k:g}")
+        ax.add_collection(LineCollection(np.stack([ring, outer], axis=1),
+                                         colors=palette.light(col, 0.5), lw=0.6))
+        ax.plot(outer[:, 0], outer[:, 1], color=col, lw=1.0, label=f"radial error x{k:g}")
+        ax.plot([cx - 1.45 * r0] * 2, [cz - 1.45 * r0, cz - 1.45 * r0 + k * bar], color="k",
+                lw=2.5, solid_capstyle="butt")
+        ax.text(cx - 1.40 * r0, cz - 1.45 * r0 + 0.5 * k * bar, f"{bar:g} um error",
+                fontsize=7, va="center")
+        ax.set_xlim(cx - half, cx + half)
+        ax.set_ylim(cz - half, cz + half)
         ax.set_aspect("equal")
-        ax.set_title(f"{labels[c]}\nradial error max {np.max(np.abs(er)):.3f} um", fontsize=10)
+        ax.set_title(f"{labels[c]}\nradial error max {np.max(np.abs(er)):.2f} um",
+                     fontsize=9)
         ax.set_xlabel("x [um]")
-        ax.set_ylabel("z [um]")
         ax.grid(alpha=0.3)
         if j == 0:
-            ax.legend(fontsize=8, loc="upper right")
-        axes[1, j].plot(ex.result.time_s, er, color=palette.color(c), lw=1.0)
-        axes[1, j].set_xlabel("time [s]")
-        axes[1, j].set_ylabel("radial error [um]")
-        axes[1, j].grid(alpha=0.3)
-    fig.suptitle("circle test, 20 um radius, in the x-z plane of the two slides", fontsize=12)
+            ax.set_ylabel("z [um]")
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.12), ncol=2,
+                      frameon=False)
+        low = axes[1, j]
+        low.plot(experiments[("circle", c)].result.time_s, er, color=col, lw=0.8)
+        low.axhline(0.0, color=palette.REFERENCE_COLOR, lw=0.6)
+        low.set_xlabel("time [s]")
+        if j == 0:
+            low.set_ylabel("radial error [um]")
+        low.grid(alpha=0.3)
+    fig.suptitle("circle test, 20 um radius, in the x-z plane of the two slides; one scale: "
+                 + views.circle_note(k, peak), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

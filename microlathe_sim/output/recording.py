@@ -588,9 +588,7 @@ def log_circle(rec: rr.RecordingStream, run: RecordedRun, idx, k: float, peak_um
         for sign in (1.0, -1.0):
             rings.append(up(views.ring_xz(r0 + sign * k * e)))
     rec.log(f"{prefix}/circle/guide_rings", rr.LineStrips2D(
-        rings, colors=[_hex("#b0b0b0")], radii=[rr.Radius.ui_points(0.5)],
-        labels=[f"{'+' if i % 2 == 0 else '-'}{e:g} um"
-                for e in views.guide_rings_um(k) for i in range(2)]), static=True)
+        rings, colors=[_hex("#b0b0b0")], radii=[rr.Radius.ui_points(0.5)]), static=True)
     x, z = res.axes["x"].true_um, res.axes["z"].true_um
     rec.log(f"{prefix}/circle/actual", rr.LineStrips2D(
         [up(np.c_[x, z])], colors=[_hex(palette.light(col, 0.6))],
@@ -603,7 +601,7 @@ def log_circle(rec: rr.RecordingStream, run: RecordedRun, idx, k: float, peak_um
         [up(outer)], colors=[_hex(col)], radii=[rr.Radius.ui_points(1.2)]), static=True)
     bar = views.scale_bar_um(k)
     cx, cz = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"]
-    bx, bz = cx + 1.35 * r0, cz - 1.25 * r0
+    bx, bz = cx - 1.45 * r0, cz - 1.45 * r0  # the lower left corner, inside the bounds
     rec.log(f"{prefix}/circle/scale_bar", rr.LineStrips2D(
         [up(np.array([[bx, bz], [bx, bz + k * bar]]))], colors=[_hex("#dddddd")],
         radii=[rr.Radius.ui_points(2.0)], labels=[f"{bar:g} um error"]), static=True)
