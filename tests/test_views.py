@@ -221,7 +221,7 @@ def test_circle_png_shares_its_axes_and_one_radial_error_scale(tmp_path, circle_
     assert low[0].get_ylim() == low[1].get_ylim()  # the radial errors on one axis
     ks = set()
     r0 = CIRCLE_RADIUS_UM
-    for ax, (c, res) in zip(top, circle_runs.items(), strict=True):
+    for ax, res in zip(top, circle_runs.values(), strict=True):
         (line,) = [ln for ln in ax.get_lines() if ln.get_label().startswith("radial error x")]
         k = float(line.get_label().rsplit("x", 1)[1])
         ks.add(k)
@@ -231,3 +231,65 @@ def test_circle_png_shares_its_axes_and_one_radial_error_scale(tmp_path, circle_
         assert np.max(np.abs(drawn)) <= 0.3 * r0 + 1e-9
     assert len(ks) == 1 and f"radial error x{ks.pop():g}" in fig._suptitle.get_text()
     real_close(fig)
+
+
+# Sharma, Wu and Dalal (2005), Table 1: L*a*b* pairs and their CIEDE2000 distance (the
+# reference implementation's test data, 4 decimals)
+SHARMA = [((50.0, 2.6772, -79.7751), (50.0, 0.0, -82.7485), 2.0425),
+          ((50.0, 0.0, 0.0), (50.0, -1.0, 2.0), 2.3669),
+          ((50.0, 2.5, 0.0), (73.0, 25.0, -18.0), 27.1492),
+          ((50.0, 2.5, 0.0), (61.0, -5.0, 29.0), 22.8977),
+          ((50.0, 2.5, 0.0), (56.0, -27.0, -3.0), 31.9030),
+          ((50.0, 2.5, 0.0), (58.0, 24.0, 15.0), 19.4535)]
+
+
+def test_ciede2000_reproduces_sharmas_test_data():
+    from microlathe_sim.output.palette import ciede2000
+
+    for a, b, want in SHARMA:
+        assert ciede2000(a, b) == pytest.approx(want, abs=6e-5)  # the table's 4 decimals
+        assert ciede2000(b, a) == pytest.approx(want, abs=6e-5)
+
+
+def test_srgb_to_lab_meets_the_standards_anchor_points():
+    from microlathe_sim.output.palette import lab
+
+    # white is L* 100 with no chroma (D65); sRGB red is L* 53.24, a* 80.09, b* 67.20 (the
+    # sRGB primaries in CIELAB, to 0.01)
+    assert lab("#ffffff") == pytest.approx((100.0, 0.0, 0.0), abs=1e-3)
+    assert lab("#ff0000") == pytest.approx((53.24, 80.09, 67.20), abs=0.01)
+
+
+def test_no_two_controllers_share_a_colour_by_a_perceptual_distance():
+    from microlathe_sim import controller_spec
+    from microlathe_sim.output import palette
+
+    d, a, b = palette.closest_pair()
+    assert d >= palette.MIN_DISTANCE_DE2000, (a, b, d)
+    assert set(controller_spec.NAMES) <= set(palette.CONTROLLER_COLORS)
+    # the check sees a near-duplicate: the registry's two pinks (RM+ILC, RM+HC)
+    near = palette.closest_pair({"rm_ilc": "#e377c2", "rm_hc": "#e7969c", "pi": "#1f77b4"})
+    assert near[0] < palette.MIN_DISTANCE_DE2000
+
+
+def test_compare_png_draws_the_papers_lines(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from microlathe_sim.experiments.reproduce import PAPER
+    from microlathe_sim.output import compare
+
+    names = ["linear max after 0.1 s [um]", "step steady-state [um]", "circle RMS radial [um]"]
+    result = {"controllers": ["pi", "rm", "pi_ilc"],
+              "figures": {"pi": dict(zip(names, (0.8, 0.2, 0.1), strict=True)),
+                          "rm": dict(zip(names, (1.5, 0.0, 0.3), strict=True)),
+                          "pi_ilc": dict(zip(names, (None, None, 0.05), strict=True))}}
+    kept = {}
+    monkeypatch.setattr(plt, "close", lambda fig=None: kept.setdefault("fig", fig))
+    compare.figure(result, tmp_path / "compare.png")
+    axes = {a.get_title(): a for a in kept["fig"].axes}
+    lines = {ln.get_label(): ln.get_ydata()[0] for ln in axes["linear max after 0.1 s"].lines}
+    assert lines["paper: PI 0.9 um"] == PAPER["linear"]["pi_max_error_um"]
+    assert lines["paper: RM below 0.5 um (target)"] == PAPER["linear"]["rm_max_error_um_below"]
+    step = {t.get_text() for t in axes["step steady-state"].texts}
+    assert {"0", "n/a"} <= step  # RM's zero marked, PI+ILC's missing run said
+    assert not [ln for ln in axes["circle RMS radial"].lines if ln.get_label().startswith("paper")]

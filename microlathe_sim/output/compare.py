@@ -4,7 +4,26 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from microlathe_sim.experiments.reproduce import PAPER
 from microlathe_sim.output import palette
+
+PAPER_LINES = {
+    "linear max after 0.1 s [um]": [
+        (f"paper: PI {PAPER['linear']['pi_max_error_um']:g} um",
+         PAPER["linear"]["pi_max_error_um"], "--"),
+        (f"paper: RM below {PAPER['linear']['rm_max_error_um_below']:g} um (target)",
+         PAPER["linear"]["rm_max_error_um_below"], ":")],
+    "sine last-period max [um]": [
+        (f"paper: RM below {PAPER['sine']['rm_max_error_um_below']:g} um (target)",
+         PAPER["sine"]["rm_max_error_um_below"], ":")],
+    "step steady-state [um]": [
+        (f"paper: PI {PAPER['step']['pi_steady_state_error_um']:g} um",
+         PAPER["step"]["pi_steady_state_error_um"], "--"),
+        (f"paper: RM below {PAPER['step']['rm_steady_state_error_um_below']:g} um (target)",
+         PAPER["step"]["rm_steady_state_error_um_below"], ":")],
+}
+"""The paper's figures drawn across compare.png's panels: PI's measured value dashed, RM's
+bound (the target) dotted."""
 
 
 def render(result: dict) -> str:
@@ -96,9 +115,17 @@ def figure(result: dict, path: Path) -> Path:
         x = np.arange(len(ctrls))
         ax.bar(x, [0 if v is None else abs(v) for v in vals],
                color=[palette.color(c) for c in ctrls])
+        for label, value, style in PAPER_LINES.get(n, []):
+            ax.axhline(value, color="0.25", lw=0.9, ls=style, label=label)
         for xi, v in zip(x, vals, strict=True):
-            if v is None:
+            if v is None:  # not run: said so, never a missing bar
                 ax.text(xi, 0, "n/a", ha="center", va="bottom", fontsize=7)
+            elif abs(v) < 5e-4:  # zero to the table's digits: a mark, never a missing bar
+                ax.plot([xi], [0.0], marker="_", ms=10, color=palette.color(ctrls[xi]))
+                ax.text(xi, 0, "0", ha="center", va="bottom", fontsize=7)
+        if n in PAPER_LINES:
+            ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(0.0, -0.45),
+                      frameon=False)
         ax.set_xticks(x, [palette.name(c) for c in ctrls], rotation=60, fontsize=7)
         ax.set_title(n.replace(" [um]", ""), fontsize=8)
         ax.set_ylabel("|error| [um]", fontsize=8)

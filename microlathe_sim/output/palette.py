@@ -22,9 +22,23 @@ its registry entry's (:mod:`microlathe_sim.controller_spec`)."""
 SERIES_NAMES = {"rm_best": "RM best wn", "rm_tustin": "RM Tustin"}
 """Short names of those series for legends."""
 
+DISTINCT_COLORS = {"pi_ilc": "#c9b003", "rm_ilc": "#fe86a4", "rm_adaptive": "#17becf",
+                   "pi_dob": "#7a5901", "rm_dob": "#137e6d", "pi_hc": "#c20078",
+                   "rm_hc": "#556b2f", "pi_adaptive": "#601ef9"}
+"""The learning, observer, compensated and adaptive controllers' colours, in place of their
+registry's tab20 shades (where RM+ILC and RM+HC were both pink, the adaptive pair both brown):
+picked one by one from matplotlib's named colours (lightness 38-72, chroma 30 and up, seen on
+white and on the viewer's dark theme) as the farthest by CIEDE2000 from those before, after
+PI, RM, RM best, RM Tustin, RM+R1 and open loop kept theirs."""
+
 CONTROLLER_COLORS = {**{n: controller_spec.colour(n) for n in controller_spec.NAMES},
-                     **SERIES_COLORS}
-"""Every fixed colour, by controller or series name (hex RGB; matplotlib's tab10 and tab20)."""
+                     **DISTINCT_COLORS, **SERIES_COLORS}
+"""Every fixed colour, by controller or series name (hex RGB)."""
+
+MIN_DISTANCE_DE2000 = 18.0
+"""No two fixed colours are closer than this CIEDE2000 distance. 1-2 is a just noticeable
+difference between patches side by side; thin plot lines, seen apart from their legend, need
+an order more: the registry's two pinks (RM+ILC, RM+HC), 17.3 apart, read as one colour."""
 
 CONTROLLER_NAMES = {**{n: controller_spec.label(n) for n in controller_spec.NAMES},
                     **SERIES_NAMES}
@@ -90,3 +104,65 @@ def nice_factor(k: float) -> float:
         return 1.0
     decade = 10 ** math.floor(math.log10(k))
     return float(max(m * decade for m in (1, 2, 5) if m * decade <= k * (1 + 1e-12)))
+
+
+def lab(hex_color: str) -> tuple[float, float, float]:
+    """CIE L*a*b* (D65) of an sRGB colour (IEC 61966-2-1 decoding, CIE 1976 L*a*b*)."""
+    lin = []
+    for c in rgb(hex_color):
+        v = c / 255.0
+        lin.append(v / 12.92 if v <= 0.04045 else ((v + 0.055) / 1.055) ** 2.4)
+    r, g, b = lin
+    xyz = (0.4124564 * r + 0.3575761 * g + 0.1804375 * b,
+           0.2126729 * r + 0.7151522 * g + 0.0721750 * b,
+           0.0193339 * r + 0.1191920 * g + 0.9503041 * b)
+    white = (0.95047, 1.0, 1.08883)
+    d = 6 / 29
+
+    def f(t):
+        return t ** (1 / 3) if t > d ** 3 else t / (3 * d * d) + 4 / 29
+
+    fx, fy, fz = (f(v / w) for v, w in zip(xyz, white, strict=True))
+    return 116 * fy - 16, 500 * (fx - fy), 200 * (fy - fz)
+
+
+def ciede2000(lab1, lab2) -> float:
+    """The CIEDE2000 colour difference of two L*a*b* colours (Sharma, Wu and Dalal 2005,
+    kL = kC = kH = 1)."""
+    (l1, a1, b1), (l2, a2, b2) = lab1, lab2
+    c_bar = 0.5 * (math.hypot(a1, b1) + math.hypot(a2, b2))
+    g = 0.5 * (1 - math.sqrt(c_bar ** 7 / (c_bar ** 7 + 25 ** 7)))
+    a1p, a2p = (1 + g) * a1, (1 + g) * a2
+    c1p, c2p = math.hypot(a1p, b1), math.hypot(a2p, b2)
+    h1p = math.degrees(math.atan2(b1, a1p)) % 360 if c1p else 0.0
+    h2p = math.degrees(math.atan2(b2, a2p)) % 360 if c2p else 0.0
+    dlp, dcp = l2 - l1, c2p - c1p
+    dhp = 0.0
+    if c1p * c2p:
+        dhp = h2p - h1p
+        dhp = dhp - 360 if dhp > 180 else dhp + 360 if dhp < -180 else dhp
+    dhh = 2 * math.sqrt(c1p * c2p) * math.sin(math.radians(dhp / 2))
+    lbp, cbp = 0.5 * (l1 + l2), 0.5 * (c1p + c2p)
+    if not c1p * c2p:
+        hbp = h1p + h2p
+    elif abs(h1p - h2p) <= 180:
+        hbp = 0.5 * (h1p + h2p)
+    else:
+        hbp = 0.5 * (h1p + h2p + (360 if h1p + h2p < 360 else -360))
+    t = (1 - 0.17 * math.cos(math.radians(hbp - 30)) + 0.24 * math.cos(math.radians(2 * hbp))
+         + 0.32 * math.cos(math.radians(3 * hbp + 6)) - 0.20 * math.cos(math.radians(4 * hbp - 63)))
+    d_theta = 30 * math.exp(-(((hbp - 275) / 25) ** 2))
+    rc = 2 * math.sqrt(cbp ** 7 / (cbp ** 7 + 25 ** 7))
+    sl = 1 + 0.015 * (lbp - 50) ** 2 / math.sqrt(20 + (lbp - 50) ** 2)
+    sc, sh = 1 + 0.045 * cbp, 1 + 0.015 * cbp * t
+    rt = -math.sin(math.radians(2 * d_theta)) * rc
+    return math.sqrt((dlp / sl) ** 2 + (dcp / sc) ** 2 + (dhh / sh) ** 2
+                     + rt * (dcp / sc) * (dhh / sh))
+
+
+def closest_pair(colors: dict[str, str] | None = None) -> tuple[float, str, str]:
+    """The two names whose colours are nearest by CIEDE2000, and their distance."""
+    colors = CONTROLLER_COLORS if colors is None else colors
+    names = list(colors)
+    return min((ciede2000(lab(colors[a]), lab(colors[b])), a, b)
+               for i, a in enumerate(names) for b in names[i + 1:])
