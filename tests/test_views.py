@@ -293,3 +293,61 @@ def test_compare_png_draws_the_papers_lines(tmp_path, monkeypatch):
     step = {t.get_text() for t in axes["step steady-state"].texts}
     assert {"0", "n/a"} <= step  # RM's zero marked, PI+ILC's missing run said
     assert not [ln for ln in axes["circle RMS radial"].lines if ln.get_label().startswith("paper")]
+
+
+def _images(text):
+    return re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", text)
+
+
+def test_report_places_each_figure_under_its_claim():
+    import json
+    from pathlib import Path
+
+    from microlathe_sim.output import report
+
+    folder = Path(__file__).resolve().parents[1] / "docs" / "results" / "reproduce"
+    summary = json.loads((folder / "summary.json").read_text())
+    text = report.render(summary)
+    named = _images(text)
+    assert set(named) == set(summary["figures"]) and len(named) == len(set(named))
+    assert all((folder / n).exists() for n in named)
+    at = {n: text.index(f"]({n})") for n in named}
+    heads = {h: text.index(h) for h in ("## Identified plant", "## Controllers designed",
+                                        "## Results beside the paper", "## Discussion")}
+    # the identification under the plant's table, the scan under the design, the four tests'
+    # figures under the results table: all before the discussion, none in a list at the end
+    plant, design = heads["## Identified plant"], heads["## Controllers designed"]
+    assert plant < at["identification.png"] < design
+    assert design < at["scan.png"] < heads["## Results beside the paper"]
+    for n in ("linear.png", "sine.png", "step.png", "circle.png"):
+        assert heads["## Results beside the paper"] < at[n] < heads["## Discussion"]
+    assert "## Figures" not in text and "## Other figures" not in text
+
+
+def test_machining_report_shows_each_cuts_figures_and_an_undefined_rz_as_undefined():
+    import json
+    from pathlib import Path
+
+    from microlathe_sim.output import machining
+
+    d = Path(__file__).resolve().parents[1] / "docs" / "results" / "machining"
+    r = json.loads((d / "machining.json").read_text())
+    names = [*r["controllers"], *(f"sources/{n}" for n in r["error_sources"])]
+    figures = {n: n for n in names} | {machining.OVERLAY: machining.OVERLAY}
+    text = machining.compare_report(r["controllers"], r["program"], sources=r["error_sources"],
+                                    controller=r["controller"], figures=figures)
+    named = _images(text)
+    for n in names:
+        assert f"{n}/profile.png" in named and f"{n}/roundness.png" in named
+    # inline: the sources' figures under the sources' table, the controllers' under theirs
+    ctrl_head = text.index("## Controllers")
+    assert text.index("](sources/none/profile.png)") < ctrl_head
+    assert text.index(f"]({machining.OVERLAY})") < ctrl_head
+    assert text.index(f"]({next(iter(r['controllers']))}/profile.png)") > ctrl_head
+    # an Rz from no whole sampling length: undefined, with the reason, never a number
+    short = {c: {**m, "sampling_lengths": 0} for c, m in r["controllers"].items()}
+    text = machining.compare_report(short, r["program"], controller=r["controller"])
+    row = next(ln for ln in text.splitlines() if ln.startswith("| Rz [um]"))
+    assert row.count(machining.UNDEFINED_RZ) == len(short)
+    assert not re.search(r"\| \d+\.\d{4} ", row)  # no measured cell (the paper's 1.5 stays)
+    assert f"Rz {machining.UNDEFINED_RZ.split(':')[0]}" in text

@@ -114,6 +114,10 @@ def run_machining() -> None:
                str(out.relative_to(ROOT)), "--json",
                json_out=RESULTS_DIR / "machining" / "machining.json")
     shutil.copy2(out / "MACHINING.md", RESULTS_DIR / "machining" / "MACHINING.md")
+    for png in out.rglob("*.png"):  # the figures MACHINING.md shows inline
+        dest = RESULTS_DIR / "machining" / png.relative_to(out)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(png, dest)
 
 
 DRIVE_RUNS = {
@@ -209,8 +213,13 @@ def render_machining() -> dict[Path, str]:
 
     d = RESULTS_DIR / "machining"
     r = _load(d / "machining.json")
+    names = [*r["controllers"], *(f"sources/{n}" for n in r["error_sources"])]
+    figures = {n: n for n in names if (d / n / "profile.png").exists()}
+    if (d / machining.OVERLAY).exists():
+        figures[machining.OVERLAY] = machining.OVERLAY
     return {d / "MACHINING.md": machining.compare_report(
-        r["controllers"], r["program"], sources=r["error_sources"], controller=r["controller"])}
+        r["controllers"], r["program"], sources=r["error_sources"], controller=r["controller"],
+        figures=figures)}
 
 
 def render_drive() -> dict[Path, str]:

@@ -104,8 +104,16 @@ def run_machine(args, outcome) -> dict:
         record(args, outcome, _runs(cuts, ctrls, args.compare))
     if args.compare:
         by_source = {f.split("/", 1)[1]: cuts[f].metrics for f, _, _ in plan if "/" in f}
+        figures = {f: f for f, c in cuts.items() if c.measured is not None}
+        overlay = {n: cuts[f"sources/{n}"] for n in ("none", "spindle", "compliance", "all")
+                   if f"sources/{n}" in cuts}
+        if overlay:
+            outcome.save(lambda d: machining.profiles_overlay_figure(
+                overlay, d / machining.OVERLAY), out, "--out", folder=True)
+            figures[machining.OVERLAY] = machining.OVERLAY
         report = machining.compare_report({c: cuts[c].metrics for c in ctrls}, args.program,
-                                          sources=by_source, controller=args.controller.name)
+                                          sources=by_source, controller=args.controller.name,
+                                          figures=figures)
         outcome.save(lambda d: (d / "MACHINING.md").write_text(report), out, "--out",
                      folder=True)
         if not args.json:

@@ -3,11 +3,12 @@
 Holds ``palette`` (controller colours shared by figures and recordings), ``figures`` (the
 reproduce figures, after the paper's Figs. 6-9), ``report`` (REPORT.md), ``compare``
 (COMPARE.md, compare.json and compare.png of ``microlathe compare``), ``machining`` (a cut's
-figures, machining.json and MACHINING.md), ``trace`` (a run's arrays as a Parquet or CSV
-trace, the column schema) and ``recording`` (rerun recordings and their
-blueprints), and :func:`write_reproduce_outputs`. It sits above the experiments: it may import
-``microlathe_sim.experiments``, ``servo``, ``machine`` and ``errors``, never the study engine
-or the command line.
+figures, machining.json and MACHINING.md), ``trace`` (a run's arrays as a Parquet or CSV trace,
+the column schema), ``views`` (the geometry the views share: the circle's radial-error scale,
+the 3D error magnification, the program view's coordinates and DRO) and ``recording`` (rerun
+recordings and their blueprints), and :func:`write_reproduce_outputs`. It sits above the
+experiments: it may import ``microlathe_sim.experiments``, ``servo``, ``machine`` and
+``errors``, never the study engine or the command line.
 """
 
 from __future__ import annotations

@@ -47,8 +47,10 @@ def profile_figure(cut: CutResult, path) -> None:
     bot.set_ylabel("roughness profile [nm]")
     short = "" if sm.standard_length else (f"; {sm.sampling_lengths} of the standard 5 "
                                            "sampling lengths: the cut is shorter")
-    bot.set_title(f"Ra {1e3 * m['ra_um']:.2f} nm, Rq {1e3 * m['rq_um']:.2f} nm, Rz "
-                  f"{1e3 * m['rz_um']:.2f} nm, Wt {1e3 * m['wt_um']:.2f} nm (means of "
+    rz = (f"Rz {1e3 * m['rz_um']:.1f} nm" if rz_defined(m) else
+          "Rz undefined (0 of 5 sampling lengths)")
+    bot.set_title(f"Ra {1e3 * m['ra_um']:.1f} nm, Rq {1e3 * m['rq_um']:.1f} nm, {rz}, "
+                  f"Wt {1e3 * m['wt_um']:.1f} nm (means of "
                   f"{len(sm.generatrix_deg)} generatrices)\nlambda_s {sm.lambda_s_um:g} um, "
                   f"evaluation {sm.evaluation_length_mm:.3f} mm{short}", fontsize=9)
     bot.grid(alpha=0.3)
@@ -153,14 +155,74 @@ FORCE_ROWS = [("max cutting force [N]", "max_cutting_force_n", ""),
               ("contour error, max [um]", "contour_error_max_um", "")]
 
 
+def rz_defined(m: dict) -> bool:
+    """ISO 21920's Rz is the mean over whole sampling lengths: undefined with none (a
+    traverse of at most 1.5 cut-offs, evaluated whole)."""
+    return m.get("sampling_lengths", 1) >= 1
+
+
+UNDEFINED_RZ = "undefined: 0 of 5 sampling lengths (a traverse of at most 1.5 cut-offs)"
+
+
+def _cell(m: dict, key: str) -> str:
+    if key == "rz_um" and not rz_defined(m):
+        return UNDEFINED_RZ
+    return _f(m.get(key))
+
+
 def _table(columns: dict, rows) -> list[str]:
     names = list(columns)
     out = ["| metric | paper | " + " | ".join(f"`{n}`" for n in names) + " |",
            "|---|---|" + "---|" * len(names)]
     for label, key, paper in rows:
         out.append(f"| {label} | {paper} | " +
-                   " | ".join(_f(columns[n].get(key)) for n in names) + " |")
+                   " | ".join(_cell(columns[n], key) for n in names) + " |")
     return out
+
+
+def _figures(figures: dict | None, names) -> list[str]:
+    """Each cut's profile.png and roundness.png, inline, for the cuts named (``figures``: cut
+    name -> its folder, relative to MACHINING.md)."""
+    if not figures:
+        return []
+    out = []
+    for n in names:
+        if n in figures:
+            d = figures[n]
+            out.append(f"`{n}`: ![profile of {n}]({d}/profile.png) "
+                       f"![roundness of {n}]({d}/roundness.png)\n")
+    return out
+
+
+def profiles_overlay_figure(cuts: dict, path) -> None:
+    """The first generatrix's primary profile (radius minus programmed) of each cut, on one
+    axis: the error sources' cuts beside each other."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    styles = {"none": ("0.2", "-"), "spindle": ("#1f77b4", "-"),
+              "compliance": ("#ff7f0e", "--"), "all": ("#d62728", "-")}
+    for name, cut in cuts.items():
+        sm = cut.measured
+        colour, ls = styles.get(name, ("0.5", ":"))
+        ax.plot(-sm.profile_a_um / 1000.0, 1e3 * sm.profiles_um[0], color=colour, ls=ls,
+                lw=0.9, label=name)
+    ax.set_xlabel("Z [mm] (0 at the free end's face)")
+    ax.set_ylabel("radius minus programmed [nm]")
+    ax.set_title("primary profiles, first generatrix: error sources off, alone and all on",
+                 fontsize=10)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+OVERLAY = "profiles_sources.png"
+"""The error sources' profiles on one axis, beside MACHINING.md."""
 
 
 def _ratio(x: float) -> str:
@@ -177,10 +239,13 @@ def _times(value: float, paper: float, word: str) -> str:
 
 
 def compare_report(metrics: dict, program: str, *, sources: dict | None = None,
-                   controller: str = "rm") -> str:
+                   controller: str = "rm", figures: dict | None = None) -> str:
     """MACHINING.md: the error sources off, each alone and all on (with ``controller``), and
     PI, RM and RM+R1 on one cut, beside the paper's 1.5 um and 2.5 um. Every sentence that
-    compares or names a cause is computed from the table's numbers."""
+    compares or names a cause is computed from the table's numbers. ``figures``: the cuts'
+    folders (cut name -> folder relative to MACHINING.md; ``sources/<name>`` for the error
+    sources'), whose figures are shown inline; ``OVERLAY`` under the sources' table when
+    ``figures`` has it."""
     from microlathe_sim.machining.sources import (
         PLAUSIBLE,
         SpindleErrorMotion,
@@ -207,15 +272,23 @@ def compare_report(metrics: dict, program: str, *, sources: dict | None = None,
     if sources:
         lines += _sources_section(sources, controller, PLAUSIBLE, SpindleErrorMotion(),
                                   ToolEdge(), spindle_amplitude_um)
+        if figures and OVERLAY in figures:
+            lines.append(f"![the error sources' profiles]({figures[OVERLAY]})\n")
+        lines += _figures({k.split("/", 1)[1]: v for k, v in (figures or {}).items()
+                           if k.startswith("sources/")}, sources)
     on = "+".join(first.get("error_sources") or []) or "none"
     lines += [f"## Controllers (error sources: {on})\n", *_table(metrics, ROWS + FORCE_ROWS), ""]
+    lines += _figures(figures, ctrls)
     if "pi" in metrics:
         pi = metrics["pi"]
+        rz_word = (f"Rz {pi['rz_um']:.4f} um" if rz_defined(pi) else
+                   f"Rz {UNDEFINED_RZ.replace(':', ' (')}), Rt {pi['rt_um']:.4f} um,")
+        height, hname = ("rz_um", "Rz") if rz_defined(pi) else ("rt_um", "Rt")
         lines.append(
             f"- The paper's {PAPER_ROUGHNESS_UM:g} um of roughness and {PAPER_ROUNDNESS_UM:g} um "
             "of roundness were cut under PI: beside them, PI's cut here gives Ra "
-            f"{pi['ra_um']:.4f} um, Rz {pi['rz_um']:.4f} um and RONt {pi['roundness_um']:.4f} um "
-            f"({_times(pi['rz_um'], PAPER_ROUGHNESS_UM, 'roughness')} in Rz). The paper does "
+            f"{pi['ra_um']:.4f} um, {rz_word} and RONt {pi['roundness_um']:.4f} um "
+            f"({_times(pi[height], PAPER_ROUGHNESS_UM, 'roughness')} in {hname}). The paper does "
             "not give its cutting conditions (feed per revolution, depth of cut, spindle "
             "speed, tool nose radius, the brass's grade, the instrument and its filter), so "
             "this cut's are this program's own.")
@@ -225,9 +298,11 @@ def compare_report(metrics: dict, program: str, *, sources: dict | None = None,
         f"- Cutting forces peak at {f:.3f} N, "
         + (f"{hold_n / f:.0f} times below" if f < hold_n else "above")
         + f" the {hold_n:g} N of guide friction that holds each slide.")
-    rz = {c: metrics[c]["rz_um"] for c in ctrls}
+    key, hname = (("rz_um", "Rz") if all(rz_defined(metrics[c]) for c in ctrls)
+                  else ("rt_um", "Rt"))
+    rz = {c: metrics[c][key] for c in ctrls}
     best = min(rz, key=rz.get)
-    lines.append(f"- The smoothest cut (Rz) is `{best}`'s ({rz[best]:.4f} um); the roundest "
+    lines.append(f"- The smoothest cut ({hname}) is `{best}`'s ({rz[best]:.4f} um); the roundest "
                  f"(RONt) `{min(ctrls, key=lambda c: metrics[c]['roundness_um'])}`'s.")
     if "rm" in metrics and "rm_r1" in metrics:
         keys = ("ra_um", "rz_um", "roundness_um", "diameter_error_um", "contour_error_max_um")
@@ -256,9 +331,10 @@ def _sources_section(sources: dict, controller: str, plausible: dict, spindle, e
              *_table(sources, ROWS), ""]
     if none is None or allon is None:
         return lines
-    for key, paper, word in (("rz_um", PAPER_ROUGHNESS_UM, "roughness"),
+    height = "rz_um" if all(rz_defined(m) for m in sources.values()) else "rt_um"
+    for key, paper, word in ((height, PAPER_ROUGHNESS_UM, "roughness"),
                              ("roundness_um", PAPER_ROUNDNESS_UM, "roundness")):
-        name = "Rz" if key == "rz_um" else "RONt"
+        name = {"rz_um": "Rz", "rt_um": "Rt (Rz is undefined here)"}.get(key, "RONt")
         v0, v = none[key], allon[key]
         gain = {s: m[key] - v0 for s, m in alone.items()}
         top = max(gain, key=gain.get) if gain else None

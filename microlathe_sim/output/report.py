@@ -529,9 +529,45 @@ def reference_section(summary, shown, heads) -> list[str]:
     return lines
 
 
+FIGURE_CAPTIONS = {
+    "identification.png": "The PRBS record, the identified model's free run beside the "
+                          "measured position, the motion per period beside eq. 10's one-step "
+                          "prediction, and its residual.",
+    "scan.png": "RM's score and its largest closed-loop pole against omega_n.",
+    "linear.png": "Linear test: response and following error per controller (the paper's "
+                  "Fig. 6).",
+    "sine.png": "Sine test: response and following error per controller (Fig. 7).",
+    "step.png": "Step test: response and the settled error per controller (Fig. 8).",
+    "circle.png": "Circle test: the radial error per controller, on one scale (Fig. 9).",
+}
+"""What each reproduce figure shows, printed under it where the report makes its claim."""
+
+
+class _Figures:
+    """The run's figures, each placed once, inline under the claim it supports."""
+
+    def __init__(self, summary):
+        self.names = list(summary.get("figures", []))
+        self.placed: list[str] = []
+
+    def __call__(self, *names: str) -> list[str]:
+        out = []
+        for name in names:
+            if name in self.names and name not in self.placed:
+                self.placed.append(name)
+                out += [f"\n![{name}]({name})\n", f"*{FIGURE_CAPTIONS.get(name, name)}*\n"]
+        return out
+
+    def rest(self, lines: list[str]) -> list[str]:
+        """The figures placed nowhere yet (a study's grid is placed by its own section)."""
+        text = "\n".join(lines)
+        return [n for n in self.names if n not in self.placed and f"]({n})" not in text]
+
+
 def render(summary, compared=()) -> str:
     """REPORT.md of a reproduce run; ``compared``: (folder, summary) of earlier runs."""
     lines = []
+    fig = _Figures(summary)
     q = " (quick: shortened durations)" if summary.get("quick") else ""
     lines.append("# Reproduction: reference model control of the micro-lathe (simulated)\n")
     lines.append(f"Made by `microlathe reproduce`{q} on "
@@ -559,6 +595,7 @@ def render(summary, compared=()) -> str:
                                  for k, v in cal["values"].items())
                      + " (model/README.md gives the procedure). The agreement of alpha1 and "
                        "alpha2 with the paper is what these values were fitted for.\n")
+    lines += fig("identification.png")  # (after the text a quote of this section copies)
     ops = {a: i["at_operating_point"] for a, i in summary["identification"].items()
            if "at_operating_point" in i}
     if ops:
@@ -591,6 +628,7 @@ def render(summary, compared=()) -> str:
                      f"{f3(s['linear_tracking_max_abs_error_um'])} | "
                      f"{f3(s['sine_tracking_max_abs_error_um'])} | "
                      f"{f3(s['max_pole_magnitude'])} |")
+    lines += fig("scan.png")
     lines.append("\n## Results beside the paper (x axis; circle: both axes)\n")
     sd = summary.get("seeds", {})
     if sd.get("count", 1) > 1:
@@ -614,6 +652,7 @@ def render(summary, compared=()) -> str:
     if "rm_best" not in shown:
         lines.append(f"\nThe scan's best wn is the paper's {best:g}: RM at the best wn is the "
                      "same run, shown once.")
+    lines += fig("linear.png", "sine.png", "step.png", "circle.png")
     lines += reference_section(summary, shown, heads)
     lines += claims_section(summary)
     lines += pi_study_section(summary)
@@ -635,7 +674,8 @@ def render(summary, compared=()) -> str:
     lines.append("\n## Discussion\n")
     for para in discussion(summary):
         lines.append(f"- {para}")
-    lines.append("\n## Figures\n")
-    for name in summary.get("figures", []):
-        lines.append(f"![{name}]({name})")
+    rest = fig.rest(lines)  # figures no claim above points to (none in a reproduce run's set)
+    if rest:
+        lines.append("\n## Other figures\n")
+        lines += [f"![{name}]({name})" for name in rest]
     return "\n".join(lines) + "\n"
