@@ -166,11 +166,14 @@ def test_circle_layout_every_view_shows_data_errors_apart(tmp_path, machine, cir
     names = " | ".join(v["name"] for v in views)
     # the lathe and the close-up of the cut; the circle
     assert kinds.count("3D") == 2 and kinds.count("2D") == 1
-    # per axis a position and an error view; command, spindle, radial error; three cycle views
-    assert kinds.count("TimeSeries") == 2 * 2 + 3 + 3
+    # per axis a position and an error view; command, spindle, radial error; four cycle views
+    assert kinds.count("TimeSeries") == 2 * 2 + 3 + 4
+    # the PZT's extension in a view of its own scale, apart from the slides' displacement
+    (ext,) = [v for v in views if v["name"].endswith("feed PZT extension [um]")]
+    assert ext["queries"] and all(q.endswith("/extension_um") for q in ext["queries"])
     for needle in ("x position", "z error", "circle, x across, z up", "radial error [um]",
                    "command u (saturates at", "spindle speed", "tool-tip error x100 ",
-                   "phase and clamps", "PI run"):
+                   "phase (0 release", "PI run"):
         assert needle in names, needle
     # the error view's scale is the error's: the range holds the tracking error after 0.1 s
     # (1.15 x its 99.5th percentile), far below the 20 um positions

@@ -644,7 +644,15 @@ def _error_axis(members: Sequence[RecordedRun], axis: str,
 
 
 def _legend():
-    return rrb.PlotLegend(corner=rrb.Corner2D.LeftTop, visible=True)
+    """Legends hidden: pinned in a corner they hid the y ticks and the traces' start; each
+    series names itself on hover (and in the entity tree), in its controller's colour."""
+    return rrb.PlotLegend(visible=False)
+
+
+def _linked() -> rrb.TimeAxis:
+    """The run tabs' time axes zoom and pan together (the cycle tab's 20 ms window keeps its
+    own)."""
+    return rrb.TimeAxis(link=rrb.components.LinkAxis.LinkToGlobal)
 
 
 def scene_camera(machine: Machine) -> rrb.EyeControls3D:
@@ -706,7 +714,7 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
             pos = ([f"+ {ref.prefix}/{a}/reference"] if ref else []) + [
                 f"+ {r.prefix}/{a}/{k}" for r in members if a in active_axes(r)
                 for k in pos_keys]
-            middle.append(rrb.TimeSeriesView(origin=group,
+            middle.append(rrb.TimeSeriesView(origin=group, axis_x=_linked(),
                                              name=f"{title}: {a} position [um]{also}",
                                              contents=pos, plot_legend=_legend()))
             if ref:
@@ -715,22 +723,31 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
                 if any(r.program is not None for r in closed):
                     note += ", scaled from cutting moves only"
                 middle.append(rrb.TimeSeriesView(
-                    origin=group, name=f"{title}: {a} error, reference - position [um]"
-                                       f" (+/-{lim:.3g}{note})",
+                    origin=group, axis_x=_linked(),
+                    name=f"{title}: {a} error, reference - position [um] (+/-{lim:.3g}{note})",
                     contents=[f"+ {r.prefix}/{a}/{k}" for r in closed if a in active_axes(r)
                               for k in err_keys],
                     axis_y=rrb.ScalarAxis(range=(-lim, lim)), plot_legend=_legend()))
         lim_u = command_limit(first)
         right = [rrb.TimeSeriesView(
-            origin=group, name=f"{title}: command u (saturates at +/-{lim_u:.3g})",
+            origin=group, axis_x=_linked(),
+            name=f"{title}: command u (saturates at +/-{lim_u:.3g})",
             contents=[f"+ {r.prefix}/{a}/command" for r in members for a in active_axes(r)] +
                      [f"+ {first.prefix}/{axes[0]}/command_limit/**"] if axes else [],
             plot_legend=_legend())]
         if any(np.any(r.result.spindle_speed_rad_s != 0) for r in members):
-            right.append(rrb.TimeSeriesView(origin=group, name=f"{title}: spindle speed [rpm]",
-                                            contents=[f"+ {r.prefix}/spindle/speed_rpm"
-                                                      for r in members],
-                                            plot_legend=_legend()))
+            # one line per distinct speed record: the controllers of a tab share the spindle
+            distinct = []
+            for r in members:
+                w = r.result.spindle_speed_rad_s
+                if not any(d.result.spindle_speed_rad_s.shape == w.shape and
+                           np.allclose(d.result.spindle_speed_rad_s, w) for d in distinct):
+                    distinct.append(r)
+            same = " (the same for every controller)" if len(distinct) < len(members) else ""
+            right.append(rrb.TimeSeriesView(
+                origin=group, axis_x=_linked(), name=f"{title}: spindle speed [rpm]{same}",
+                contents=[f"+ {r.prefix}/spindle/speed_rpm" for r in distinct],
+                plot_legend=_legend()))
         circles = [r for r in members if r.circle]
         circle_views = []
         if circles:
@@ -747,7 +764,7 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
                                "scale_bar", "position")],
                     visual_bounds=bounds))
             right.append(rrb.TimeSeriesView(
-                origin=group, name=f"{title}: radial error [um]",
+                origin=group, axis_x=_linked(), name=f"{title}: radial error [um]",
                 contents=[f"+ {r.prefix}/circle/radial_error_um" for r in circles],
                 plot_legend=_legend()))
             right.append(rrb.TextDocumentView(
@@ -772,18 +789,18 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
                     origin=group, name=f"{title}: DRO ({palette.name(r.controller or 'none')})",
                     contents=[f"+ {r.prefix}/program/dro"]))
             right.append(rrb.TimeSeriesView(
-                origin=group, name=f"{title}: contour error [um]",
+                origin=group, axis_x=_linked(), name=f"{title}: contour error [um]",
                 contents=[f"+ {r.prefix}/program/contour_error_um" for r in programs],
                 plot_legend=_legend()))
         cuts = [r for r in members if r.cut is not None]
         if cuts:
             right.append(rrb.TimeSeriesView(
-                origin=group, name=f"{title}: cutting forces [N]",
+                origin=group, axis_x=_linked(), name=f"{title}: cutting forces [N]",
                 contents=[f"+ {r.prefix}/cutting/{k}" for r in cuts
                           for k in ("main_force_n", "thrust_force_n", "feed_force_n")],
                 plot_legend=_legend()))
             right.append(rrb.TimeSeriesView(
-                origin=group, name=f"{title}: chip thickness [um]",
+                origin=group, axis_x=_linked(), name=f"{title}: chip thickness [um]",
                 contents=[f"+ {r.prefix}/cutting/chip_thickness_um" for r in cuts],
                 plot_legend=_legend()))
         skin = f"; {_skin_name(cuts[0])}" if cuts else ""
@@ -821,22 +838,29 @@ def _skin_name(run: RecordedRun) -> str:
 
 
 def _cycle_tab(run: RecordedRun, title: str):
+    """The clamp/push cycle of one run: the feed PZT's extension, the slides, the phase and
+    clamps, the PZT's force, each at its own scale, for the axes the run drove."""
     c = f"{run.prefix}/cycle"
     who = palette.name(run.controller or "none")
     t0, t1 = run.result.trace.time_s[[0, -1]]
     span = f"{title}, {who} run, {t0:.3f}-{t1:.3f} s"
+    axes = active_axes(run) or list(AXES)
     return rrb.Vertical(
-        rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): PZT and slides [um]",
-                           contents=[f"+ {c}/{a}/{k}" for a in AXES
-                                     for k in ("extension_um", "main_disp_um",
-                                               "clamp_stage_disp_um")],
+        rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): feed PZT extension [um]",
+                           contents=[f"+ {c}/{a}/extension_um" for a in axes],
                            plot_legend=_legend()),
-        rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): phase and clamps",
+        rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): main slide and clamping "
+                                          "stage from the window's start [um]",
+                           contents=[f"+ {c}/{a}/{k}" for a in axes
+                                     for k in ("main_disp_um", "clamp_stage_disp_um")],
+                           plot_legend=_legend()),
+        rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): phase (0 release, 1 "
+                                          "settle, 2 push, 3 dwell) and clamps (1 engaged)",
                            contents=[f"+ {c}/phase"] +
-                                    [f"+ {c}/{a}/clamp_engaged" for a in AXES],
+                                    [f"+ {c}/{a}/clamp_engaged" for a in axes],
                            plot_legend=_legend()),
         rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): feed PZT force [N]",
-                           contents=[f"+ {c}/{a}/feed_force_n" for a in AXES],
+                           contents=[f"+ {c}/{a}/feed_force_n" for a in axes],
                            plot_legend=_legend()),
         name=f"cycle ({who})")
 
