@@ -351,3 +351,22 @@ def test_machining_report_shows_each_cuts_figures_and_an_undefined_rz_as_undefin
     assert row.count(machining.UNDEFINED_RZ) == len(short)
     assert not re.search(r"\| \d+\.\d{4} ", row)  # no measured cell (the paper's 1.5 stays)
     assert f"Rz {machining.UNDEFINED_RZ.split(':')[0]}" in text
+
+
+def test_the_skin_shows_the_texture_not_the_runout():
+    from microlathe_sim.output.views import skin_range_um, surface_residual_um
+
+    theta = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+    a = np.linspace(0, 300, 120)
+    feed = 0.1 * np.sin(2 * np.pi * a / 5.0)  # 0.2 um peak to valley feed marks, 5 um feed
+    runout = 2.5 * np.cos(theta - 0.7)  # a 2.5 um eccentricity: the spindle, not the surface
+    diameter = -0.8  # 0.8 um under size
+    dev = runout[:, None] + feed[None, :] + diameter
+    texture = surface_residual_um(dev, theta)
+    # the construction's own texture comes back (exact: the runout is the sections' circle
+    # offset, the diameter the mean; the marks' mean over the length, removed with it)
+    np.testing.assert_allclose(texture, np.broadcast_to(feed - feed.mean(), dev.shape),
+                               atol=1e-12)
+    # the colours span the texture: half of Rz, here the marks' 0.2 um, not the 5 um runout
+    assert skin_range_um(texture, 0.2) == pytest.approx(0.1)
+    assert skin_range_um(texture, None) == pytest.approx(0.1, rel=0.02)

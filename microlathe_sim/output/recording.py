@@ -413,27 +413,31 @@ SKIN_GRID = (90, 300)
 
 
 def skin_scale(cut, n_theta: int = SKIN_GRID[0], n_axial: int = SKIN_GRID[1]):
-    """The skin's grid and scale: (angle indices, axial indices, deviation from the programmed
-    surface there [um], its 99th percentile p99, the magnification k). The skin sits 20 um
-    outside the stock (the pin's cylinder would hide the real radius); the deviation is
-    magnified so that p99 shows as about 10 um (a 1-2-5 factor, never rounded below what shows
-    the texture) and clipped at 1.5 p99, so that the skin never dips into the pin."""
+    """The skin's grid and scale: (angle indices, axial indices, the surface's texture there
+    [um] (the sections' circle offsets and the mean diameter removed: no runout, no diameter
+    error), the
+    colour range +/-h [um] (half the cut's Rz), the magnification k). The skin sits 20 um
+    outside the stock (the pin's cylinder would hide the real radius); the texture is
+    magnified so that h shows as about 5 um (a 1-2-5 factor) and clipped at +/-2 h, so that
+    the skin never dips into the pin."""
     s = cut.surface
     ti = np.linspace(0, s.n_theta - 1, n_theta).astype(int)
     ai = np.linspace(0, s.n_a - 1, min(n_axial, s.n_a)).astype(int)
     dev_um = s.r[np.ix_(ti, ai)] - cut.nominal_um[ai][None, :]
-    p99 = max(float(np.percentile(np.abs(dev_um), 99)), 1e-6)
-    return ti, ai, dev_um, p99, palette.nice_factor(10.0 / p99)
+    texture = views.surface_residual_um(dev_um, ti * s.dtheta)
+    rz = cut.metrics.get("rz_um") if cut.metrics.get("sampling_lengths", 1) else None
+    h = views.skin_range_um(texture, rz)
+    return ti, ai, texture, h, palette.nice_factor(5.0 / h)
 
 
 def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
             n_theta: int = SKIN_GRID[0], n_axial: int = SKIN_GRID[1], color: str = "#1f77b4",
             who: str = "") -> None:
-    """The machined surface as a mesh on the spindle (deviation from the programmed surface
-    magnified), and the cutting forces over time."""
+    """The machined surface as a mesh on the spindle (its texture magnified and coloured),
+    and the cutting forces over time."""
     s = cut.surface
-    ti, ai, dev_um, p99, k = skin_scale(cut, n_theta, n_axial)
-    shown = np.clip(dev_um, -1.5 * p99, 1.5 * p99)
+    ti, ai, texture, h, k = skin_scale(cut, n_theta, n_axial)
+    shown = np.clip(texture, -2 * h, 2 * h)
     r_vis = (s.r0_um + 20.0 + k * shown) * 1e-6  # m
     th = ti * s.dtheta
     # spindle body frame: axis +y, free end at y = 8 mm, the cut's angle psi = spindle angle
@@ -451,20 +455,23 @@ def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
     a0, a1 = i * na + j, ((i + 1) % n_theta) * na + j
     tris = np.stack([np.stack([a0, a1, a0 + 1], -1), np.stack([a1, a1 + 1, a0 + 1], -1)],
                     axis=2).reshape(-1, 3)
-    u = np.clip(shown.reshape(-1) / (1.5 * p99), -1, 1)  # blue below, white, red above
+    u = np.clip(shown.reshape(-1) / h, -1, 1)  # blue below, white, red above
     colors = np.stack([np.where(u > 0, 255, 255 * (1 + u)), 255 * (1 - np.abs(u)),
                        np.where(u < 0, 255, 255 * (1 - u))], axis=-1).astype(np.uint8)
     rec.log(f"{prefix}/scene/spindle/machined_surface",
             rr.Mesh3D(vertex_positions=verts, triangle_indices=tris, vertex_colors=colors),
             static=True)
-    legend = (f"surface skin x{k:g}: red +{1.5 * p99:.3g} um above, white as programmed, "
-              f"blue -{1.5 * p99:.3g} um below")
-    rec.log(f"{prefix}/scene/spindle/machined_surface/note",
-            rr.TextDocument(f"Machined surface, drawn as a skin 20 um outside the 2 mm pin: its "
-                            f"deviation from the programmed surface magnified x{k:g} and "
-                            f"clipped at +/-{1.5 * p99:.3g} um (red: above, white: as "
-                            "programmed, blue: below)."), static=True)
-    rec.log(f"{prefix}/scene/skin_legend", rr.TextDocument(legend), static=True)
+    legend = (f"Surface skin ({who or 'the cut'}): the texture (the sections' least-squares "
+              f"circle offsets and the mean diameter removed: no runout, no diameter error), "
+              f"magnified x{k:g}, 20 um outside "
+              f"the pin.\n\n- red: +{h:.3f} um and above\n- white: at the mean diameter\n"
+              f"- blue: -{h:.3f} um and below\n\n+/-{h:.3f} um is half the cut's "
+              + ("Rz" if cut.metrics.get("sampling_lengths", 1) else
+                 "texture's 1-99 % span (Rz undefined: 0 of 5 sampling lengths)") + ".")
+    rec.log(f"{prefix}/scene/spindle/machined_surface/note", rr.TextDocument(legend),
+            static=True)
+    rec.log(f"{prefix}/scene/skin_legend", rr.TextDocument(legend, media_type="text/markdown"),
+            static=True)
     f = cut.forces
     tidx = [rr.TimeColumn("sim_time", duration=f["time_s"])]
     styles = {"main_force_n": (color, "main force [N]", 2.0),
@@ -616,6 +623,44 @@ def log_circle(rec: rr.RecordingStream, run: RecordedRun, idx, k: float, peak_um
           f"{palette.name(run.controller or 'none')} radial error", palette.WIDTHS["true"])
     rec.send_columns(f"{prefix}/circle/radial_error_um", indexes=idx,
                      columns=rr.Scalars.columns(scalars=er))
+
+
+def figures_text(members: Sequence[RecordedRun], shared: Scales | None = None) -> str:
+    """The tab's figures per run (Markdown): per driven axis the largest |error| after the
+    run's settling (a program's on its cutting moves), the RMS error, the steady-state error
+    (the mean over the last 0.2 s), the overshoot of a step, and the circle's largest
+    radial error; nm resolution."""
+    rows = ["| run | axis | max [um] | RMS [um] | steady state [um] | overshoot [um] |",
+            "|---|---|---|---|---|---|"]
+    notes = []
+    for r in members:
+        who = palette.name(r.controller or "none")
+        if is_open_loop(r):
+            notes.append(f"{who}: open loop (no reference, no error)")
+            continue
+        t = r.result.time_s
+        keep = _settled(r, shared.programs.get(r.prefix) if shared else None)
+        late = t >= t[-1] - 0.2 + 1e-12
+        for a in active_axes(r):
+            tr = r.result.axes[a]
+            e = tr.error_um
+            ref = tr.reference_um
+            shoot = "-"
+            if t.size > 4 and np.ptp(ref[t >= t[-1] / 2]) == 0 and ref[-1] != ref[0]:
+                target = float(ref[-1])  # a step: the reference stands still at its end
+                over = np.sign(target - ref[0]) * (tr.true_um - target)
+                shoot = f"{max(0.0, float(over.max())):.3f}"
+            rows.append(f"| {who} | {a} | {np.max(np.abs(e[keep])):.3f} | "
+                        f"{np.sqrt(np.mean(e ** 2)):.3f} | {np.mean(e[late]):+.3f} | {shoot} |")
+        if r.circle:
+            er = views.circle_band(r.result.axes["x"].true_um, r.result.axes["z"].true_um, 1.0)[3]
+            notes.append(f"{who}: radial error max {np.max(np.abs(er)):.3f} um, RMS "
+                         f"{np.sqrt(np.mean(er ** 2)):.3f} um")
+    out = "\n".join(rows) + "\n"
+    if notes:
+        out += "\n" + "\n".join(f"- {n}" for n in notes) + "\n"
+    return out + ("\nmax: after the start (a step's once arrived; a program's on its cutting "
+                  "moves); RMS: the whole run; steady state: the mean error of the last 0.2 s.")
 
 
 # -- the default layout ------------------------------------------------------------------------
@@ -792,8 +837,12 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
                 origin=group, axis_x=_linked(), name=f"{title}: contour error [um]",
                 contents=[f"+ {r.prefix}/program/contour_error_um" for r in programs],
                 plot_legend=_legend()))
+        right.append(rrb.TextDocumentView(origin=group, name=f"{title}: the run's figures",
+                                          contents=[f"+ {group}/figures"]))
         cuts = [r for r in members if r.cut is not None]
         if cuts:
+            right.append(rrb.TextDocumentView(origin=group, name=f"{title}: surface skin key",
+                                              contents=[f"+ {cuts[0].prefix}/scene/skin_legend"]))
             right.append(rrb.TimeSeriesView(
                 origin=group, axis_x=_linked(), name=f"{title}: cutting forces [N]",
                 contents=[f"+ {r.prefix}/cutting/{k}" for r in cuts
@@ -833,8 +882,8 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
 
 
 def _skin_name(run: RecordedRun) -> str:
-    *_, p99, k = skin_scale(run.cut)  # the same grid and scale as the skin drawn
-    return f"surface skin x{k:g}, red +{1.5 * p99:.3g} um / blue -{1.5 * p99:.3g} um"
+    *_, h, k = skin_scale(run.cut)  # the same grid and scale as the skin drawn
+    return f"surface texture x{k:g}, red +{h:.3f} um / blue -{h:.3f} um"
 
 
 def _cycle_tab(run: RecordedRun, title: str):
@@ -881,6 +930,13 @@ def write_recording(path: str | Path, runs: Sequence[RecordedRun], *,
         rec.save(str(path), default_blueprint=blueprint(runs, shared=shared))
         for run in runs:
             log_run(rec, run, magnification=shared.error_k, shared=shared)
+        groups: dict[str, list[RecordedRun]] = {}
+        for run in runs:
+            groups.setdefault(_group(run.prefix), []).append(run)
+        for group, members in groups.items():
+            rec.log(f"{group}/figures", rr.TextDocument(figures_text(members, shared),
+                                                        media_type="text/markdown"),
+                    static=True)
         rec.flush()
     finally:
         rec.disconnect()

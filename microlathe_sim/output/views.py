@@ -92,6 +92,28 @@ def circle_note(k: float, peak_um: float, radius_um: float = CIRCLE_RADIUS_UM) -
             f"<= 0.3 R = {CIRCLE_SHARE * radius_um:g} um); rings at {rings} um")
 
 
+# -- the surface skin ---------------------------------------------------------------------------
+def surface_residual_um(dev_um: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """The surface's deviation (n_theta, n_axial) [um] without each section's least-squares
+    circle's offset from the spindle axis (the runout: the LSCI centre, to first order in the
+    deviation) and without the mean diameter over the whole surface: what is left is the
+    texture (feed marks, waviness) and the form along the axis."""
+    basis = np.c_[np.ones_like(theta), np.cos(theta), np.sin(theta)]  # (n_theta, 3)
+    coef, *_ = np.linalg.lstsq(basis, dev_um, rcond=None)
+    centred = dev_um - basis[:, 1:] @ coef[1:]
+    return centred - centred.mean()
+
+
+def skin_range_um(residual_um: np.ndarray, rz_um: float | None) -> float:
+    """The skin's colour range +/- this [um]: half the cut's Rz (the texture's peak to
+    valley spans the colours), or half the residual's 1st-99th percentile span without an
+    Rz."""
+    if rz_um is not None and np.isfinite(rz_um) and rz_um > 0:
+        return 0.5 * float(rz_um)
+    lo, hi = np.percentile(residual_um, [1, 99])
+    return max(0.5 * float(hi - lo), 1e-6)
+
+
 # -- the 3D view --------------------------------------------------------------------------------
 TRAIL_TARGET_MM = 0.3
 """The 3D view's error magnification shows the error's 99.5th percentile as about this."""
