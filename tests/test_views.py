@@ -370,3 +370,32 @@ def test_the_skin_shows_the_texture_not_the_runout():
     # the colours span the texture: half of Rz, here the marks' 0.2 um, not the 5 um runout
     assert skin_range_um(texture, 0.2) == pytest.approx(0.1)
     assert skin_range_um(texture, None) == pytest.approx(0.1, rel=0.02)
+
+
+def test_identification_figure_has_a_residual_panel_that_sees_a_misfit(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from microlathe_sim.output.figures import free_run_um, identification_figure
+
+    rng = np.random.default_rng(5)
+    u = np.repeat(rng.choice([-0.3, 0.3], 40), 5)
+    t = 0.005 * np.arange(u.size)
+    a1, a2 = 6.67e-6, 0.0033
+    exact = free_run_um(a1, a2, u, 3.0)  # the model's own response: nothing left to explain
+    bumped = exact.copy()
+    bumped[100:] += 0.2  # a 0.2 um slip the model cannot make
+
+    def residual(y):
+        kept = {}
+        monkeypatch.setattr(plt, "close", lambda fig=None: kept.setdefault("fig", fig))
+        identification_figure({}, {"x": {"_time_s": t, "_command": u, "_measured_um": y,
+                                         "alpha1": a1, "alpha2": a2, "fit_ratio": 0.96}},
+                              tmp_path / "i.png")
+        axes = kept["fig"].axes
+        assert len(axes) == 4  # command, position, motion, residual
+        (line,) = [ln for ln in axes[3].lines if ln.get_label().startswith("residual")]
+        plt.close(kept["fig"])
+        return np.asarray(line.get_ydata())
+
+    assert np.max(np.abs(residual(exact))) < 1e-9 * np.ptp(exact)
+    assert np.max(np.abs(residual(bumped))) == pytest.approx(0.2, rel=1e-6)

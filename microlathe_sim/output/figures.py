@@ -260,21 +260,26 @@ def drive_curve_figure(model, path: Path, axis: str = "x", curve: dict | None = 
 
 def identification_figure(summary, ident: dict, path: Path) -> Path:
     """Per axis: the PRBS command, the measured position beside the identified model's
-    free-run simulation, and the motion per period beside the one-step prediction; the
-    whole record."""
+    free-run simulation, the motion per period beside the one-step prediction, and the
+    one-step residual (measured minus predicted) with its RMS against the motion's: what a
+    high fit ratio leaves. The whole record; the legends beside the axes, off the data."""
     from controllers.identification import eq10_increment_coefficients
 
-    fig, axes = plt.subplots(3 * len(ident), 1, figsize=(10, 2.4 * 3 * len(ident)),
+    fig, axes = plt.subplots(4 * len(ident), 1, figsize=(11, 2.2 * 4 * len(ident)),
                              squeeze=False, sharex=True)
+    outside = {"fontsize": 8, "loc": "upper left", "bbox_to_anchor": (1.01, 1.0),
+               "frameon": False}
     for i, (axis, rec) in enumerate(ident.items()):
         t, u, y = rec["_time_s"], rec["_command"], rec["_measured_um"]
         a1, a2 = rec["alpha1"], rec["alpha2"]
         dy = np.diff(y)
         p, b1, b2 = eq10_increment_coefficients(a1, a2, 0.005)
         pred = np.zeros_like(dy)
+        pred[0] = b1 * u[0]  # from rest: no motion and no command before the record
         pred[1:] = p * dy[:-1] + b1 * u[1:-1] + b2 * u[:-2]
         sim = free_run_um(a1, a2, u, float(y[0]))
-        ax_u, ax_y, ax_d = axes[3 * i, 0], axes[3 * i + 1, 0], axes[3 * i + 2, 0]
+        res = dy - pred
+        ax_u, ax_y, ax_d, ax_r = (axes[4 * i + j, 0] for j in range(4))
         ax_u.step(t, u, where="post", color="0.3", lw=0.8)
         ax_u.set_ylabel(f"{axis}: command u")
         ax_u.set_title(f"{axis} axis: alpha1 = {a1:.3g}, alpha2 = {a2:.4g} (paper 6.67e-6, "
@@ -283,13 +288,20 @@ def identification_figure(summary, ident: dict, path: Path) -> Path:
         ax_y.plot(t, y, color="k", lw=1.0, label="measured (encoder)")
         ax_y.plot(t, sim, color="#d62728", lw=1.0, label="identified model, free run")
         ax_y.set_ylabel(f"{axis} position [um]")
-        ax_y.legend(fontsize=8, loc="best")
+        ax_y.legend(**outside)
         ax_d.step(t[:-1], dy, where="post", color="k", lw=0.8, label="measured motion per 5 ms")
         ax_d.step(t[:-1], pred, where="post", color="#d62728", lw=0.8,
                   label="eq. 10, one step ahead")
         ax_d.set_ylabel(f"{axis}: dy [um]")
-        ax_d.legend(fontsize=8, loc="upper right")
-        for ax in (ax_u, ax_y, ax_d):
+        ax_d.legend(**outside)
+        rms_r, rms_d = float(np.sqrt(np.mean(res ** 2))), float(np.sqrt(np.mean(dy ** 2)))
+        ax_r.step(t[:-1], res, where="post", color="#9467bd", lw=0.8,
+                  label=f"residual, RMS {rms_r:.3f} um ({100 * rms_r / rms_d:.0f} % of the "
+                        "motion's RMS)")
+        ax_r.axhline(0.0, color=palette.REFERENCE_COLOR, lw=0.6)
+        ax_r.set_ylabel(f"{axis}: measured - predicted [um]")
+        ax_r.legend(**outside)
+        for ax in (ax_u, ax_y, ax_d, ax_r):
             ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
     fig.tight_layout()
