@@ -688,6 +688,14 @@ def _error_axis(members: Sequence[RecordedRun], axis: str,
     return palette.error_limit_um(float(np.percentile(v, q))), peak
 
 
+def _top(arrays) -> float:
+    """An axis's top: 1.15 x the largest finite value (the view's own scale, never a lone 0
+    tick), at least a tiny positive number."""
+    v = np.concatenate([np.abs(np.ravel(a)) for a in arrays]) if arrays else np.zeros(1)
+    v = v[np.isfinite(v)]
+    return max(1.15 * float(v.max(initial=0.0)), 1e-9)
+
+
 def _legend():
     """Legends hidden: pinned in a corner they hid the y ticks and the traces' start; each
     series names itself on hover (and in the entity tree), in its controller's colour."""
@@ -843,15 +851,19 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
         if cuts:
             right.append(rrb.TextDocumentView(origin=group, name=f"{title}: surface skin key",
                                               contents=[f"+ {cuts[0].prefix}/scene/skin_legend"]))
+            keys = ("main_force_n", "thrust_force_n", "feed_force_n")
+            top_n = _top([r.cut.forces[k] for r in cuts for k in keys])
             right.append(rrb.TimeSeriesView(
-                origin=group, axis_x=_linked(), name=f"{title}: cutting forces [N]",
-                contents=[f"+ {r.prefix}/cutting/{k}" for r in cuts
-                          for k in ("main_force_n", "thrust_force_n", "feed_force_n")],
-                plot_legend=_legend()))
+                origin=group, axis_x=_linked(),
+                name=f"{title}: cutting forces [N] (0 to {top_n:.3g}; main, thrust, feed)",
+                contents=[f"+ {r.prefix}/cutting/{k}" for r in cuts for k in keys],
+                axis_y=rrb.ScalarAxis(range=(0.0, top_n)), plot_legend=_legend()))
+            top_h = _top([r.cut.forces["chip_thickness_um"] for r in cuts])
             right.append(rrb.TimeSeriesView(
-                origin=group, axis_x=_linked(), name=f"{title}: chip thickness [um]",
+                origin=group, axis_x=_linked(),
+                name=f"{title}: chip thickness [um] (0 to {top_h:.3g})",
                 contents=[f"+ {r.prefix}/cutting/chip_thickness_um" for r in cuts],
-                plot_legend=_legend()))
+                axis_y=rrb.ScalarAxis(range=(0.0, top_h)), plot_legend=_legend()))
         skin = f"; {_skin_name(cuts[0])}" if cuts else ""
         closed_first = next((r for r in members if not is_open_loop(r)), None)
         trail = (f"true motion 1:1; tool-tip error x{magnification:g} as a trail"
