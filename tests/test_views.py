@@ -399,3 +399,61 @@ def test_identification_figure_has_a_residual_panel_that_sees_a_misfit(tmp_path,
 
     assert np.max(np.abs(residual(exact))) < 1e-9 * np.ptp(exact)
     assert np.max(np.abs(residual(bumped))) == pytest.approx(0.2, rel=1e-6)
+
+
+def _kept_figure(monkeypatch):
+    import matplotlib.pyplot as plt
+
+    kept = {}
+    monkeypatch.setattr(plt, "close", lambda fig=None: kept.setdefault("fig", fig))
+    return kept
+
+
+def test_morris_plot_says_no_effect_instead_of_names_at_the_origin(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from microlathe_sim.study.plots import plot_indices
+
+    spec = SimpleNamespace(method="morris", metrics=["tracking_max_abs_error_um"],
+                           trajectory="linear", controller="pi", path="s.toml")
+    indices = [{"metric": "tracking_max_abs_error_um", "parameter": p, "mu_star": mu,
+                "sigma": sd} for p, mu, sd in (("guide.friction", 0.4, 0.1),
+                                               ("clamp.force_n", 0.0, 0.0),
+                                               ("encoder.noise_um", 0.0, 0.0))]
+    kept = _kept_figure(monkeypatch)
+    plot_indices(tmp_path / "indices.png", indices, spec)
+    (ax,) = kept["fig"].axes
+    texts = [t.get_text() for t in ax.texts]
+    assert any(t.startswith("no effect") and "clamp.force_n" in t and "encoder.noise_um" in t
+               for t in texts)
+    annotated = [t.get_text() for t in ax.texts if t.get_text() in ("clamp.force_n",
+                                                                   "guide.friction")]
+    assert annotated == ["guide.friction"]  # no name printed at (0, 0)
+    assert ax.get_title().startswith("largest following error after 0.1 s [um]")
+
+
+def test_grid_plot_draws_seeds_as_error_bars_and_a_labelled_stability_line(tmp_path,
+                                                                          monkeypatch):
+    from types import SimpleNamespace
+
+    from microlathe_sim.output import palette
+    from microlathe_sim.study.plots import plot_grid
+
+    spec = SimpleNamespace(method="grid", metrics=["rm_max_pole_magnitude"], trajectory="step",
+                           controller="rm", path="g.toml", names=["rm.omega_n", "servo.seed"],
+                           parameters={"rm.omega_n": [200.0, 320.0], "servo.seed": [1.0]})
+    rows = [{"rm.omega_n": w, "servo.seed": 1.0} for w in (200.0, 200.0, 320.0, 320.0)]
+    results = {i: {"status": "ok", "rm_max_pole_magnitude": v}
+               for i, v in enumerate((0.8, 0.9, 1.1, 1.3))}
+    kept = _kept_figure(monkeypatch)
+    plot_grid(tmp_path / "grid.png", spec, rows, results)
+    (ax,) = kept["fig"].axes
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any("mean, min-max of 2 seeds" in lab for lab in labels)
+    assert any(lab.startswith("|z| = 1") for lab in labels)
+    (bars,) = ax.containers  # the error bars: from each cell's lowest to its highest
+    line = bars.lines[0]
+    np.testing.assert_allclose(line.get_ydata(), [0.85, 1.2])
+    seg = np.array([s[:, 1] for s in bars.lines[2][0].get_segments()])
+    np.testing.assert_allclose(seg, [[0.8, 0.9], [1.1, 1.3]])
+    assert line.get_color() == palette.color("rm")
