@@ -231,6 +231,15 @@ def test_overlaid_controllers_carry_distinct_colours_and_names(tmp_path, machine
     refs = [q for q in pos["queries"] if q.endswith("/reference")]
     assert refs == ["+ /sine/pi/x/reference"]  # the reference once, not once per controller
     assert any("sine, PI run" in v["name"] for v in views if "cycle" in v["name"])
+    # each controller's clamp/push cycle (RM's limit cycle at the drive, not only PI's)
+    for who in ("PI", "RM eq. 12", "RM Tustin"):
+        assert any(f"sine, {who} run" in v["name"] for v in views if "cycle" in v["name"])
+    # the busiest command drawn first (behind): RM's bang-bang never buries PI's
+    (cmd,) = [v for v in views if v["name"].startswith("sine: command u")]
+    order = [q.split("/")[2] for q in cmd["queries"] if q.endswith("/command")]
+    spread = {c: float(np.std(r.result.axes["x"].command)) for c, r in
+              zip(kinds, runs, strict=True)}
+    assert order == sorted(spread, key=lambda c: -spread[c])
 
 
 def _worker_writes(args):

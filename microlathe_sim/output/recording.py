@@ -742,14 +742,15 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
               shared: Scales | None = None) -> rrb.Blueprint:
     """The default layout, one tab per group of runs (one group for a single run; one per
     trajectory in reproduce, its controllers overlaid in their colours), plus a tab for the
-    clamp/push cycle. Only views with data are made: the axes a run drove, error views for
-    closed loops, circle or program views where there is one, the cut's views for a cut."""
+    clamp/push cycle of each run of the first tab that has one. Only views with data are made:
+    the axes a run drove, error views for closed loops, circle or program views where there is
+    one, the cut's views for a cut."""
     shared = shared or scales(runs, magnification)
     magnification = shared.error_k
     groups: dict[str, list[RecordedRun]] = {}
     for r in runs:
         groups.setdefault(_group(r.prefix), []).append(r)
-    tabs, cycle_tab = [], None
+    tabs, cycle_tabs = [], []
     for group, members in groups.items():
         first = members[0]
         title = group.strip("/") or "run"
@@ -785,7 +786,12 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
         right = [rrb.TimeSeriesView(
             origin=group, axis_x=_linked(),
             name=f"{title}: command u (saturates at +/-{lim_u:.3g})",
-            contents=[f"+ {r.prefix}/{a}/command" for r in members for a in active_axes(r)] +
+            # the busiest command first, so that it is drawn behind: RM's full-scale bang-bang
+            # no longer buries PI's small one
+            contents=[f"+ {r.prefix}/{a}/command" for r in sorted(
+                members, key=lambda r: -float(np.mean([np.std(r.result.axes[a].command)
+                                                       for a in active_axes(r)] or [0.0])))
+                for a in active_axes(r)] +
                      [f"+ {first.prefix}/{axes[0]}/command_limit/**"] if axes else [],
             plot_legend=_legend())]
         if any(np.any(r.result.spindle_speed_rad_s != 0) for r in members):
@@ -884,11 +890,11 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
                                  else 1))
             shares.append(1.0)
         tabs.append(rrb.Horizontal(*cols, column_shares=shares, name=title))
-        traced = next((r for r in members if r.result.trace is not None
-                       and r.result.trace.time_s.size), None)
-        if cycle_tab is None and traced is not None:
-            cycle_tab = _cycle_tab(traced, title)
-    tabs += [cycle_tab] if cycle_tab is not None else []
+        traced = [r for r in members if r.result.trace is not None
+                  and r.result.trace.time_s.size]
+        if not cycle_tabs and traced:  # the first traced tab's runs: each controller's cycle
+            cycle_tabs = [_cycle_tab(r, title) for r in traced]
+    tabs += cycle_tabs
     root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs)
     return rrb.Blueprint(root, collapse_panels=False)
 
