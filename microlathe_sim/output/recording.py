@@ -739,7 +739,7 @@ def closeup_camera(machine: Machine, distance_m: float = 0.003) -> rrb.EyeContro
 
 
 def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None,
-              shared: Scales | None = None) -> rrb.Blueprint:
+              shared: Scales | None = None, active_tab: str | None = None) -> rrb.Blueprint:
     """The default layout, one tab per group of runs (one group for a single run; one per
     trajectory in reproduce, its controllers overlaid in their colours), plus a tab for the
     clamp/push cycle of each run of the first tab that has one. Only views with data are made:
@@ -895,7 +895,10 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
         if not cycle_tabs and traced:  # the first traced tab's runs: each controller's cycle
             cycle_tabs = [_cycle_tab(r, title) for r in traced]
     tabs += cycle_tabs
-    root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs)
+    if active_tab is not None:  # a tab to open on (by its name): tools/screenshots
+        names = [t.name for t in tabs]
+        active_tab = next((n for n in names if str(n).startswith(active_tab)), None)
+    root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs, active_tab=active_tab)
     return rrb.Blueprint(root, collapse_panels=False)
 
 
@@ -933,7 +936,8 @@ def _cycle_tab(run: RecordedRun, title: str):
 
 
 def write_recording(path: str | Path, runs: Sequence[RecordedRun], *,
-                    magnification: float | None = None, recording_id: str | None = None) -> Path:
+                    magnification: float | None = None, recording_id: str | None = None,
+                    active_tab: str | None = None) -> Path:
     """Write ``runs`` into one .rrd file with a default blueprint; return its path.
 
     ``magnification`` of the tool tip's error in the 3D view (the lathe itself moves at
@@ -945,7 +949,8 @@ def write_recording(path: str | Path, runs: Sequence[RecordedRun], *,
         path.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
     try:
-        rec.save(str(path), default_blueprint=blueprint(runs, shared=shared))
+        rec.save(str(path), default_blueprint=blueprint(runs, shared=shared,
+                                                         active_tab=active_tab))
         for run in runs:
             log_run(rec, run, magnification=shared.error_k, shared=shared)
         groups: dict[str, list[RecordedRun]] = {}
