@@ -457,3 +457,19 @@ def test_grid_plot_draws_seeds_as_error_bars_and_a_labelled_stability_line(tmp_p
     seg = np.array([s[:, 1] for s in bars.lines[2][0].get_segments()])
     np.testing.assert_allclose(seg, [[0.8, 0.9], [1.1, 1.3]])
     assert line.get_color() == palette.color("rm")
+
+
+def test_events_are_marked_where_they_happen(circle_rrd, circle_runs):
+    chunks, _ = read(circle_rrd)
+    res = circle_runs["rm"]
+    # saturation onsets: the first tick of each run of |u| at the limit (RM's bang-bang)
+    lim = res.meta["command_limit"]
+    sat = np.abs(res.axes["x"].command) >= lim - 1e-9
+    want = np.flatnonzero(sat & ~np.r_[False, sat[:-1]])
+    assert want.size > 3
+    ticks = column(chunks, "/circle/rm/x/events/saturation", "servo_tick")
+    assert ticks == want.tolist()
+    # the reference's reversal: x = R sin(2 pi t / 2 s) turns at t = 0.5 s
+    (t,) = [v.total_seconds() for v in column(chunks, "/circle/rm/x/events/reversal",
+                                              "sim_time")]
+    assert t == pytest.approx(0.5, abs=0.0051)  # within one servo period

@@ -190,6 +190,39 @@ def _points(rec, path: str, color: str, label: str, size: float = 2.0) -> None:
                                   markers=["circle"]), static=True)
 
 
+def saturation_onsets(run: RecordedRun, axis: str) -> np.ndarray:
+    """The ticks where the command reaches the drive's limit (the first of each run)."""
+    sat = np.abs(run.result.axes[axis].command) >= command_limit(run) - 1e-9
+    return np.flatnonzero(np.diff(sat.astype(int), prepend=0) > 0)
+
+
+def reversals(run: RecordedRun, axis: str) -> np.ndarray:
+    """The ticks where the reference's direction reverses (none for an open loop)."""
+    if is_open_loop(run):
+        return np.zeros(0, dtype=int)
+    sign = np.sign(np.diff(run.result.axes[axis].reference_um))
+    nz = np.flatnonzero(sign)
+    if nz.size < 2:
+        return np.zeros(0, dtype=int)
+    return nz[1:][np.diff(sign[nz]) != 0] + 1
+
+
+def line_changes(pv) -> np.ndarray:
+    return np.flatnonzero(np.diff(pv.line, prepend=pv.line[:1]) != 0)
+
+
+def _log_events(rec, path: str, res: RunResult, ticks: np.ndarray, values: np.ndarray,
+                color: str, label: str) -> None:
+    """Events as marks: points at the ticks where they happen, on the series ``values``."""
+    ticks = np.asarray(ticks, dtype=int)
+    if not ticks.size:
+        return
+    _points(rec, path, color, label, 5.0)
+    rec.send_columns(path, indexes=[rr.TimeColumn("sim_time", duration=res.time_s[ticks]),
+                                    rr.TimeColumn("servo_tick", sequence=ticks)],
+                     columns=rr.Scalars.columns(scalars=np.asarray(values)[ticks]))
+
+
 def active_axes(run: RecordedRun) -> list[str]:
     """The axes the run drove (a controller or a command on them), in AXES order."""
     driven = set(run.result.meta.get("controllers", run.result.axes))
@@ -352,6 +385,10 @@ def log_run(rec: rr.RecordingStream, run: RecordedRun, *, magnification: float,
                   label if key == "reference" else f"{who} {label}", style[key][1])
             rec.send_columns(f"{p}/{axis}/{key}", indexes=idx,
                              columns=rr.Scalars.columns(scalars=arr))
+        _log_events(rec, f"{p}/{axis}/events/saturation", res, saturation_onsets(run, axis),
+                    tr.command, "#ffd000", f"{who} {axis} saturation onset")
+        _log_events(rec, f"{p}/{axis}/events/reversal", res, reversals(run, axis),
+                    tr.reference_um, "#ffffff", f"{axis} reference reversal")
         ends = [rr.TimeColumn("sim_time", duration=res.time_s[[0, -1]])]
         for side, sign in (("upper", 1.0), ("lower", -1.0)):
             path = f"{p}/{axis}/command_limit/{side}"
@@ -550,8 +587,11 @@ def log_program(rec: rr.RecordingStream, run: RecordedRun, idx, pv) -> None:
                                                      media_type=["text/markdown"] * len(texts)))
     _line(rec, f"{prefix}/program/contour_error_um", col,
           f"{palette.name(run.controller or 'none')} contour error", palette.WIDTHS["true"])
+    ce = contour_error_um(program, x, z)
     rec.send_columns(f"{prefix}/program/contour_error_um", indexes=idx,
-                     columns=rr.Scalars.columns(scalars=contour_error_um(program, x, z)))
+                     columns=rr.Scalars.columns(scalars=ce))
+    _log_events(rec, f"{prefix}/program/events/line", res, line_changes(pv), ce, "#ffffff",
+                "G-code line change")
 
 
 def stock_mm(machine: Machine) -> tuple[float, float]:
@@ -768,8 +808,11 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
             pos = ([f"+ {ref.prefix}/{a}/reference"] if ref else []) + [
                 f"+ {r.prefix}/{a}/{k}" for r in members if a in active_axes(r)
                 for k in pos_keys]
+            if ref is not None and reversals(ref, a).size:  # events as marks
+                pos.append(f"+ {ref.prefix}/{a}/events/reversal")
+            marks = "; dots: reversals" if ref is not None and reversals(ref, a).size else ""
             middle.append(rrb.TimeSeriesView(origin=group, axis_x=_linked(),
-                                             name=f"{title}: {a} position [um]{also}",
+                                             name=f"{title}: {a} position [um]{also}{marks}",
                                              contents=pos, plot_legend=_legend()))
             if ref:
                 lim, peak = _error_axis(members, a, shared)
@@ -785,14 +828,17 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
         lim_u = command_limit(first)
         right = [rrb.TimeSeriesView(
             origin=group, axis_x=_linked(),
-            name=f"{title}: command u (saturates at +/-{lim_u:.3g})",
+            name=f"{title}: command u (saturates at +/-{lim_u:.3g}; dots: saturation onsets)",
             # the busiest command first, so that it is drawn behind: RM's full-scale bang-bang
             # no longer buries PI's small one
             contents=[f"+ {r.prefix}/{a}/command" for r in sorted(
                 members, key=lambda r: -float(np.mean([np.std(r.result.axes[a].command)
                                                        for a in active_axes(r)] or [0.0])))
                 for a in active_axes(r)] +
-                     [f"+ {first.prefix}/{axes[0]}/command_limit/**"] if axes else [],
+                     [f"+ {first.prefix}/{axes[0]}/command_limit/**"] +
+                     [f"+ {r.prefix}/{a}/events/saturation" for r in members
+                      for a in active_axes(r) if saturation_onsets(r, a).size]
+            if axes else [],
             plot_legend=_legend())]
         if any(np.any(r.result.spindle_speed_rad_s != 0) for r in members):
             # one line per distinct speed record: the controllers of a tab share the spindle
@@ -849,7 +895,9 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
                     contents=[f"+ {r.prefix}/program/dro"]))
             right.append(rrb.TimeSeriesView(
                 origin=group, axis_x=_linked(), name=f"{title}: contour error [um]",
-                contents=[f"+ {r.prefix}/program/contour_error_um" for r in programs],
+                contents=[f"+ {r.prefix}/program/contour_error_um" for r in programs] +
+                         [f"+ {r.prefix}/program/events/line" for r in programs
+                          if line_changes(shared.programs[r.prefix]).size],
                 plot_legend=_legend()))
         right.append(rrb.TextDocumentView(origin=group, name=f"{title}: the run's figures",
                                           contents=[f"+ {group}/figures"]))
@@ -896,8 +944,8 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
             cycle_tabs = [_cycle_tab(r, title) for r in traced]
     tabs += cycle_tabs
     if active_tab is not None:  # a tab to open on (by its name): tools/screenshots
-        names = [t.name for t in tabs]
-        active_tab = next((n for n in names if str(n).startswith(active_tab)), None)
+        names = [str(t.name) for t in tabs]  # (rerun finds a container tab by its index)
+        active_tab = next((i for i, n in enumerate(names) if n.startswith(active_tab)), None)
     root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs, active_tab=active_tab)
     return rrb.Blueprint(root, collapse_panels=False)
 
