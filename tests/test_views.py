@@ -473,3 +473,21 @@ def test_events_are_marked_where_they_happen(circle_rrd, circle_runs):
     (t,) = [v.total_seconds() for v in column(chunks, "/circle/rm/x/events/reversal",
                                               "sim_time")]
     assert t == pytest.approx(0.5, abs=0.0051)  # within one servo period
+
+
+def test_error_figures_draw_the_papers_lines(tmp_path, monkeypatch, circle_runs):
+    from types import SimpleNamespace
+
+    from microlathe_sim.experiments.reproduce import PAPER
+    from microlathe_sim.output import figures
+
+    kept = _kept_figure(monkeypatch)
+    ex = {("linear", c): SimpleNamespace(result=r, axes=("x",)) for c, r in circle_runs.items()}
+    figures.trajectory_figure({"design": {"rm": {"omega_n_best": 320.0}}}, ex, "linear",
+                              tmp_path / "linear.png")
+    errs = [a for a in kept["fig"].axes if a.get_ylabel() == "error [um]"]
+    assert len(errs) == 2
+    for ax in errs:
+        ys = sorted({ln.get_ydata()[0] for ln in ax.lines if ln.get_linestyle() in ("--", ":")})
+        pi, rm = PAPER["linear"]["pi_max_error_um"], PAPER["linear"]["rm_max_error_um_below"]
+        assert ys == sorted([pi, -pi, rm, -rm])

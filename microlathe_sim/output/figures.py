@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 
 from microlathe_sim.experiments.reproduce import (  # noqa: E402
     CONTROLLER_LABELS,
+    PAPER,
     PAPER_OMEGA_N,
     distinct_controllers,
 )
@@ -63,6 +64,19 @@ def mark_off_scale(ax, t, values, lim: float, unit: str = "um") -> list:
     return notes
 
 
+ERROR_LINES = {
+    "linear": [("paper: PI max {:g} um", PAPER["linear"]["pi_max_error_um"], "--"),
+               ("paper: RM max below {:g} um (target)",
+                PAPER["linear"]["rm_max_error_um_below"], ":")],
+    "sine": [("paper: RM max below {:g} um (target)", PAPER["sine"]["rm_max_error_um_below"],
+              ":")],
+    "step": [("paper: PI steady state {:g} um", PAPER["step"]["pi_steady_state_error_um"], "--"),
+             ("paper: RM steady state below {:g} um (target)",
+              PAPER["step"]["rm_steady_state_error_um_below"], ":")],
+}
+"""The paper's figures drawn at +/- their value on the error panels."""
+
+
 def trajectory_figure(summary, experiments, trajectory: str, path: Path) -> Path:
     labels = _labels(summary)
     ctrls = [c for c in labels if (trajectory, c) in experiments]
@@ -95,6 +109,10 @@ def trajectory_figure(summary, experiments, trajectory: str, path: Path) -> Path
                     lw=palette.WIDTHS["encoder"], label="encoder error")
         bottom.plot(t, tr.error_um, color=palette.color(c), lw=palette.WIDTHS["true"] * 0.6,
                     label="following error (true)")
+        for label, value, style in ERROR_LINES.get(trajectory, []):
+            for sign in (1, -1):
+                bottom.axhline(sign * value, color="0.2", lw=0.8, ls=style,
+                               label=label.format(value) if sign > 0 else None)
         bottom.set_ylim(-lim, lim)
         mark_off_scale(bottom, t, tr.error_um, lim)
         bottom.set_xlabel("time [s]")

@@ -648,7 +648,7 @@ def log_circle(rec: rr.RecordingStream, run: RecordedRun, idx, k: float, peak_um
         [up(outer)], colors=[_hex(col)], radii=[rr.Radius.ui_points(1.2)]), static=True)
     bar = views.scale_bar_um(k)
     cx, cz = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"]
-    bx, bz = cx - 1.45 * r0, cz - 1.45 * r0  # the lower left corner, inside the bounds
+    bx, bz = cx - 1.2 * r0, cz - 1.45 * r0  # the lower left corner, its label inside too
     rec.log(f"{prefix}/circle/scale_bar", rr.LineStrips2D(
         [up(np.array([[bx, bz], [bx, bz + k * bar]]))], colors=[_hex("#dddddd")],
         radii=[rr.Radius.ui_points(2.0)], labels=[f"{bar:g} um error"]), static=True)
