@@ -491,3 +491,18 @@ def test_error_figures_draw_the_papers_lines(tmp_path, monkeypatch, circle_runs)
         ys = sorted({ln.get_ydata()[0] for ln in ax.lines if ln.get_linestyle() in ("--", ":")})
         pi, rm = PAPER["linear"]["pi_max_error_um"], PAPER["linear"]["rm_max_error_um_below"]
         assert ys == sorted([pi, -pi, rm, -rm])
+
+
+def test_the_runs_figures_text_agrees_with_the_metrics(machine):
+    from microlathe_sim.output.recording import figures_text
+
+    ex = run_trajectory("step", "pi", machine=machine, duration_s=0.8)
+    text = figures_text([RecordedRun("/run", machine, ex.result, controller="pi",
+                                     error_from_s=0.4)])
+    row = next(ln for ln in text.splitlines() if ln.startswith("| PI | x |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    m = ex.metrics["axes"]["x"]  # the oracle: the experiments' own metrics of the run
+    e, t = ex.result.axes["x"].error_um, ex.result.time_s
+    assert float(cells[2]) == pytest.approx(np.max(np.abs(e[t >= 0.4])), abs=5e-4)  # 3 dp
+    assert float(cells[3]) == pytest.approx(m["rms_error_um"], abs=5e-4)
+    assert float(cells[5]) == pytest.approx(m["overshoot_um"], abs=5e-4)

@@ -686,9 +686,10 @@ def figures_text(members: Sequence[RecordedRun], shared: Scales | None = None) -
             e = tr.error_um
             ref = tr.reference_um
             shoot = "-"
-            if t.size > 4 and np.ptp(ref[t >= t[-1] / 2]) == 0 and ref[-1] != ref[0]:
+            start = float(tr.true_um[0])
+            if t.size > 4 and np.ptp(ref[t >= t[-1] / 2]) == 0 and ref[-1] != start:
                 target = float(ref[-1])  # a step: the reference stands still at its end
-                over = np.sign(target - ref[0]) * (tr.true_um - target)
+                over = np.sign(target - start) * (tr.true_um - target)
                 shoot = f"{max(0.0, float(over.max())):.3f}"
             rows.append(f"| {who} | {a} | {np.max(np.abs(e[keep])):.3f} | "
                         f"{np.sqrt(np.mean(e ** 2)):.3f} | {np.mean(e[late]):+.3f} | {shoot} |")
