@@ -164,10 +164,14 @@ def rz_defined(m: dict) -> bool:
 UNDEFINED_RZ = "undefined: 0 of 5 sampling lengths (a traverse of at most 1.5 cut-offs)"
 
 
+DIGITS = {"spindle_droop_rpm": 1, "max_cutting_force_n": 3}
+"""Decimals of the figures not in um (um to 4: 0.1 nm): rpm to 0.1, forces to the mN."""
+
+
 def _cell(m: dict, key: str) -> str:
     if key == "rz_um" and not rz_defined(m):
         return UNDEFINED_RZ
-    return _f(m.get(key))
+    return _f(m.get(key), DIGITS.get(key, 4))
 
 
 def _table(columns: dict, rows) -> list[str]:
