@@ -5,20 +5,24 @@ Compute first, then log: a run fills arrays (:class:`~microlathe_sim.servo.resul
 entity prefix ``P`` (``/run`` for one run; ``/<trajectory>/<controller>`` in reproduce):
 
 * ``P/scene/<body>/<geom>``: the lathe built from the model's own geoms (boxes, cylinders,
-  spheres, with their colours); ``P/scene/<body>`` carries the body's pose over time. Slide
-  motion is magnified (by default so that the largest excursion shows as about 3 mm, x1 to
-  x1000 in 1-2-5 steps; stated in ``P/scene/magnification`` and the view name).
-* ``P/<axis>/{reference,measured,true,error,encoder_error,command}`` and
-  ``P/<axis>/command_limit/{upper,lower}``: servo-rate series of each driven axis [um]
-  (open-loop runs have no reference and no errors).
+  spheres, with their colours); ``P/scene/<body>`` carries the body's pose over time at 1:1.
+  ``P/scene/z_main/{commanded_path,tool_tip_trail,tool_tip}``: the tool tip's error magnified
+  (1-2-5, by default its 99.5th percentile as about 0.3 mm; stated in ``P/scene/magnification``
+  and the view names). ``P/closeup/world/...``: the work, the chuck, the tool and the trail
+  drawn x10 about the tool's tip, for the close-up view.
+* ``P/<axis>/{reference,measured,true,error,encoder_error,command}``,
+  ``P/<axis>/command_limit/{upper,lower}`` and ``P/<axis>/events/{saturation,reversal}``:
+  servo-rate series of each driven axis [um] (open-loop runs have no reference and no errors).
 * ``P/spindle/speed_rpm``.
 * ``P/cycle/phase``, ``P/cycle/<axis>/{extension_um,clamp_engaged,main_disp_um,
   clamp_stage_disp_um,feed_force_n}``: the clamp/push cycle at physics rate over the trace window
-  (the slide displacements relative to the window's start, so they share a scale with the PZT).
-* ``P/circle/{reference,actual,radial_error,position}``: the circle test, x across and z up
-  (stored as -z: rerun's 2D y axis points down), the radial error magnified;
-  ``P/circle/radial_error_um`` over time.
-* ``P/program/{path,actual,position,contour_error_um}``; ``P/cutting/...`` for a cut.
+  (the slide displacements relative to the window's start).
+* ``P/circle/{reference,guide_rings,actual,band,radial_error,scale_bar,scale,position}``: the
+  circle test, x across and z up (stored as -z: rerun's 2D y axis points down), the radial
+  error magnified by one gain per tab (:func:`views.circle_gain`); ``P/circle/radial_error_um``.
+* ``P/program/{feeds,rapids,stock,spindle_axis,part,actual,position,dro,contour_error_um}``
+  and ``P/program/events/line``: the program view in program X/Z [mm] (:mod:`.views`);
+  ``P/cutting/...`` and the skin for a cut; ``<tab>/figures``: the tab's figures.
 
 Every series carries its style (colour, width, legend name) from :mod:`.palette`.
 Timelines: ``sim_time`` (a duration) everywhere, ``servo_tick`` (a sequence) on servo-rate data.
