@@ -375,9 +375,15 @@ def test_machine_compare_writes_its_table_from_the_runs_numbers(tmp_path):
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if cells and cells[0] in keys:
             key = keys[cells[0]]
-            assert cells[2:] == [f"{runs[c][key]:.4f}" for c in ("pi", "rm", "rm_r1")], key
+            digits = 3 if key == "max_cutting_force_n" else 4  # forces to the mN, um to 0.1 nm
+            assert cells[2:] == [f"{runs[c][key]:.{digits}f}" for c in ("pi", "rm", "rm_r1")], key
             seen.add(key)
     assert seen == set(keys.values())
+    # each cut's figures inline, and the error sources' profiles on one axis, beside it
+    for folder in ("pi", "rm", "sources/none", "sources/all"):
+        assert f"]({folder}/profile.png)" in text and (tmp_path / "o" / folder /
+                                                       "profile.png").exists()
+    assert "](profiles_sources.png)" in head and (tmp_path / "o" / "profiles_sources.png").exists()
     # the sentences follow the numbers: the force ratio and R1's largest change are computed
     f = max(r["max_cutting_force_n"] for r in runs.values())
     assert f"Cutting forces peak at {f:.3f} N" in report
@@ -390,8 +396,12 @@ def test_machine_compare_writes_its_table_from_the_runs_numbers(tmp_path):
     src = result["error_sources"]
     row = next(line for line in head.splitlines() if line.startswith("| Rz [um]"))
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[2:] == [f"{src[n]['rz_um']:.4f}" for n in
-                         ("none", "spindle", "compliance", "edge", "all")]
+    from microlathe_sim.output.machining import UNDEFINED_RZ
+
+    # Rz from whole sampling lengths only: this short cut has none, so it is undefined, with
+    # the reason, never the traverse's peak to valley printed as an Rz
+    assert cells[2:] == [f"{src[n]['rz_um']:.4f}" if src[n]["sampling_lengths"] else
+                         UNDEFINED_RZ for n in ("none", "spindle", "compliance", "edge", "all")]
     gain = {n: src[n]["roundness_um"] - src["none"]["roundness_um"]
             for n in ("spindle", "compliance", "edge")}
     top = max(gain, key=gain.get)

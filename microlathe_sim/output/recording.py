@@ -652,9 +652,10 @@ def log_circle(rec: rr.RecordingStream, run: RecordedRun, idx, k: float, peak_um
         [up(outer)], colors=[_hex(col)], radii=[rr.Radius.ui_points(1.2)]), static=True)
     bar = views.scale_bar_um(k)
     cx, cz = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"]
-    bx, bz = cx - 1.2 * r0, cz - 1.45 * r0  # the lower left corner, its label inside too
+    bz = cz - 1.56 * r0  # below the outer ring, centred: its label inside the bounds
     rec.log(f"{prefix}/circle/scale_bar", rr.LineStrips2D(
-        [up(np.array([[bx, bz], [bx, bz + k * bar]]))], colors=[_hex("#dddddd")],
+        [up(np.array([[cx - 0.5 * k * bar, bz], [cx + 0.5 * k * bar, bz]]))],
+        colors=[_hex("#dddddd")],
         radii=[rr.Radius.ui_points(2.0)], labels=[f"{bar:g} um error"]), static=True)
     rec.log(f"{prefix}/circle/scale", rr.TextDocument(
         f"{palette.name(run.controller or 'none')}: {views.circle_note(k, peak_um)}; this "
@@ -941,7 +942,7 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
         if circle_views:
             cols.append(rrb.Grid(*circle_views, grid_columns=2 if len(circle_views) > 2
                                  else 1))
-            shares.append(1.0)
+            shares.append(1.3 if len(circle_views) > 2 else 1.0)
         tabs.append(rrb.Horizontal(*cols, column_shares=shares, name=title))
         traced = [r for r in members if r.result.trace is not None
                   and r.result.trace.time_s.size]
