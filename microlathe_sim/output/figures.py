@@ -13,17 +13,15 @@ import numpy as np  # noqa: E402
 
 from microlathe_sim.experiments.reproduce import (  # noqa: E402
     CONTROLLER_LABELS,
+    PAPER,
     PAPER_OMEGA_N,
     distinct_controllers,
 )
 from microlathe_sim.experiments.trajectories import (  # noqa: E402
     CIRCLE_CENTRE_UM,
     CIRCLE_RADIUS_UM,
-    radial_error_um,
 )
-from microlathe_sim.output import palette  # noqa: E402
-
-CIRCLE_MAGNIFICATION = 20.0
+from microlathe_sim.output import palette, views  # noqa: E402
 
 
 def _labels(summary):
@@ -66,6 +64,19 @@ def mark_off_scale(ax, t, values, lim: float, unit: str = "um") -> list:
     return notes
 
 
+ERROR_LINES = {
+    "linear": [("paper: PI max {:g} um", PAPER["linear"]["pi_max_error_um"], "--"),
+               ("paper: RM max below {:g} um (target)",
+                PAPER["linear"]["rm_max_error_um_below"], ":")],
+    "sine": [("paper: RM max below {:g} um (target)", PAPER["sine"]["rm_max_error_um_below"],
+              ":")],
+    "step": [("paper: PI steady state {:g} um", PAPER["step"]["pi_steady_state_error_um"], "--"),
+             ("paper: RM steady state below {:g} um (target)",
+              PAPER["step"]["rm_steady_state_error_um_below"], ":")],
+}
+"""The paper's figures drawn at +/- their value on the error panels."""
+
+
 def trajectory_figure(summary, experiments, trajectory: str, path: Path) -> Path:
     labels = _labels(summary)
     ctrls = [c for c in labels if (trajectory, c) in experiments]
@@ -98,6 +109,10 @@ def trajectory_figure(summary, experiments, trajectory: str, path: Path) -> Path
                     lw=palette.WIDTHS["encoder"], label="encoder error")
         bottom.plot(t, tr.error_um, color=palette.color(c), lw=palette.WIDTHS["true"] * 0.6,
                     label="following error (true)")
+        for label, value, style in ERROR_LINES.get(trajectory, []):
+            for sign in (1, -1):
+                bottom.axhline(sign * value, color="0.2", lw=0.8, ls=style,
+                               label=label.format(value) if sign > 0 else None)
         bottom.set_ylim(-lim, lim)
         mark_off_scale(bottom, t, tr.error_um, lim)
         bottom.set_xlabel("time [s]")
@@ -115,36 +130,65 @@ def trajectory_figure(summary, experiments, trajectory: str, path: Path) -> Path
 
 
 def circle_figure(summary, experiments, path: Path) -> Path:
+    """The circle per controller, on shared axes and at one radial-error scale: the error
+    magnified by the largest 1-2-5 factor k with max|e| k <= 0.3 R over every controller,
+    drawn as a band about the reference with +/-0.5 and +/-1 um guide rings and a scale bar;
+    below, the radial error against time on one shared axis."""
+    from matplotlib.collections import LineCollection
+
     labels = _labels(summary)
     ctrls = [c for c in labels if ("circle", c) in experiments]
-    fig, axes = plt.subplots(2, len(ctrls), figsize=(4.2 * len(ctrls), 8.0), squeeze=False,
-                             gridspec_kw={"height_ratios": [3, 1.4]})
-    k = CIRCLE_MAGNIFICATION
-    th = np.linspace(0, 2 * np.pi, 400)
+    paths = {c: (experiments[("circle", c)].result.axes["x"].true_um,
+                 experiments[("circle", c)].result.axes["z"].true_um) for c in ctrls}
+    peak = views.max_radial_error_um(paths.values())
+    k = views.circle_gain(peak)
+    fig, axes = plt.subplots(2, len(ctrls), figsize=(3.6 * len(ctrls), 6.6), squeeze=False,
+                             gridspec_kw={"height_ratios": [3, 1.2]}, sharey="row")
     cx, cz, r0 = CIRCLE_CENTRE_UM["x"], CIRCLE_CENTRE_UM["z"], CIRCLE_RADIUS_UM
+    half = views.CIRCLE_HALF_VIEW * r0
+    bar = views.scale_bar_um(k)
     for j, c in enumerate(ctrls):
-        ex = experiments[("circle", c)]
-        x, z = ex.result.axes["x"].true_um, ex.result.axes["z"].true_um
-        er = radial_error_um(x, z)
-        ang = np.arctan2(z - cz, x - cx)
+        x, z = paths[c]
+        _, ring, outer, er = views.circle_band(x, z, k)
+        col = palette.color(c)
         ax = axes[0, j]
-        ax.plot(cx + r0 * np.cos(th), cz + r0 * np.sin(th), "--", color=palette.REFERENCE_COLOR,
+        for i, e in enumerate(views.guide_rings_um(k)):
+            for sign in (1, -1):
+                g = views.ring_xz(r0 + sign * k * e)
+                ax.plot(g[:, 0], g[:, 1], ":", color="0.6", lw=0.7)
+            at = np.deg2rad(50 - 22 * i)  # the labels apart, outside the rings
+            ax.text(cx + (r0 + k * e) * np.cos(at), cz + (r0 + k * e) * np.sin(at),
+                    f" +/-{e:g} um", fontsize=6, color="0.35", va="bottom")
+        g = views.ring_xz(r0)
+        ax.plot(g[:, 0], g[:, 1], "--", color=palette.REFERENCE_COLOR,
                 lw=palette.WIDTHS["reference"], label="reference")
-        ax.plot(x, z, color=palette.light(palette.color(c)), lw=1.0, label="true path")
-        ax.plot(cx + (r0 + k * er) * np.cos(ang), cz + (r0 + k * er) * np.sin(ang),
-                color=palette.color(c), lw=1.2, label=f"radial error x{k:g}")
+        ax.add_collection(LineCollection(np.stack([ring, outer], axis=1),
+                                         colors=palette.light(col, 0.5), lw=0.6))
+        ax.plot(outer[:, 0], outer[:, 1], color=col, lw=1.0, label=f"radial error x{k:g}")
+        ax.plot([cx - 1.45 * r0] * 2, [cz - 1.45 * r0, cz - 1.45 * r0 + k * bar], color="k",
+                lw=2.5, solid_capstyle="butt")
+        ax.text(cx - 1.40 * r0, cz - 1.45 * r0 + 0.5 * k * bar, f"{bar:g} um error",
+                fontsize=7, va="center")
+        ax.set_xlim(cx - half, cx + half)
+        ax.set_ylim(cz - half, cz + half)
         ax.set_aspect("equal")
-        ax.set_title(f"{labels[c]}\nradial error max {np.max(np.abs(er)):.3f} um", fontsize=10)
+        ax.set_title(f"{labels[c]}\nradial error max {np.max(np.abs(er)):.2f} um",
+                     fontsize=9)
         ax.set_xlabel("x [um]")
-        ax.set_ylabel("z [um]")
         ax.grid(alpha=0.3)
         if j == 0:
-            ax.legend(fontsize=8, loc="upper right")
-        axes[1, j].plot(ex.result.time_s, er, color=palette.color(c), lw=1.0)
-        axes[1, j].set_xlabel("time [s]")
-        axes[1, j].set_ylabel("radial error [um]")
-        axes[1, j].grid(alpha=0.3)
-    fig.suptitle("circle test, 20 um radius, in the x-z plane of the two slides", fontsize=12)
+            ax.set_ylabel("z [um]")
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.12), ncol=2,
+                      frameon=False)
+        low = axes[1, j]
+        low.plot(experiments[("circle", c)].result.time_s, er, color=col, lw=0.8)
+        low.axhline(0.0, color=palette.REFERENCE_COLOR, lw=0.6)
+        low.set_xlabel("time [s]")
+        if j == 0:
+            low.set_ylabel("radial error [um]")
+        low.grid(alpha=0.3)
+    fig.suptitle("circle test, 20 um radius, in the x-z plane of the two slides; one scale: "
+                 + views.circle_note(k, peak), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -234,21 +278,26 @@ def drive_curve_figure(model, path: Path, axis: str = "x", curve: dict | None = 
 
 def identification_figure(summary, ident: dict, path: Path) -> Path:
     """Per axis: the PRBS command, the measured position beside the identified model's
-    free-run simulation, and the motion per period beside the one-step prediction; the
-    whole record."""
+    free-run simulation, the motion per period beside the one-step prediction, and the
+    one-step residual (measured minus predicted) with its RMS against the motion's: what a
+    high fit ratio leaves. The whole record; the legends beside the axes, off the data."""
     from controllers.identification import eq10_increment_coefficients
 
-    fig, axes = plt.subplots(3 * len(ident), 1, figsize=(10, 2.4 * 3 * len(ident)),
+    fig, axes = plt.subplots(4 * len(ident), 1, figsize=(11, 2.2 * 4 * len(ident)),
                              squeeze=False, sharex=True)
+    outside = {"fontsize": 8, "loc": "upper left", "bbox_to_anchor": (1.01, 1.0),
+               "frameon": False}
     for i, (axis, rec) in enumerate(ident.items()):
         t, u, y = rec["_time_s"], rec["_command"], rec["_measured_um"]
         a1, a2 = rec["alpha1"], rec["alpha2"]
         dy = np.diff(y)
         p, b1, b2 = eq10_increment_coefficients(a1, a2, 0.005)
         pred = np.zeros_like(dy)
+        pred[0] = b1 * u[0]  # from rest: no motion and no command before the record
         pred[1:] = p * dy[:-1] + b1 * u[1:-1] + b2 * u[:-2]
         sim = free_run_um(a1, a2, u, float(y[0]))
-        ax_u, ax_y, ax_d = axes[3 * i, 0], axes[3 * i + 1, 0], axes[3 * i + 2, 0]
+        res = dy - pred
+        ax_u, ax_y, ax_d, ax_r = (axes[4 * i + j, 0] for j in range(4))
         ax_u.step(t, u, where="post", color="0.3", lw=0.8)
         ax_u.set_ylabel(f"{axis}: command u")
         ax_u.set_title(f"{axis} axis: alpha1 = {a1:.3g}, alpha2 = {a2:.4g} (paper 6.67e-6, "
@@ -257,13 +306,20 @@ def identification_figure(summary, ident: dict, path: Path) -> Path:
         ax_y.plot(t, y, color="k", lw=1.0, label="measured (encoder)")
         ax_y.plot(t, sim, color="#d62728", lw=1.0, label="identified model, free run")
         ax_y.set_ylabel(f"{axis} position [um]")
-        ax_y.legend(fontsize=8, loc="best")
+        ax_y.legend(**outside)
         ax_d.step(t[:-1], dy, where="post", color="k", lw=0.8, label="measured motion per 5 ms")
         ax_d.step(t[:-1], pred, where="post", color="#d62728", lw=0.8,
                   label="eq. 10, one step ahead")
         ax_d.set_ylabel(f"{axis}: dy [um]")
-        ax_d.legend(fontsize=8, loc="upper right")
-        for ax in (ax_u, ax_y, ax_d):
+        ax_d.legend(**outside)
+        rms_r, rms_d = float(np.sqrt(np.mean(res ** 2))), float(np.sqrt(np.mean(dy ** 2)))
+        ax_r.step(t[:-1], res, where="post", color="#9467bd", lw=0.8,
+                  label=f"residual, RMS {rms_r:.3f} um ({100 * rms_r / rms_d:.0f} % of the "
+                        "motion's RMS)")
+        ax_r.axhline(0.0, color=palette.REFERENCE_COLOR, lw=0.6)
+        ax_r.set_ylabel(f"{axis}: measured - predicted [um]")
+        ax_r.legend(**outside)
+        for ax in (ax_u, ax_y, ax_d, ax_r):
             ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
     fig.tight_layout()
