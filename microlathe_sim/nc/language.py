@@ -728,14 +728,7 @@ class Reader:
             self._count(src, idx + 1)
             raw = src.lines[idx]
             if raw.strip() == "%":
-                if src is self.main and not self.opening_percent:
-                    raise err(src.where, idx + 1, raw.index("%") + 1,
-                              "a '%' line after the file's first line: '%' delimits a file "
-                              "only when its first line is one (LinuxCNC: \"Bad character "
-                              "'%' used\")")
-                if idx > 0 and src is self.main and any(
-                        ln.strip() == "%" for ln in src.lines[:idx]):
-                    self.closing_percent = True
+                if self._percent(src, idx, raw):
                     return
                 frame.pc += 1
                 continue
@@ -755,6 +748,17 @@ class Reader:
             frame.pc = idx + 1
             if block is not None:
                 yield block
+
+    def _percent(self, src: _Source, idx: int, raw: str) -> bool:
+        """A '%' line reached: True if it closes the main file (the run ends there)."""
+        if src is self.main and not self.opening_percent:
+            raise err(src.where, idx + 1, raw.index("%") + 1,
+                      "a '%' line after the file's first line: '%' delimits a file only when "
+                      "its first line is one (LinuxCNC: \"Bad character '%' used\")")
+        if idx > 0 and src is self.main and any(ln.strip() == "%" for ln in src.lines[:idx]):
+            self.closing_percent = True
+            return True
+        return False
 
     def _count(self, src: _Source, lineno: int) -> None:
         self.executed += 1
