@@ -199,9 +199,26 @@ def test_the_d0_probe_never_cuts_into_the_profile():
 LIVE_AGREE = ["lathe_pawn.ngc", "lathe_test.ngc", "g71-endless-loop2/g71-endless-loop2.ngc",
               "../../../examples/coarse_feed.ngc", "../../../examples/finishing_pass.ngc",
               "../../../examples/micro_hat.ngc", "../../../examples/sine.ngc",
-              "../../../examples/step.ngc"]
+              "../../../examples/step.ngc", "lathe_g7x_face_boring.ngc",
+              "lathe_g7x_quadrants.ngc", "threading.ngc"]
 """The programs in tests/data/ and examples/ on which Debian's rs274 (linuxcnc-uspace
 2.9.0~pre1) and this interpreter agree; docs/nc.md lists why the others differ."""
+
+PRE1 = {"lathe_g7x_face_boring.ngc", "lathe_g7x_quadrants.ngc"}
+"""G71/G72 profiles that end off the start's X (Z), which this rs274 closes after the
+finishing allowance, LinuxCNC's master before (g7x.LINUXCNC_G7X): read as the pre-release."""
+INCH = {"threading.ngc"}
+"""G20 programs: rs274 prints 4 decimals of an inch (INCH_TOL_MM)."""
+STORED = ["lathe_g7x_face_boring", "lathe_g7x_quadrants", "threading"]
+"""rs274's output stored in tests/data/linuxcnc/live/ (SOURCE.md), compared without rs274."""
+
+
+def rs274_setup(name: str, monkeypatch) -> float:
+    """The G7x version rs274 2.9.0~pre1 is for ``name`` (set), and the tolerance."""
+    from microlathe_sim.nc import g7x
+    if name in PRE1:
+        monkeypatch.setattr(g7x, "LINUXCNC_G7X", "2.9.0~pre1")
+    return INCH_TOL_MM if name in INCH else TOL_MM
 
 
 NO_RS274 = pytest.mark.skipif(shutil.which("rs274") is None, reason="LinuxCNC's rs274 is not "
@@ -220,9 +237,58 @@ def live(path: Path, rs274_table: Path | None, our_table: Path | None, tol: floa
 @pytest.mark.slow
 @NO_RS274
 @pytest.mark.parametrize("name", LIVE_AGREE)
-def test_live_against_linuxcncs_rs274(name):
-    r = live((DATA / name).resolve(), None, None, TOL_MM)
+def test_live_against_linuxcncs_rs274(name, monkeypatch, tmp_path):
+    tol = rs274_setup(name, monkeypatch)
+    r = live((DATA / name).resolve(), DATA / "lathe.tbl", mm_table(DATA / "lathe.tbl", tmp_path),
+             tol)
     assert r["mismatch"] is None, r["mismatch"][1]
+
+
+def stored(name: str, tmp_path: Path) -> dict:
+    """Ours against rs274's stored output for tests/data/linuxcnc/<name>.ngc."""
+    text = (DATA / "live" / f"{name}.expected").read_text()
+    tol = INCH_TOL_MM if f"{name}.ngc" in INCH else TOL_MM
+    return linuxcnc_compare.compare_file(DATA / f"{name}.ngc", text,
+                                         mm_table(DATA / "lathe.tbl", tmp_path), tol)
+
+
+@pytest.mark.parametrize("name", STORED)
+def test_stored_rs274_output_move_for_move(name, monkeypatch, tmp_path):
+    """Every move of rs274's stored output, in order and kind, its end points (and arc
+    centres) within 1 um at full size (plus an inch program's printed rounding); as many
+    moves (all three have more than 80)."""
+    tol = rs274_setup(f"{name}.ngc", monkeypatch)
+    r = stored(name, tmp_path)
+    assert r["mismatch"] is None, r["mismatch"][1]
+    assert r["ours"] == r["theirs"] > 80 and r["max_difference"] < tol
+
+
+@pytest.mark.parametrize("name, move, line", [("lathe_g7x_face_boring", 2, 13),
+                                              ("lathe_g7x_quadrants", 10, 16)])
+def test_master_offsets_the_closing_move_by_the_allowance(name, move, line, tmp_path):
+    """The one difference between LinuxCNC's master and this rs274 in these programs: read as
+    master (the default), the first layer above the profile's end stops short of rs274's by
+    the allowance D0.5 exactly (the closing move offset with the profile), at the same move
+    (the programs' G72 (line 13), G71 (line 16)), and nowhere by more."""
+    r = stored(name, tmp_path)
+    assert r["mismatch"] is not None and r["mismatch"][0] == move, r["mismatch"]
+    assert f"(line {line})" in r["mismatch"][1]
+    assert r["max_difference"] == pytest.approx(0.5, abs=TOL_MM)
+
+
+def test_threading_prints_as_rs274_prints_it(tmp_path):
+    """Stricter than the tolerance: every end point of ours in inches, rounded to the 4
+    decimals rs274 prints, is the printed value (480 moves of G33 passes whose Z start is
+    0.7 + (0.0375 - depth) tan 29 deg)."""
+    prog = linuxcnc_compare.load(DATA / "threading.ngc", tool_table=None, limits=FULL_SIZE,
+                                 g54_mm=(0.0, 0.0))
+    ours = canon.drop_empty(canon.program_moves(prog, origin_mm=(0.0, 0.0)), np.zeros(2))
+    theirs = canon.read_canon((DATA / "live" / "threading.expected").read_text())
+    theirs = canon.drop_empty(theirs, np.zeros(2))
+    assert len(ours) == len(theirs) == 480
+    for i, (a, b) in enumerate(zip(ours, theirs, strict=True)):
+        assert a.kind == b.kind and np.array_equal(np.round(a.end / 25.4, 4),
+                                                   np.round(b.end, 4)), i
 
 
 @NO_RS274

@@ -17,6 +17,15 @@ from microlathe_sim.nc.modal import ModalState
 from microlathe_sim.nc.moves import Line, arc, feed_um_s
 from microlathe_sim.nc.path import Segment
 
+LINUXCNC_G7X = "master"
+"""Which LinuxCNC's G71/G72 this reads as: ``"master"`` (the default: interp_g7x.cc as it is
+now, which its regression tests g71-endless-loop and g72-missing-iteration pin) or
+``"2.9.0~pre1"`` (Debian's rs274 2.9.0~pre1+git20230208, installed as LinuxCNC's standalone
+interpreter). They differ in one step: a profile that ends off the start's X (G72: Z) is
+closed back to it; master adds that closing move before the finishing allowance D (so it is
+offset by D with the rest), the pre-release only after (rough(): a layer above the profile's
+end runs to the end's X itself, D nearer than master's)."""
+
 CYCLES = ("G70", "G71", "G71.1", "G71.2", "G72", "G72.1", "G72.2", "G76")
 """Canned cycles: executed once on their line."""
 
@@ -169,6 +178,8 @@ class Cycle:
                 segs.append(kind(size / self.u, b))
         start, end = segs[0].s, segs[-1].e
         front, back = segs[0].e - segs[0].s, segs[-1].e - segs[-1].s
+        if LINUXCNC_G7X == "2.9.0~pre1":
+            return g7x_path.Profile(segs)  # closed after the allowance only (rough())
         if self.code.startswith("G71") and abs(back.real) > 0 \
                 and front.imag * (start.imag - end.imag) < 0:
             segs.append(g7x_path.Straight(end, complex(end.real, start.imag)))
