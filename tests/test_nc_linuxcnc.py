@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from microlathe_sim.nc import MachineLimits, ProgramError, canon, parse
+from microlathe_sim.nc import MachineLimits, ProgramError, canon, g7x, parse
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "linuxcnc"
@@ -200,22 +200,22 @@ LIVE_AGREE = ["lathe_pawn.ngc", "lathe_test.ngc", "g71-endless-loop2/g71-endless
               "../../../examples/coarse_feed.ngc", "../../../examples/finishing_pass.ngc",
               "../../../examples/micro_hat.ngc", "../../../examples/sine.ngc",
               "../../../examples/step.ngc", "lathe_g7x_face_boring.ngc",
-              "lathe_g7x_quadrants.ngc", "threading.ngc"]
+              "lathe_g7x_quadrants.ngc", "threading.ngc", "lathe_g70_71_demo.ngc"]
 """The programs in tests/data/ and examples/ on which Debian's rs274 (linuxcnc-uspace
 2.9.0~pre1) and this interpreter agree; docs/nc.md lists why the others differ."""
 
-PRE1 = {"lathe_g7x_face_boring.ngc", "lathe_g7x_quadrants.ngc"}
-"""G71/G72 profiles that end off the start's X (Z), which this rs274 closes after the
-finishing allowance, LinuxCNC's master before (g7x.LINUXCNC_G7X): read as the pre-release."""
+PRE1 = {"lathe_g7x_face_boring.ngc", "lathe_g7x_quadrants.ngc", "lathe_g70_71_demo.ngc"}
+"""Read as the pre-release (g7x.LINUXCNC_G7X): G71/G72 profiles that end off the start's X
+(Z), which this rs274 closes after the finishing allowance, LinuxCNC's master before; G70
+under G42.1, which this rs274 compensates as one path, master pass by pass."""
 INCH = {"threading.ngc"}
 """G20 programs: rs274 prints 4 decimals of an inch (INCH_TOL_MM)."""
-STORED = ["lathe_g7x_face_boring", "lathe_g7x_quadrants", "threading"]
+STORED = ["lathe_g7x_face_boring", "lathe_g7x_quadrants", "threading", "lathe_g70_71_demo"]
 """rs274's output stored in tests/data/linuxcnc/live/ (SOURCE.md), compared without rs274."""
 
 
 def rs274_setup(name: str, monkeypatch) -> float:
     """The G7x version rs274 2.9.0~pre1 is for ``name`` (set), and the tolerance."""
-    from microlathe_sim.nc import g7x
     if name in PRE1:
         monkeypatch.setattr(g7x, "LINUXCNC_G7X", "2.9.0~pre1")
     return INCH_TOL_MM if name in INCH else TOL_MM
@@ -256,7 +256,7 @@ def stored(name: str, tmp_path: Path) -> dict:
 def test_stored_rs274_output_move_for_move(name, monkeypatch, tmp_path):
     """Every move of rs274's stored output, in order and kind, its end points (and arc
     centres) within 1 um at full size (plus an inch program's printed rounding); as many
-    moves (all three have more than 80)."""
+    moves (each has more than 80)."""
     tol = rs274_setup(f"{name}.ngc", monkeypatch)
     r = stored(name, tmp_path)
     assert r["mismatch"] is None, r["mismatch"][1]
@@ -274,6 +274,30 @@ def test_master_offsets_the_closing_move_by_the_allowance(name, move, line, tmp_
     assert r["mismatch"] is not None and r["mismatch"][0] == move, r["mismatch"]
     assert f"(line {line})" in r["mismatch"][1]
     assert r["max_difference"] == pytest.approx(0.5, abs=TOL_MM)
+
+
+def test_g70_under_g42_1_reads_as_master_or_as_the_pre_release(monkeypatch, tmp_path):
+    """lathe_g70_71_demo's G70 (line 31, from X15 Z-37.59 after the G71.2, to the start
+    X15 Z3.041; G42.1 D0.3 L2: r = 0.15 mm, orientation 2, its control point r below the nose
+    in X and Z). Master: the rapid to the start is not compensated, X15 Z3.041 itself (move
+    175). The pre-release, by hand: the entry along +Z ends with the nose r off the start
+    (X14.85 Z3.041), drawn as it is, control point X14.7 Z2.891; then the tool goes to the
+    nose at the profile's end X15 Z-38.1: X14.85 Z-38.25; rs274's output agrees with both."""
+    def g70_moves():
+        r = stored("lathe_g70_71_demo", tmp_path)
+        prog = linuxcnc_compare.load(DATA / "lathe_g70_71_demo.ngc",
+                                     tool_table=mm_table(DATA / "lathe.tbl", tmp_path),
+                                     limits=FULL_SIZE, g54_mm=(0.0, 0.0))
+        moves = canon.drop_empty(canon.program_moves(prog, origin_mm=(0.0, 0.0)), np.zeros(2))
+        return r, [m.end for m in moves[175:177]]
+
+    r, ends = g70_moves()
+    assert r["mismatch"][0] == 175
+    np.testing.assert_allclose(ends[0], (15.0, 3.041), atol=1e-9)
+    monkeypatch.setattr(g7x, "LINUXCNC_G7X", "2.9.0~pre1")
+    r, ends = g70_moves()
+    assert r["mismatch"] is None, r["mismatch"][1]
+    np.testing.assert_allclose(ends, [(14.7, 2.891), (14.85, -38.25)], atol=1e-9)
 
 
 def test_threading_prints_as_rs274_prints_it(tmp_path):

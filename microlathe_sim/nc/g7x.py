@@ -24,7 +24,9 @@ now, which its regression tests g71-endless-loop and g72-missing-iteration pin) 
 interpreter). They differ in one step: a profile that ends off the start's X (G72: Z) is
 closed back to it; master adds that closing move before the finishing allowance D (so it is
 offset by D with the rest), the pre-release only after (rough(): a layer above the profile's
-end runs to the end's X itself, D nearer than master's)."""
+end runs to the end's X itself, D nearer than master's). And G70 under G41/G42: master
+suspends the compensation for the rapid to each pass's start, the pre-release compensates
+the whole cycle as one path (:meth:`Cycle._pre1_compensated`)."""
 
 CYCLES = ("G70", "G71", "G71.1", "G71.2", "G72", "G72.1", "G72.2", "G76")
 """Canned cycles: executed once on their line."""
@@ -153,6 +155,8 @@ class Cycle:
             raise self.err(f"{code}: {e}: refused (a bound of this simulator)") from None
         except g7x_path.G7xError as e:
             raise self.err(f"{code}: {e} (LinuxCNC: G7X error)") from None
+        if code == "G70" and self.state.comp is not None and LINUXCNC_G7X == "2.9.0~pre1":
+            return self._pre1_compensated(cut, start, profile[-1].end)
         return moves + self._machine_moves(cut, start)
 
     def _program_point(self, m) -> complex:
@@ -234,6 +238,44 @@ class Cycle:
         except compensation.CompensationError as e:
             raise self.err(f"G70 under {comp.code}: {e}") from None
         return [("seg", s) for s in done] + [("rapid", start)]
+
+    def _pre1_compensated(self, cut: list, start: np.ndarray, profile_end: np.ndarray) -> list:
+        """G70 under G41/G42 as rs274 2.9.0~pre1 cuts it (its do_g70 has no compensation
+        switch): the move to the start point is the entry, drawn before the next move can
+        move its end (rs274 reads the profile then); the rapid back to the start point after
+        reading, of no length, goes to the nose at the profile's end (the position reading
+        left); then every pass, and the rapid back to the start between them, compensated as
+        one path."""
+        comp, lineno, feed = self.state.comp, self.line.lineno, self.line.feed_now
+        fast = self.state.limits.feed_limit_um_s
+        body = [Segment("line", self.pos.copy(), start.copy(), fast, lineno, rapid=True)]
+        pos = start.copy()
+        for m in cut:
+            if m[0] == "comp-off":
+                continue
+            end = self._machine_point(m[-1])
+            if m[0] == "arc":
+                body.append(compensation.arc_segment(pos, end, self._machine_point(m[2]), m[1],
+                                                     feed=feed, line=lineno))
+            else:
+                body.append(Segment("line", pos.copy(), end, fast if m[0] == "rapid" else feed,
+                                    lineno, rapid=m[0] == "rapid"))
+            pos = end
+        try:
+            entry = compensation.compensate(body[:1], self.pos, comp.side, comp.r,
+                                            comp.orientation, None)
+            done = compensation.compensate(body, self.pos, comp.side, comp.r, comp.orientation,
+                                           None)
+        except compensation.CompensationError as e:
+            raise self.err(f"G70 under {comp.code}: {e}") from None
+        if not entry or not done:
+            return [("seg", s) for s in done]
+        nose = profile_end + compensation.orientation_shift(comp.orientation, comp.r)
+        moves = [("seg", entry[0]), ("rapid", nose)]
+        rest = done[1:]
+        if rest:  # the rapid to the first pass's start (a line), from the profile's end
+            rest[0] = dataclasses.replace(rest[0], start=nose.copy())
+        return moves + [("seg", s) for s in rest]
 
     def _g71_numbered(self) -> list:
         """The older G71 form LinuxCNC's sample G71test1.ngc uses (interp_convert.cc before
