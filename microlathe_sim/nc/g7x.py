@@ -18,13 +18,13 @@ from microlathe_sim.nc.moves import Line, arc, feed_um_s
 from microlathe_sim.nc.path import Segment
 
 LINUXCNC_G7X = "master"
-"""Which LinuxCNC's G71/G72 this reads as: ``"master"`` (the default: interp_g7x.cc as it is
+"""Which LinuxCNC's G70-G72 this reads as: ``"master"`` (the default: interp_g7x.cc as it is
 now, which its regression tests g71-endless-loop and g72-missing-iteration pin) or
 ``"2.9.0~pre1"`` (Debian's rs274 2.9.0~pre1+git20230208, installed as LinuxCNC's standalone
-interpreter). They differ in one step: a profile that ends off the start's X (G72: Z) is
+interpreter). They differ in two steps. A profile that ends off the start's X (G72: Z) is
 closed back to it; master adds that closing move before the finishing allowance D (so it is
 offset by D with the rest), the pre-release only after (rough(): a layer above the profile's
-end runs to the end's X itself, D nearer than master's). And G70 under G41/G42: master
+end runs to the end's X itself, D nearer than master's). G70 under G41/G42: master
 suspends the compensation for the rapid to each pass's start, the pre-release compensates
 the whole cycle as one path (:meth:`Cycle._pre1_compensated`)."""
 
@@ -270,11 +270,11 @@ class Cycle:
             raise self.err(f"G70 under {comp.code}: {e}") from None
         if not entry or not done:
             return [("seg", s) for s in done]
-        nose = profile_end + compensation.orientation_shift(comp.orientation, comp.r)
-        moves = [("seg", entry[0]), ("rapid", nose)]
+        at_end = profile_end + compensation.orientation_shift(comp.orientation, comp.r)
+        moves = [("seg", entry[0]), ("rapid", at_end)]  # the control point, nose at the end
         rest = done[1:]
         if rest:  # the rapid to the first pass's start (a line), from the profile's end
-            rest[0] = dataclasses.replace(rest[0], start=nose.copy())
+            rest[0] = dataclasses.replace(rest[0], start=at_end.copy())
         return moves + [("seg", s) for s in rest]
 
     def _g71_numbered(self) -> list:
