@@ -17,6 +17,17 @@ from microlathe_sim.nc.modal import ModalState
 from microlathe_sim.nc.moves import Line, arc, feed_um_s
 from microlathe_sim.nc.path import Segment
 
+LINUXCNC_G7X = "master"
+"""Which LinuxCNC's G70-G72 this reads as: ``"master"`` (the default: interp_g7x.cc as it is
+now, which its regression tests g71-endless-loop and g72-missing-iteration pin) or
+``"2.9.0~pre1"`` (Debian's rs274 2.9.0~pre1+git20230208, installed as LinuxCNC's standalone
+interpreter). They differ in two steps. A profile that ends off the start's X (G72: Z) is
+closed back to it; master adds that closing move before the finishing allowance D (so it is
+offset by D with the rest), the pre-release only after (rough(): a layer above the profile's
+end runs to the end's X itself, D nearer than master's). G70 under G41/G42: master
+suspends the compensation for the rapid to each pass's start, the pre-release compensates
+the whole cycle as one path (:meth:`Cycle._pre1_compensated`)."""
+
 CYCLES = ("G70", "G71", "G71.1", "G71.2", "G72", "G72.1", "G72.2", "G76")
 """Canned cycles: executed once on their line."""
 
@@ -144,6 +155,8 @@ class Cycle:
             raise self.err(f"{code}: {e}: refused (a bound of this simulator)") from None
         except g7x_path.G7xError as e:
             raise self.err(f"{code}: {e} (LinuxCNC: G7X error)") from None
+        if code == "G70" and self.state.comp is not None and LINUXCNC_G7X == "2.9.0~pre1":
+            return self._pre1_compensated(cut, start, profile[-1].end)
         return moves + self._machine_moves(cut, start)
 
     def _program_point(self, m) -> complex:
@@ -169,6 +182,8 @@ class Cycle:
                 segs.append(kind(size / self.u, b))
         start, end = segs[0].s, segs[-1].e
         front, back = segs[0].e - segs[0].s, segs[-1].e - segs[-1].s
+        if LINUXCNC_G7X == "2.9.0~pre1":
+            return g7x_path.Profile(segs)  # closed after the allowance only (rough())
         if self.code.startswith("G71") and abs(back.real) > 0 \
                 and front.imag * (start.imag - end.imag) < 0:
             segs.append(g7x_path.Straight(end, complex(end.real, start.imag)))
@@ -223,6 +238,44 @@ class Cycle:
         except compensation.CompensationError as e:
             raise self.err(f"G70 under {comp.code}: {e}") from None
         return [("seg", s) for s in done] + [("rapid", start)]
+
+    def _pre1_compensated(self, cut: list, start: np.ndarray, profile_end: np.ndarray) -> list:
+        """G70 under G41/G42 as rs274 2.9.0~pre1 cuts it (its do_g70 has no compensation
+        switch): the move to the start point is the entry, drawn before the next move can
+        move its end (rs274 reads the profile then); the rapid back to the start point after
+        reading, of no length, goes to the nose at the profile's end (the position reading
+        left); then every pass, and the rapid back to the start between them, compensated as
+        one path."""
+        comp, lineno, feed = self.state.comp, self.line.lineno, self.line.feed_now
+        fast = self.state.limits.feed_limit_um_s
+        body = [Segment("line", self.pos.copy(), start.copy(), fast, lineno, rapid=True)]
+        pos = start.copy()
+        for m in cut:
+            if m[0] == "comp-off":
+                continue
+            end = self._machine_point(m[-1])
+            if m[0] == "arc":
+                body.append(compensation.arc_segment(pos, end, self._machine_point(m[2]), m[1],
+                                                     feed=feed, line=lineno))
+            else:
+                body.append(Segment("line", pos.copy(), end, fast if m[0] == "rapid" else feed,
+                                    lineno, rapid=m[0] == "rapid"))
+            pos = end
+        try:
+            entry = compensation.compensate(body[:1], self.pos, comp.side, comp.r,
+                                            comp.orientation, None)
+            done = compensation.compensate(body, self.pos, comp.side, comp.r, comp.orientation,
+                                           None)
+        except compensation.CompensationError as e:
+            raise self.err(f"G70 under {comp.code}: {e}") from None
+        if not entry or not done:
+            return [("seg", s) for s in done]
+        at_end = profile_end + compensation.orientation_shift(comp.orientation, comp.r)
+        moves = [("seg", entry[0]), ("rapid", at_end)]  # the control point, nose at the end
+        rest = done[1:]
+        if rest:  # the rapid to the first pass's start (a line), from the profile's end
+            rest[0] = dataclasses.replace(rest[0], start=at_end.copy())
+        return moves + [("seg", s) for s in rest]
 
     def _g71_numbered(self) -> list:
         """The older G71 form LinuxCNC's sample G71test1.ngc uses (interp_convert.cc before
