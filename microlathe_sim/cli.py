@@ -13,6 +13,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from microlathe_sim import interrupts
 from microlathe_sim.commands import COMMANDS, Outcome
 from microlathe_sim.commands.base import print_table
 from microlathe_sim.errors import MicrolatheError
@@ -68,6 +69,7 @@ def preload(argv: Sequence[str]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``microlathe`` with ``argv`` (default the process's); returns the exit code."""
     args = build_parser().parse_args(argv)
+    interrupts.install()  # a KeyboardInterrupt raised by user code is not a Ctrl-C
     command = COMMANDS[args.command]
     outcome = Outcome(args.command)
     try:

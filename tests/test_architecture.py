@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "microlathe_sim"
 
 LAYERS = [
-    ("errors", "lazy"),
+    ("errors", "lazy", "files", "interrupts"),
     ("parameters", "controller_spec", "logs"),
     ("machine", "nc"),
     ("servo", "machining"),

@@ -142,6 +142,13 @@ def controller_type(*, cutting: bool = False):
     return parse
 
 
+USER_CODE_NOTE = ("module:Name imports and runs your code in this process as it is, with no "
+                  "time limit: a law that never returns stops the run there (Ctrl-C ends it); "
+                  "an exit or exception it raises is its error, exit code 2")
+"""What --controller module:Name does, said next to the flag (there is no controller
+timeout)."""
+
+
 def rrd_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", metavar="PATH", default=None,
                    help="write a rerun recording of the run (open it with 'microlathe view PATH')")

@@ -8,6 +8,7 @@ from pathlib import Path
 from microlathe_sim.commands.base import (
     FIGURES,
     SIMULATION,
+    USER_CODE_NOTE,
     Command,
     controller_type,
     limit_options,
@@ -31,7 +32,8 @@ def _arguments(p) -> None:
     p.add_argument("--controller", type=controller_type(cutting=True),
                    default="rm", metavar="{" + ",".join(CUTTING_CONTROLLERS) + "} or module:Name",
                    help="servo controller; rm_r1 adds the R1 rejection of eq. 4; module:Name "
-                        "is your own class, arguments from --set ctl.KEY=VALUE (default rm)")
+                        "is your own class, arguments from --set ctl.KEY=VALUE (default rm); "
+                        + USER_CODE_NOTE)
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="a controller, drive or machine parameter (as for run)")
     params_file_option(p)

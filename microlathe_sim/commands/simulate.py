@@ -9,6 +9,7 @@ from pathlib import Path
 from microlathe_sim.commands.base import (
     FIGURES,
     SIMULATION,
+    USER_CODE_NOTE,
     Command,
     bounded,
     common_options,
@@ -177,7 +178,8 @@ def _run_arguments(p) -> None:
                    help="pi (eq. 1 with dead zone), rm (reference model, eq. 12), none; "
                         "pi_ilc and rm_ilc learn over the periods of the sine or the circle "
                         "(ilc.* settings); module:Name is your own class (its arguments "
-                        "from --set ctl.KEY=VALUE; module:Name+ilc learns around it)")
+                        "from --set ctl.KEY=VALUE; module:Name+ilc learns around it); "
+                        + USER_CODE_NOTE)
     p.add_argument("--duration", type=positive_float("--duration"), default=None, metavar="S",
                    help="simulated seconds (default: the trajectory's own, e.g. 2.5 for linear)")
     p.add_argument("--axis", choices=AXES, default="x",

@@ -19,7 +19,7 @@ import numpy as np
 from controllers import OpenLoop
 from controllers.learning import IterativeLearning
 from controllers.observer import DisturbanceObserver
-from microlathe_sim import controller_spec, nc
+from microlathe_sim import controller_spec, interrupts, nc
 from microlathe_sim.controller_spec import ControllerSpec
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.names import CONTROLLERS  # noqa: F401 - compare and tests read it here
@@ -54,9 +54,12 @@ def load_user_controller(name):
         sys.path.append(os.getcwd())
     try:
         mod = importlib.import_module(module)
-    except Exception as err:  # noqa: BLE001 - any import failure is the user's to see
+    except BaseException as err:  # noqa: BLE001 - any import failure is the user's to see
+        if interrupts.real(err):
+            raise
+        sys.modules.pop(module, None)
         raise MicrolatheError(f"--controller {spec.name}: cannot import module '{module}' "
-                              f"({type(err).__name__}: {err})") from None
+                              f"({_what(err)})") from None
     klass = getattr(mod, cls, None)
     if klass is None:
         raise MicrolatheError(f"--controller {spec.name}: module '{module}' has no '{cls}'")
@@ -84,16 +87,71 @@ def _build_user(spec: ControllerSpec, kw: dict):
             kw.setdefault(k, v)
     try:
         ctl = klass(**kw)
-    except Exception as err:  # noqa: BLE001 - the user's constructor
+    except BaseException as err:  # noqa: BLE001 - the user's constructor
+        if interrupts.real(err):
+            raise
         raise MicrolatheError(f"--controller {name}: {cls_name(klass)}(**{kw}) failed: "
-                              f"{type(err).__name__}: {err}") from None
-    if not callable(getattr(ctl, "reset", None)):
-        ctl.reset = lambda: None  # a controller without state to reset
-    return ctl
+                              f"{_what(err)}") from None
+    return UserLaw(ctl, name)
 
 
 def cls_name(klass) -> str:
     return getattr(klass, "__name__", str(klass))
+
+
+def _what(err: BaseException) -> str:
+    """``Type: message`` of what user code raised; an exit or an interrupt it raised itself
+    says so (it may not end the command: it is this controller's error)."""
+    text = " ".join(str(err).split())[:200]
+    if interrupts.stops(err):
+        return (f"{type(err).__name__}({text}) raised by the controller's own code, which may "
+                "not exit or interrupt the run")
+    return f"{type(err).__name__}: {text}"
+
+
+class UserLaw:
+    """A user's controller as the servo loop runs it: its ``update`` and ``reset`` (optional:
+    a law without state has none) called as they are, but a ``SystemExit``,
+    ``KeyboardInterrupt`` (short of a real Ctrl-C) or a failing ``reset`` is one error naming
+    the controller, never the end of the command. Its other attributes and its ``repr`` are
+    the user's object's."""
+
+    def __init__(self, law, name: str) -> None:
+        self.law, self.name = law, name
+        self.controller_name = type(law).__name__
+
+    def update(self, reference_um: float, measured_um: float) -> float:
+        try:
+            return self.law.update(reference_um, measured_um)
+        except Exception:  # the loop names it, with the axis and the time
+            raise
+        except BaseException as err:
+            if interrupts.real(err):
+                raise
+            raise MicrolatheError(f"--controller {self.name}: update() failed: "
+                                  f"{_what(err)}") from None
+
+    def reset(self) -> None:
+        reset = getattr(self.law, "reset", None)
+        if reset is None:
+            return  # a controller without state to reset
+        try:
+            if not callable(reset):
+                raise TypeError(f"its reset is a {type(reset).__name__}, not a method")
+            reset()
+        except BaseException as err:  # noqa: BLE001 - the user's reset
+            if interrupts.real(err):
+                raise
+            raise MicrolatheError(f"--controller {self.name}: reset() failed: "
+                                  f"{_what(err)}") from None
+
+    def __getattr__(self, attr: str):
+        if attr == "law":  # (unpickling: not set yet)
+            raise AttributeError(attr)
+        return getattr(self.law, attr)
+
+    def __repr__(self) -> str:
+        return repr(self.law)
 STEADY_WINDOW_S = 0.5
 
 

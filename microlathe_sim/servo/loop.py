@@ -365,11 +365,11 @@ class ServoLoop:
             except MicrolatheError:
                 raise
             except Exception as err:  # noqa: BLE001 - a (user's) controller failed: say where
-                raise MicrolatheError(f"controller {type(ctl).__name__} of axis {a} raised "
+                raise MicrolatheError(f"controller {_name(ctl)} of axis {a} raised "
                                       f"{type(err).__name__}: {err} at t={self.time_s[k]:g} s"
                                       ) from None
             if not math.isfinite(u):
-                raise MicrolatheError(f"controller {type(ctl).__name__} of axis {a} returned "
+                raise MicrolatheError(f"controller {_name(ctl)} of axis {a} returned "
                                       f"a non-finite command ({u}) at t={self.time_s[k]:g} s")
             commands[a] = u
         return commands
@@ -635,3 +635,8 @@ class _ActuatorForce:
         f = self.gain * d.act[self.act] + self.bias[0] + self.bias[1] * length + \
             self.bias[2] * velocity
         return float(np.clip(f, *self.limits)) if self.limits else float(f)
+
+
+def _name(ctl) -> str:
+    """A controller's class name (a user's law's own, not its wrapper's)."""
+    return getattr(ctl, "controller_name", None) or type(ctl).__name__
