@@ -155,8 +155,9 @@ REGISTRY: dict[str, Param] = {p.name: p for p in [
        doc="mass of each main slide's plate [kg] (a gram to a kilogram)"),
     _P("encoder.resolution_um", "machine", "encoder_resolution_um", upper=100.0,
        doc="encoder count [um] (paper: 0.0625)"),
-    _P("sim.timestep_s", "machine", "timestep_s", upper=2.5e-5,
-       doc="physics timestep [s] (the feed PZT diverges at 5e-5)"),
+    _P("sim.timestep_s", "machine", "timestep_s", lower=1e-8, lower_open=False, upper=2.5e-5,
+       doc="physics timestep [s] (the feed PZT diverges at 5e-5; below 1e-8 a second is more "
+           "than 1e8 steps, and a drive cycle's steps overflow MuJoCo's step count)"),
     _P("sim.preset", "machine", "preset", kind="str", lower=None,
        choices=("default", "reference", "coarse", "fast"),
        doc="stepping: default (pre-sliding elements, Euler, 2.5 us), reference (the same at "
@@ -182,7 +183,7 @@ REGISTRY: dict[str, Param] = {p.name: p for p in [
        doc="native: MuJoCo friction rows, static = kinetic; stribeck: per-step breakaway"),
     _P("encoder.noise_um", "run", "encoder_noise_um", lower_open=False, upper=10.0,
        doc="encoder noise standard deviation [um]"),
-    _P("servo.period_s", "run", "servo_period_s", upper=1.0,
+    _P("servo.period_s", "run", "servo_period_s", lower=5e-3, lower_open=False, upper=1.0,
        doc="servo period [s], a whole number of 5 ms cycles"),
     _P("drive.command_gain_um", "run", "command_gain_um", upper=100.0,
        doc="commanded move per unit of u [um], both axes (default: each axis's calibrated)"),
@@ -235,6 +236,11 @@ REGISTRY: dict[str, Param] = {p.name: p for p in [
     _P("dob.alpha2", "dob", "alpha2", lower=1e-6, lower_open=False, upper=10.0,
        doc="the observer's nominal eq. 10 alpha2 (default 0.0033)"),
 ]}
+
+
+MAX_STEPS = 1e9
+"""Physics steps one command (or one study sample) may take (about 2 hours at this machine's
+speed)."""
 
 
 def registry_help() -> str:

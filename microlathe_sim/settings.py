@@ -190,6 +190,12 @@ def read_params_file(path) -> dict[str, object]:
         msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(err))
         at = f":{m.group(1)}:{m.group(2)}" if m else ""
         raise MicrolatheError(f"{where}{at}: not TOML: {msg}") from None
+    except RecursionError:
+        raise MicrolatheError(f"{where}: not TOML this reads: arrays or tables nested too "
+                              "deeply") from None
+    except ValueError as err:  # an integer of more than 4300 digits
+        raise MicrolatheError(f"{where}: a number too long "
+                              f"({' '.join(str(err).split())[:80]})") from None
     lines = text.splitlines()
 
     def line_of(name: str) -> str:

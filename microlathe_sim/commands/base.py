@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.parameters import MAX_STEPS
 from microlathe_sim.settings import Settings
 
 
@@ -111,8 +112,6 @@ class Command:
 SIMULATION = ("numpy", "mujoco", "controllers", "microlathe_sim.machine", "microlathe_sim.servo")
 FIGURES = ("matplotlib.pyplot",)
 
-MAX_STEPS = 1e9
-"""Physics steps one command may take (about 2 hours at this machine's speed)."""
 
 
 def positive_float(name: str):
@@ -327,10 +326,11 @@ def write_folder_traces(args, outcome: Outcome, out_dir: Path, runs: dict,
     return outcome.save(write, out_dir, "--out", folder=True)
 
 
-def bounded(duration_s: float, args, what: str, timestep_s: float | None = None,
+def bounded(duration_s: float, args, what: str, timestep_s: float | Settings | None = None,
             timestep_option: str = "--timestep") -> None:
     """Refuse, before anything is allocated, work beyond the documented limits, and a
-    ``--duration`` shorter than one servo period (nothing would be measured)."""
+    ``--duration`` shorter than one servo period (nothing would be measured). ``timestep_s``:
+    the run's timestep, or its settings (their sim.timestep_s, sim.preset or the model's)."""
     from microlathe_sim.servo import RunConfig
 
     period = RunConfig().servo_period_s
@@ -341,9 +341,33 @@ def bounded(duration_s: float, args, what: str, timestep_s: float | None = None,
         raise MicrolatheError(f"{what} is {duration_s:g} s simulated, more than --max-duration "
                               f"{args.max_duration:g} s; raise --max-duration to run it")
     dt = timestep_s if timestep_s is not None else model_timestep(getattr(args, "model", None))
+    if isinstance(timestep_s, Settings):
+        dt = effective_timestep(timestep_s, getattr(args, "model", None))
     if duration_s / dt > MAX_STEPS:
         raise MicrolatheError(f"{timestep_option} {dt:g} makes {duration_s / dt:.3g} physics "
                               f"steps for {duration_s:g} s, more than {MAX_STEPS:.0e}")
+
+
+def bounded_program(args, settings: Settings) -> None:
+    """Refuse a --max-duration whose physics steps a program could not take: a program as long
+    as it allows would be more than :data:`MAX_STEPS` steps (and its plan one sample per servo
+    period, in memory), so it is refused before the program is read."""
+    dt = effective_timestep(settings, getattr(args, "model", None))
+    if args.max_duration / dt > MAX_STEPS:
+        raise MicrolatheError(f"--max-duration {args.max_duration:g} s allows "
+                              f"{args.max_duration / dt:.3g} physics steps at the timestep "
+                              f"{dt:g} s, more than the {MAX_STEPS:.0e} a command may take; "
+                              f"give at most --max-duration {MAX_STEPS * dt:g}")
+
+
+def effective_timestep(settings: Settings, model=None) -> float:
+    """The physics timestep a run with ``settings`` takes: sim.timestep_s, else its
+    sim.preset's, else the model file's."""
+    from microlathe_sim.machine.model import PRESETS
+
+    if settings.machine.timestep_s is not None:
+        return settings.machine.timestep_s
+    return PRESETS[settings.machine.preset].get("timestep_s") or model_timestep(model)
 
 
 def model_timestep(path) -> float:

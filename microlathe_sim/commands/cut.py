@@ -10,6 +10,7 @@ from microlathe_sim.commands.base import (
     SIMULATION,
     USER_CODE_NOTE,
     Command,
+    bounded_program,
     controller_type,
     limit_options,
     nc_arguments,
@@ -77,6 +78,7 @@ def run_machine(args, outcome) -> dict:
     if not 1 <= args.upr <= 179:
         raise MicrolatheError(f"--upr must be between 1 and 179 (360 points a revolution), got "
                               f"{args.upr}")
+    bounded_program(args, settings)
     seed = settings.run.seed
     plan = cut_plan(args.controller, ErrorSources.parse(args.error_sources, seed=seed),
                     compare=args.compare, seed=seed)

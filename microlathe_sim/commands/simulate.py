@@ -12,6 +12,7 @@ from microlathe_sim.commands.base import (
     USER_CODE_NOTE,
     Command,
     bounded,
+    bounded_program,
     common_options,
     controller_type,
     limit_options,
@@ -53,8 +54,8 @@ def run_feed(args, outcome) -> dict:
 
     if args.stroke > 1.0:
         raise MicrolatheError(f"--stroke must be at most 1 (full stroke), got {args.stroke:g}")
-    bounded(args.duration, args, "--duration", args.timestep)
     settings = machine_settings(args, trace_window_s=physics_window(args, args.duration))
+    bounded(args.duration, args, "--duration", settings, _timestep_option(args))
     machine = settings.load_machine(args.model)
     out, result = feed(machine, settings.run_config(machine, args.duration), args.axis,
                        stroke=args.stroke, reverse=args.reverse)
@@ -62,6 +63,11 @@ def run_feed(args, outcome) -> dict:
     if args.rrd:
         record(args, outcome, recorded(machine, result))
     return out
+
+
+def _timestep_option(args) -> str:
+    return "--set sim.timestep_s" if any(s.strip().startswith("sim.") for s in args.set) \
+        else "--timestep"
 
 
 def _hold_arguments(p) -> None:
@@ -86,9 +92,10 @@ def run_hold(args, outcome) -> dict:
     from microlathe_sim.experiments.open_loop import HoldPlan, hold
 
     plan = HoldPlan.make(args.duration, args.feed_first, args.settle)
-    bounded(plan.total_s, args, "--duration plus --feed-first cycles", args.timestep)
     settings = machine_settings(args, trace_window_s=physics_window(
         args, plan.total_s, plan.lead * plan.period_s))
+    bounded(plan.total_s, args, "--duration plus --feed-first cycles", settings,
+            _timestep_option(args))
     machine = settings.load_machine(args.model)
     out, result = hold(machine, settings.run_config(machine, plan.total_s), args.axis, plan)
     write_traces(args, outcome, result, settings)
@@ -211,7 +218,7 @@ def run_run(args, outcome) -> dict:
     if args.program:
         return _run_program(args, outcome, settings)
     duration = args.duration or TRAJECTORIES[args.trajectory].default_duration_s
-    bounded(duration, args, "--duration", settings.machine.timestep_s, "--set sim.timestep_s")
+    bounded(duration, args, "--duration", settings, "--set sim.timestep_s")
     if args.scale != 1.0:
         raise MicrolatheError(f"--scale {args.scale:g} applies to --program only; the built-in "
                               f"trajectory {args.trajectory} has its own size")
@@ -235,6 +242,7 @@ def _run_program(args, outcome, settings) -> dict:
     if args.duration is not None:
         raise MicrolatheError("--duration applies to --trajectory; a program runs for its own "
                               "duration (see --max-duration)")
+    bounded_program(args, settings)
     if args.trace_physics:  # (a program's recording has no cycle view)
         settings = settings.with_run(trace_window_s=args.trace_window or trace_window(1.0))
     ex = run_program(args.program, args.controller, scale=args.scale, settings=settings,

@@ -222,6 +222,7 @@ def _study_arguments(p) -> None:
 def run_study(args, outcome) -> dict:
     from microlathe_sim.machine import Machine
     from microlathe_sim.study import format_table, load_spec, run_study
+    from microlathe_sim.study.spec import check_steps
 
     spec = load_spec(args.spec)
     positive_workers(args)
@@ -231,7 +232,9 @@ def run_study(args, outcome) -> dict:
         raise MicrolatheError(f"--scheduler must look like tcp://HOST:PORT, got "
                               f"'{args.scheduler}'")
     out = Path(args.out) if args.out else Path("runs/study") / Path(args.spec).stem
-    xml = Machine.load(args.model).xml
+    machine = Machine.load(args.model)
+    check_steps(spec, machine.timestep_s)
+    xml = machine.xml
     summary = run_study(spec, out, workers=args.workers, scheduler=args.scheduler,
                         resume=args.resume, progress=not args.no_progress, machine_xml=xml,
                         worker_timeout_s=args.worker_timeout)

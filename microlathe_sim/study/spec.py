@@ -14,6 +14,7 @@ from pathlib import Path
 from microlathe_sim import controller_spec
 from microlathe_sim.errors import MicrolatheError, decode_text
 from microlathe_sim.experiments.trajectories import TRAJECTORIES
+from microlathe_sim.parameters import MAX_STEPS
 from microlathe_sim.settings import REGISTRY, USER_PREFIX, lookup
 
 METHODS = ("morris", "sobol", "oat", "grid")
@@ -105,11 +106,46 @@ def load_spec(path: str | Path) -> StudySpec:
     return parse_spec(text, str(p))
 
 
-def parse_spec(text: str, where: str = "spec") -> StudySpec:
+MAX_SPEC_BYTES = 1_000_000
+"""The largest spec file read (the largest sensible one, a hundred parameters, is some 10 kB)."""
+MAX_INTEGER = 2**63 - 1
+"""The largest integer a spec may give (seeds, samples, levels: SALib's are 32 and 64 bit)."""
+MAX_LEVELS = 100
+"""Morris's num_levels at most (its grid has num_levels points per parameter; 4 to 10 is
+usual)."""
+
+
+def read_toml(text: str, where: str) -> dict:
+    """``text`` parsed as TOML, every failure one error naming ``where``: malformed TOML,
+    nesting too deep for the parser, an integer of more digits than Python converts, or one
+    beyond 64 bits anywhere in the document."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise MicrolatheError(f"{where}: malformed TOML: {err}") from None
+    except RecursionError:
+        raise MicrolatheError(f"{where}: arrays or tables nested too deeply") from None
+    except ValueError as err:  # an integer of more than 4300 digits
+        raise MicrolatheError(f"{where}: a number too long ({' '.join(str(err).split())[:80]})"
+                              ) from None
+    stack = [raw]
+    while stack:
+        item = stack.pop()
+        values = item.values() if isinstance(item, dict) else item
+        for v in values:
+            if isinstance(v, dict | list):
+                stack.append(v)
+            elif isinstance(v, int) and not isinstance(v, bool) and abs(v) > MAX_INTEGER:
+                raise MicrolatheError(f"{where}: an integer beyond 64 bits "
+                                      f"({str(v)[:20]}..., {len(str(abs(v)))} digits)")
+    return raw
+
+
+def parse_spec(text: str, where: str = "spec") -> StudySpec:
+    if len(text) > MAX_SPEC_BYTES:
+        raise MicrolatheError(f"{where}: {len(text):,} characters, more than a spec holds "
+                              f"({MAX_SPEC_BYTES:,})")
+    raw = read_toml(text, where)
 
     def fail(key: str, message: str):
         line = _line_of(text, key)
@@ -136,8 +172,8 @@ def parse_spec(text: str, where: str = "spec") -> StudySpec:
     if method in ("oat", "grid") and samples < 2:
         fail("samples", f"{method} needs at least 2 levels, got {samples}")
     seed = raw.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        fail("seed", f"must be a non-negative integer, got {seed!r}")
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**32:
+        fail("seed", f"must be an integer from 0 to 2**32 - 1, got {seed!r}")
     if raw["trajectory"] not in TRAJECTORIES:
         fail("trajectory", f"must be one of {', '.join(TRAJECTORIES)}, "
                            f"got {raw['trajectory']!r}")
@@ -157,8 +193,9 @@ def parse_spec(text: str, where: str = "spec") -> StudySpec:
     if axis not in ("x", "z"):
         fail("axis", f"must be x or z, got {axis!r}")
     levels = raw.get("num_levels", 4)
-    if not isinstance(levels, int) or levels < 2 or levels % 2:
-        fail("num_levels", f"must be an even integer >= 2, got {levels!r}")
+    if not isinstance(levels, int) or isinstance(levels, bool) or levels < 2 or levels % 2 \
+            or levels > MAX_LEVELS:
+        fail("num_levels", f"must be an even integer from 2 to {MAX_LEVELS}, got {levels!r}")
     metrics = raw["metrics"]
     if not isinstance(metrics, list) or not metrics or \
             not all(isinstance(m, str) for m in metrics):
@@ -233,7 +270,81 @@ def parse_spec(text: str, where: str = "spec") -> StudySpec:
             fixed[name] = lookup(name).parse(value)
         except MicrolatheError as err:
             fail(name, str(err))
-    return StudySpec(method=method, samples=samples, seed=seed, trajectory=raw["trajectory"],
+    spec = StudySpec(method=method, samples=samples, seed=seed, trajectory=raw["trajectory"],
                      controller=raw["controller"], duration_s=float(dur),
                      metrics=tuple(metrics), parameters=parsed, settings=fixed, axis=axis,
                      num_levels=levels, text=text, path=where)
+    check_as_run(spec, ctl_spec, fail)
+    return spec
+
+
+def levels_of(spec: StudySpec, name: str) -> list:
+    """The values a spec's parameter takes in its samples, as far as a check needs them: its
+    choices; a numeric one's grid or one-at-a-time levels (whole numbers for an integer
+    setting); its bounds for Morris and Sobol."""
+    import numpy as np
+
+    b = spec.parameters[name]
+    if isinstance(b[0], str | bool):
+        return list(b)
+    if spec.method in ("morris", "sobol"):
+        return [b[0], b[1]]
+    values = np.linspace(b[0], b[1], min(spec.samples, MAX_SAMPLES))
+    if REGISTRY[name].kind == "int":
+        return sorted({float(v) for v in np.round(values)})
+    return [float(values[0]), float(values[-1])]  # the range check is monotone: the ends
+
+
+def check_as_run(spec: StudySpec, ctl_spec, fail) -> None:
+    """A spec's run refused as ``microlathe run`` would refuse it, before any sample: a
+    learning controller on a trajectory without a period, a setting of another controller's
+    family, a fractional value of an integer setting, a value of a parameter outside its
+    choices or a combination the settings refuse (each value of each parameter, with the
+    fixed settings), a duration under one servo period, more physics steps than a command
+    may take."""
+    from microlathe_sim.settings import CONTROLLER_TARGETS, Settings
+
+    traj = TRAJECTORIES[spec.trajectory]
+    if ctl_spec.learns and traj.period_s is None:
+        fail("controller", f"{spec.controller} learns over the periods of a periodic "
+                           f"reference; the {spec.trajectory} has none (use sine or circle)")
+    for name in [*spec.parameters, *spec.settings]:
+        target = lookup(name).target
+        if target in CONTROLLER_TARGETS and target not in ctl_spec.families:
+            fail(name, f"applies to the {target} controllers, not to controller = "
+                       f"\"{spec.controller}\"")
+        if name in spec.parameters and REGISTRY[name].kind == "int" and \
+                spec.method in ("morris", "sobol") and \
+                not isinstance(spec.parameters[name][0], str | bool):
+            fail(name, f"is a whole number: {spec.method} samples fractions of its range; "
+                       "sample it with method = \"grid\" or \"oat\"")
+    levels = {n: levels_of(spec, n) for n in spec.parameters}
+    base = {**spec.settings, **{n: v[0] for n, v in levels.items()}}
+    periods, steps = [], []
+    for name, values in levels.items():
+        for value in values:
+            try:
+                settings = Settings.from_values({**base, name: value}, where="")
+            except MicrolatheError as err:
+                fail(name, f"the value {value!r} is refused as a run would refuse it: {err}")
+            periods.append(settings.run.servo_period_s)
+            steps.append(settings.machine)
+    period = max(periods)
+    if spec.duration_s < period:
+        fail("duration_s", f"must be at least one servo period ({period:g} s), got "
+                           f"{spec.duration_s:g}")
+    dts = [m.timestep_s for m in steps if m.timestep_s is not None]
+    if dts and spec.duration_s / min(dts) > MAX_STEPS:
+        fail("duration_s", f"{spec.duration_s:g} s at the timestep {min(dts):g} s is "
+                           f"{spec.duration_s / min(dts):.3g} physics steps a sample, more "
+                           f"than {MAX_STEPS:.0e}")
+
+
+def check_steps(spec: StudySpec, model_timestep_s: float) -> None:
+    """Refuse a spec whose samples take more physics steps than a command may, at the model's
+    own timestep (the samples that set none, or a sim.preset, run at it)."""
+    if spec.duration_s / model_timestep_s > MAX_STEPS:
+        raise MicrolatheError(f"{spec.path}: duration_s {spec.duration_s:g} s at the model's "
+                              f"timestep {model_timestep_s:g} s is "
+                              f"{spec.duration_s / model_timestep_s:.3g} physics steps a "
+                              f"sample, more than {MAX_STEPS:.0e}")
