@@ -43,22 +43,24 @@ WHAT = {"folder": "is a folder, not a file", "link": "is a symbolic link",
         "socket": "is not a regular file (a socket)", "other": "is not a regular file"}
 
 
-def input_file(path: Path | str, what: str) -> Path:
+def input_file(path: Path | str, what: str,
+               error: type[MicrolatheError] = MicrolatheError) -> Path:
     """``path`` if it names a regular file (a symbolic link to one is followed), else one
-    error: ``WHAT PATH does not exist``, ``is a folder``, ``is not a regular file``."""
+    ``error``: ``WHAT PATH does not exist``, ``is a folder``, ``is not a regular file`` (a
+    FIFO or a device would block or never end)."""
     p = Path(path)
     if str(path) == "":
-        raise MicrolatheError(f"{what}: an empty file name")
+        raise error(f"{what}: an empty file name")
     try:
         mode = os.stat(p).st_mode
-    except FileNotFoundError:
-        raise MicrolatheError(f"{what} {p} does not exist") from None
+    except (FileNotFoundError, NotADirectoryError):
+        raise error(f"{what} {p} does not exist") from None
     except OSError as err:
-        raise MicrolatheError(f"{what} {p}: {err.strerror or err}") from None
+        raise error(f"{what} {p}: {err.strerror or err}") from None
     if stat.S_ISDIR(mode):
-        raise MicrolatheError(f"{what} {p} is a folder, not a file")
+        raise error(f"{what} {p} is a folder, not a file")
     if not stat.S_ISREG(mode):
-        raise MicrolatheError(f"{what} {p} is not a regular file")
+        raise error(f"{what} {p} is not a regular file")
     return p
 
 

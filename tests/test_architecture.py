@@ -18,8 +18,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "microlathe_sim"
 
 LAYERS = [
-    ("errors", "lazy", "files", "interrupts"),
-    ("parameters", "controller_spec", "logs"),
+    ("errors", "lazy"),
+    ("parameters", "controller_spec", "logs", "files", "interrupts"),
     ("machine", "nc"),
     ("servo", "machining"),
     ("settings",),

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.files import input_file, kind, name_checked, output_file
 from microlathe_sim.parameters import MAX_STEPS
 from microlathe_sim.settings import Settings
 
@@ -97,16 +98,17 @@ class Command:
 
     def check_outputs(self, args) -> None:
         """Every output of the command checked before it runs: nothing computed is lost."""
-        if "rrd" in self.outputs and getattr(args, "rrd", None):
-            writable_at(Path(args.rrd), "--rrd", folder=False)
-        if "out" in self.outputs and getattr(args, "out", None):
-            writable_at(Path(args.out), "--out", folder=True)
+        if "rrd" in self.outputs and getattr(args, "rrd", None) is not None:
+            writable_at(args.rrd, "--rrd", folder=False)
+        if "out" in self.outputs and getattr(args, "out", None) is not None:
+            writable_at(args.out, "--out", folder=True)
         if "trace" in self.outputs:
             for option in ("--trace", "--trace-physics"):
                 target = getattr(args, option[2:].replace("-", "_"), None)
-                if target:
+                if target is not None:
+                    name_checked(target, option)
                     trace_file(target, option)
-                    writable_at(Path(target), option, folder=False)
+                    writable_at(target, option, folder=False)
 
 
 SIMULATION = ("numpy", "mujoco", "controllers", "microlathe_sim.machine", "microlathe_sim.servo")
@@ -124,6 +126,20 @@ def positive_float(name: str):
         if not (math.isfinite(value) and value > 0):
             raise argparse.ArgumentTypeError(f"{name} must be positive, got '{text}'")
         return value
+    return parse
+
+
+def registry_float(option: str, name: str):
+    """argparse type: a number inside the range of registry setting ``name``, or one error
+    naming ``option`` and the value."""
+    from microlathe_sim.parameters import REGISTRY
+
+    def parse(text: str) -> float:
+        try:
+            return REGISTRY[name].parse(text, "")
+        except MicrolatheError as err:
+            raise argparse.ArgumentTypeError(f"{option} {text}: " + str(err).removeprefix(
+                name + " ")) from None
     return parse
 
 
@@ -174,6 +190,10 @@ def nc_arguments(p: argparse.ArgumentParser) -> None:
 
 def nc_options(args) -> dict:
     """:func:`microlathe_sim.nc.load`'s options from --tool-table and --subroutine-path."""
+    for option, path in (("program", getattr(args, "program", None)),
+                         ("--tool-table", args.tool_table)):
+        if path is not None and kind(path) not in ("missing", "link"):
+            input_file(path, option)  # a folder, FIFO or device: said so, not "missing"
     dirs = [d for entry in args.subroutine_path for d in entry.split(":") if d]
     for d in dirs:
         if not Path(d).is_dir():
@@ -187,7 +207,8 @@ def common_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--no-hysteresis", action="store_true",
                    help="switch the feed PZT hysteresis off")
-    p.add_argument("--timestep", type=positive_float("--timestep"), default=None, metavar="S",
+    p.add_argument("--timestep", type=registry_float("--timestep", "sim.timestep_s"),
+                   default=None, metavar="S",
                    help="physics timestep in s (default: the model's own, or sim.preset's)")
 
 
@@ -374,10 +395,13 @@ def model_timestep(path) -> float:
     """The timestep the model file sets (its spec is read, not compiled)."""
     import mujoco
 
+    from microlathe_sim.errors import ModelError
+    from microlathe_sim.files import input_file
     from microlathe_sim.machine import default_model_path
 
-    try:
-        return float(mujoco.MjSpec.from_file(str(path or default_model_path())).option.timestep)
+    p = input_file(path or default_model_path(), "model file", ModelError)
+    try:  # (MuJoCo warns on its own stderr and log file about a file it cannot read)
+        return float(mujoco.MjSpec.from_file(str(p)).option.timestep)
     except ValueError:
         return 5e-6  # unreadable: the load that follows names the file and line
 
@@ -448,16 +472,21 @@ def positive_workers(args) -> None:
         raise MicrolatheError(f"--workers must be at least 1, got {args.workers}")
 
 
-def writable_at(path: Path, option: str, *, folder: bool) -> None:
-    """Refuse, before any work, an output that cannot be written: a file where a folder is
-    meant or the reverse, a parent that is a file, a place where nothing can be created."""
+def writable_at(path: Path | str, option: str, *, folder: bool) -> None:
+    """Refuse, before any work, an output that cannot be written: an empty name, a name longer
+    than the file system takes, a file where a folder is meant or the reverse, a FIFO, a
+    device or a symbolic link where a file is meant (what is written would block or go
+    elsewhere), a parent that is a file, a place where nothing can be created."""
     import tempfile
 
+    path = name_checked(path, option)
     if path.exists():
         if folder and not path.is_dir():
             raise MicrolatheError(f"{option} {path} exists and is not a folder")
         if not folder and path.is_dir():
             raise MicrolatheError(f"{option} {path} is a folder; give a file name")
+    if not folder:
+        output_file(path, option)
     base = path if folder and path.is_dir() else path.parent
     while not base.exists():
         base = base.parent

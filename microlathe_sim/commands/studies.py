@@ -120,9 +120,31 @@ def _load_summary(folder: str) -> tuple[str, dict]:
         summary = json.loads(decode_text(path.read_bytes(), str(path)))
     except json.JSONDecodeError as err:
         raise MicrolatheError(f"--compare {path}:{err.lineno}:{err.colno}: {err.msg}") from None
-    if not isinstance(summary, dict) or "runs" not in summary:
-        raise MicrolatheError(f"--compare {path}: not a reproduce summary (no 'runs')")
+    if not isinstance(summary, dict) or not isinstance(summary.get("runs"), dict):
+        raise MicrolatheError(f"--compare {path}: not a reproduce summary (no table 'runs')")
+    _check_compared(path, summary)
     return folder, summary
+
+
+def _check_compared(path: Path, summary: dict) -> None:
+    """What REPORT.md reads of an earlier summary, read now (before the experiment's minutes):
+    its friction model and the paper's claims as numbers (or absent)."""
+    import numbers
+
+    from microlathe_sim.output.report import claims_rows, friction_label
+
+    try:
+        friction_label(summary)
+        rows = claims_rows(summary)
+    except Exception as err:  # noqa: BLE001 - any shape the report cannot read
+        raise MicrolatheError(f"--compare {path}: not a reproduce summary this version reads "
+                              f"({type(err).__name__}: {' '.join(str(err).split())[:80]})"
+                              ) from None
+    for label, value in rows:
+        if value is not None and (isinstance(value, bool) or
+                                  not isinstance(value, numbers.Real)):
+            raise MicrolatheError(f"--compare {path}: '{label[:50]}' is {value!r:.40}, not a "
+                                  "number")
 
 
 def _compare_arguments(p) -> None:
@@ -154,7 +176,7 @@ def run_compare(args, outcome) -> dict:
 
     positive_workers(args)
     ctrls = (tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-             if args.controllers else experiment.DEFAULT_CONTROLLERS)
+             if args.controllers is not None else experiment.DEFAULT_CONTROLLERS)
     if not ctrls:
         raise MicrolatheError("--controllers names no controller")
     experiment.check_controllers(ctrls)

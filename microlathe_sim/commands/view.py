@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from microlathe_sim.commands.base import Command
 from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.files import input_file
 
 
 class NoDisplay(MicrolatheError):
@@ -19,7 +19,11 @@ class NoDisplay(MicrolatheError):
 def _arguments(p) -> None:
     p.add_argument("path", metavar="PATH", help="the .rrd recording")
     p.add_argument("--web", action="store_true",
-                   help="serve the web viewer on localhost instead of opening a window")
+                   help="serve the web viewer instead of opening a window, on this machine "
+                        "only (127.0.0.1) unless --bind says otherwise")
+    p.add_argument("--bind", metavar="ADDRESS", default="127.0.0.1",
+                   help="with --web: the address the viewer listens on (default 127.0.0.1, "
+                        "this machine only; 0.0.0.0 or :: opens it to the network)")
 
 
 def run_view(args, outcome) -> dict:
@@ -27,13 +31,11 @@ def run_view(args, outcome) -> dict:
     import shutil
     import subprocess
 
-    path = Path(args.path)
-    if not path.is_file():
-        raise MicrolatheError(f"recording {path} does not exist")
+    path = input_file(args.path, "recording")
     exe = shutil.which("rerun")
     cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
     if args.web:
-        cmd += ["--web-viewer", str(path)]
+        cmd += ["--web-viewer", "--bind", bind_address(args.bind), str(path)]
     else:
         has_display = sys.platform in ("darwin", "win32") or bool(
             os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
@@ -45,6 +47,17 @@ def run_view(args, outcome) -> dict:
         cmd += [str(path)]
     subprocess.run(cmd, check=False)
     return {}
+
+
+def bind_address(text: str) -> str:
+    """``text`` if it is an IP address (rerun's --bind takes no host name), else one error."""
+    import ipaddress
+
+    try:
+        return str(ipaddress.ip_address(text))
+    except ValueError:
+        raise MicrolatheError(f"--bind must be an IP address such as 127.0.0.1 or ::1, got "
+                              f"'{text}'") from None
 
 
 VIEW = Command(

@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from microlathe_sim.errors import MicrolatheError, ModelError
+from microlathe_sim.files import input_file
 from microlathe_sim.machine.friction import (  # noqa: F401 - re-exported
     PRESLIDING_ELEMENTS,
     PRESLIDING_LAWS,
@@ -251,9 +252,8 @@ class Machine:
             ModelError: the file is missing or does not parse or compile; one-line message.
         """
         params = params or MachineParams()
-        p = Path(path) if path is not None else default_model_path()
-        if not p.is_file():
-            raise ModelError(f"model file {p} does not exist")
+        p = input_file(path if path is not None else default_model_path(), "model file",
+                       ModelError)
         try:
             spec = mujoco.MjSpec.from_file(str(p))
         except ValueError as err:

@@ -14,6 +14,7 @@ from pathlib import Path
 from microlathe_sim import controller_spec
 from microlathe_sim.errors import MicrolatheError, decode_text
 from microlathe_sim.experiments.trajectories import TRAJECTORIES
+from microlathe_sim.files import input_file
 from microlathe_sim.parameters import MAX_STEPS
 from microlathe_sim.settings import REGISTRY, USER_PREFIX, lookup
 
@@ -99,10 +100,13 @@ def _line_of(text: str, key: str) -> int | None:
 
 def load_spec(path: str | Path) -> StudySpec:
     """Read and check a spec; every error names the file, the line and the key."""
-    p = Path(path)
-    if not p.is_file():
-        raise MicrolatheError(f"study spec {p} does not exist")
-    text = decode_text(p.read_bytes(), str(p))
+    p = input_file(path, "study spec")
+    with open(p, "rb") as f:
+        data = f.read(MAX_SPEC_BYTES + 1)
+    if len(data) > MAX_SPEC_BYTES:
+        raise MicrolatheError(f"study spec {p}: more than {MAX_SPEC_BYTES:,} bytes, more than a "
+                              "spec holds")
+    text = decode_text(data, str(p))
     return parse_spec(text, str(p))
 
 
