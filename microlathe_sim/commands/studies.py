@@ -120,8 +120,8 @@ def _load_summary(folder: str) -> tuple[str, dict]:
         summary = json.loads(decode_text(path.read_bytes(), str(path)))
     except json.JSONDecodeError as err:
         raise MicrolatheError(f"--compare {path}:{err.lineno}:{err.colno}: {err.msg}") from None
-    if not isinstance(summary, dict) or not isinstance(summary.get("runs"), dict):
-        raise MicrolatheError(f"--compare {path}: not a reproduce summary (no table 'runs')")
+    if not isinstance(summary, dict) or not isinstance(summary.get("runs"), list):
+        raise MicrolatheError(f"--compare {path}: not a reproduce summary (no list 'runs')")
     _check_compared(path, summary)
     return folder, summary
 

@@ -1,0 +1,131 @@
+"""Outputs and inputs that are not what they should be, refused up front in one line that says
+what they are: an empty or over-long name, a FIFO, a device, a symbolic link, a folder where a
+file belongs; --compare's summary.json read as REPORT.md will read it; view --web on this
+machine only unless --bind says otherwise. Each case: exit code 2, one line, no traceback,
+nothing created (and nothing blocks: a FIFO is never opened)."""
+
+import json
+import os
+import subprocess
+
+import pytest
+from helpers import CHECKOUT, microlathe
+
+PROGRAM = str(CHECKOUT / "examples" / "step.ngc")
+SPEC = str(CHECKOUT / "studies" / sorted(os.listdir(CHECKOUT / "studies"))[0])
+
+
+def _setup(tmp):
+    """The odd files of the cases, in ``tmp/odd`` (outside the folder whose contents are
+    compared before and after)."""
+    odd = tmp / "odd"
+    odd.mkdir()
+    os.mkfifo(odd / "fifo")
+    (odd / "folder.rrd").mkdir()
+    (odd / "target.csv").write_text("precious\n")
+    (odd / "link.csv").symlink_to(odd / "target.csv")
+    for name, text in (("runs5", '{"runs": 5}'), ("nan", "NaN"),
+                       ("badrun", '{"runs": [{"trajectory": "linear", "controller": "pi", '
+                                  '"axes": {"x": 5}}]}'),
+                       ("friction", '{"runs": [], "friction": {"mode": 3}}')):
+        (odd / name).mkdir()
+        (odd / name / "summary.json").write_text(text)
+    real = json.loads((CHECKOUT / "docs" / "results" / "reproduce" / "summary.json").read_text())
+    run = next(r for r in real["runs"] if (r["trajectory"], r["controller"]) == ("linear", "pi"))
+    run["axes"]["x"]["tracking_max_abs_error_um"] = "fast"  # a real summary, one cell text
+    (odd / "textrun").mkdir()
+    (odd / "textrun" / "summary.json").write_text(json.dumps(real))
+    return odd
+
+
+CASES = [
+    # (argv with {odd} for the odd files' folder, needle)
+    (["feed", "--rrd", ""], "--rrd: an empty name"),
+    (["drive-curve", "--out", ""], "--out: an empty name"),
+    (["study", SPEC, "--out", ""], "--out: an empty name"),
+    (["feed", "--trace", ""], "--trace: an empty name"),
+    (["feed", "--rrd", "{odd}/fifo"], "is not a regular file (a FIFO)"),
+    (["run", "--trajectory", "step", "--controller", "pi", "--rrd", "{odd}/fifo"],
+     "is not a regular file (a FIFO)"),
+    (["feed", "--rrd", "/dev/null"], "is not a regular file (a device)"),
+    (["feed", "--trace", "{odd}/link.csv"], "is a symbolic link"),
+    (["feed", "--rrd", "{odd}/" + "a" * 300 + ".rrd"], "a name of 304 bytes, more than the 255"),
+    (["drive-curve", "--out", "{odd}/" + "d" * 256], "more than the 255"),
+    (["study", SPEC, "--out", "{odd}/" + "d" * 256], "more than the 255"),
+    (["feed", "--rrd", "{odd}/folder.rrd"], "is a folder"),
+    (["compare", "--controllers", ""], "--controllers names no controller"),
+    (["feed", "--model", "{odd}"], "model file {odd} is a folder, not a file"),
+    (["feed", "--model", "/dev/zero"], "model file /dev/zero is not a regular file"),
+    (["feed", "--model", "{odd}/fifo"], "is not a regular file"),
+    (["run", "--program", "{odd}", "--controller", "pi"], "program {odd} is a folder"),
+    (["run", "--program", "{odd}/fifo", "--controller", "pi"], "is not a regular file"),
+    (["run", "--program", PROGRAM, "--controller", "pi", "--tool-table", "{odd}"],
+     "--tool-table {odd} is a folder"),
+    (["machine", "--program", "/dev/zero"], "program /dev/zero is not a regular file"),
+    (["study", "{odd}"], "study spec {odd} is a folder"),
+    (["study", "{odd}/fifo"], "study spec {odd}/fifo is not a regular file"),
+    (["study", "/dev/zero"], "is not a regular file"),
+    (["view", "{odd}"], "recording {odd} is a folder"),
+    (["view", "{odd}/fifo"], "is not a regular file"),
+    (["feed", "--params-file", "{odd}"], "--params-file {odd} is a folder"),
+    (["reproduce", "--compare", "{odd}/runs5"], "not a reproduce summary (no list 'runs')"),
+    (["reproduce", "--compare", "{odd}/nan"], "not a reproduce summary"),
+    (["reproduce", "--compare", "{odd}/badrun"], "not a reproduce summary this version reads"),
+    (["reproduce", "--compare", "{odd}/textrun"], "is 'fast', not a number"),
+    (["reproduce", "--compare", "{odd}/friction"], "not a reproduce summary this version reads"),
+]
+
+
+def _tree(folder):
+    return sorted((str(p.relative_to(folder)), p.is_symlink() or p.is_dir() or
+                   p.is_fifo() or p.read_bytes()) for p in folder.rglob("*"))
+
+
+@pytest.mark.parametrize("argv, needle", CASES, ids=[" ".join(a)[:60] for a, _ in CASES])
+def test_odd_inputs_and_outputs_are_refused_saying_what_they_are(tmp_path, monkeypatch, argv,
+                                                                 needle):
+    odd = _setup(tmp_path)
+    here = tmp_path / "here"  # the folder the command runs from: nothing appears there
+    here.mkdir()
+    monkeypatch.chdir(here)
+    argv = [a.replace("{odd}", str(odd)) for a in argv]
+    before = _tree(tmp_path)
+    r = microlathe(*argv, check=False)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert needle.replace("{odd}", str(odd)) in lines[0], lines[0]
+    assert "does not exist" not in lines[0]
+    assert _tree(tmp_path) == before and list(here.iterdir()) == []  # no MUJOCO_LOG.TXT
+
+
+def test_the_compare_check_passes_a_real_summary(tmp_path):
+    """The other side: the shipped reproduce summary passes --compare's check."""
+    from microlathe_sim.commands.studies import _load_summary
+
+    shipped = CHECKOUT / "docs" / "results" / "reproduce"
+    folder, summary = _load_summary(str(shipped))
+    assert folder == str(shipped) and isinstance(summary["runs"], list)
+    assert json.loads((shipped / "summary.json").read_text()) == summary
+
+
+@pytest.mark.parametrize("extra, bound", [([], "127.0.0.1"), (["--bind", "0.0.0.0"], "0.0.0.0"),
+                                          (["--bind", "::1"], "::1")])
+def test_view_web_listens_on_this_machine_unless_bind_says_otherwise(tmp_path, monkeypatch,
+                                                                     extra, bound):
+    """The rerun command ``view --web`` starts carries --bind 127.0.0.1 (rerun's own default
+    is 0.0.0.0, every interface); --bind passes another address on."""
+    seen = []
+    monkeypatch.setattr(subprocess, "run", lambda cmd, **kw: seen.append(cmd))
+    rec = tmp_path / "r.rrd"
+    rec.write_bytes(b"x")
+    microlathe("view", "--web", rec, *extra)
+    (cmd,) = seen
+    assert cmd[cmd.index("--bind") + 1] == bound and "--web-viewer" in cmd
+
+
+def test_view_bind_takes_an_address_only(tmp_path):
+    rec = tmp_path / "r.rrd"
+    rec.write_bytes(b"x")
+    r = microlathe("view", "--web", rec, "--bind", "localhost; rm -rf /", check=False)
+    assert r.returncode == 2 and "--bind must be an IP address" in r.stderr
