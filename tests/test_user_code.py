@@ -160,3 +160,70 @@ def test_user_code_that_interrupts_in_a_study_is_a_failed_sample(laws):
     assert "interrupted" not in r.stderr and "KeyboardInterrupt()" in r.stderr
     rows = (out / "results.csv").read_text().splitlines()[1:]
     assert len(rows) == 2 and all(",failed," in row for row in rows)
+
+
+SPEC = textwrap.dedent('''
+    method = "grid"
+    samples = 2
+    trajectory = "step"
+    controller = "CONTROLLER"
+    duration_s = 0.02
+    metrics = ["final_error_um"]
+    [parameters]
+    "guide.friction" = [0.15, 0.35]
+    [settings]
+    "ctl.filename" = "OUTSIDE"
+''')
+
+NOT_CONTROLLERS = [
+    # (controller of the spec, needle): each would construct a class that is no controller
+    ("shelve:DbfilenameShelf", "'shelve' is not your module (Python's standard library"),
+    ("collections:Counter", "'collections' is not your module"),
+    ("microlathe_sim.files:Path", "is not your module"),
+    ("reexport:DbfilenameShelf", "'DbfilenameShelf' is not a controller class (a class of "
+                                 "module 'reexport'"),
+    ("reexport:Mapping", "'Mapping' is not a controller class"),
+]
+
+
+@pytest.mark.parametrize("controller, needle", NOT_CONTROLLERS,
+                         ids=[c for c, _ in NOT_CONTROLLERS])
+def test_a_study_spec_names_controllers_never_arbitrary_classes(laws, controller, needle):
+    """A spec whose controller names a standard-library class with an ``update`` (a shelf
+    would create the file its ctl.filename names, anywhere), a class a user module merely
+    imports, or one whose update is a mapping's: refused before any sample, nothing created;
+    the first line says the spec runs user code."""
+    (laws / "reexport.py").write_text(textwrap.dedent('''
+        from shelve import DbfilenameShelf  # noqa: F401
+
+
+        class Mapping(dict):
+            def update(self, other=(), /, **kw):
+                super().update(other, **kw)
+    '''))
+    sys.modules.pop("reexport", None)
+    outside = laws / "outside" / "planted"
+    (laws / "outside").mkdir()
+    spec = laws / "s.toml"
+    spec.write_text(SPEC.replace("CONTROLLER", controller).replace("OUTSIDE", str(outside)))
+    r = microlathe("study", spec, "--out", laws / "o", "--no-progress", check=False)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert "runs your code" in lines[0] and needle in lines[-1], lines
+    assert len(lines) == 2 and "Traceback" not in r.stderr
+    assert list((laws / "outside").iterdir()) == [] and not (laws / "o").exists()
+    sys.modules.pop("reexport", None)
+
+
+def test_a_study_of_a_user_controller_says_so_first_and_where_it_comes_from(laws):
+    """The first line names the module; the second its file; a refused resume then ends it."""
+    spec = laws / "s.toml"
+    spec.write_text(SPEC.replace("CONTROLLER", "laws:Base").replace(
+        '"ctl.filename" = "OUTSIDE"', ""))
+    (laws / "o").mkdir()
+    (laws / "o" / "results.csv").write_text("not,this,spec\n")
+    r = microlathe("study", spec, "--out", laws / "o", "--resume", "--no-progress", check=False)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 3, r.stderr
+    assert "runs your code: module 'laws'" in lines[0]
+    assert lines[1].endswith(str(laws / "laws.py")) and "columns do not match" in lines[2]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 import time
 from pathlib import Path
 
@@ -248,6 +249,7 @@ def run_study(args, outcome) -> dict:
 
     spec = load_spec(args.spec)
     positive_workers(args)
+    _announce_user_code(spec)
     if args.scheduler and args.workers:
         raise MicrolatheError("--workers applies to the local pool; a Dask cluster has its own")
     if args.scheduler and not re.match(r"^(tcp|tls|inproc|ucx)://", args.scheduler):
@@ -267,6 +269,25 @@ def run_study(args, outcome) -> dict:
               f"{summary['resumed_from']} from before) in {summary['wall_s']:.1f} s on "
               f"{summary['executor']}; results in {out}")
     return summary
+
+
+def _announce_user_code(spec) -> None:
+    """A spec whose controller is a user's class says so first, and where its module comes
+    from; the class is checked here, before any sample (one line if it is not a controller)."""
+    from microlathe_sim import controller_spec
+    from microlathe_sim.experiments.closed_loop import load_user_controller
+
+    ctl = controller_spec.parse(spec.controller)
+    if ctl.user is None:
+        return
+    module = ctl.user.partition(":")[0]
+    print(f"microlathe study: controller = \"{spec.controller}\" runs your code: module "
+          f"'{module}' is imported from the Python path or the current folder, in this process "
+          "and in every worker", file=sys.stderr)
+    klass = load_user_controller(ctl)
+    source = getattr(sys.modules.get(klass.__module__), "__file__", None)
+    print(f"microlathe study: {ctl.user} is {source or 'a module without a file'}",
+          file=sys.stderr)
 
 
 REPRODUCE = Command(

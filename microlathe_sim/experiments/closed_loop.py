@@ -43,13 +43,22 @@ def check_controller_name(name, option: str = "--controller") -> ControllerSpec:
 
 def load_user_controller(name):
     """The class of a user's ``module:Name`` (a name or a spec), imported; one clear error if
-    the module does not import or the class has no ``update``."""
+    the module does not import or the class is not a controller: a class defined in that
+    module (not one it imports), outside Python's standard library (never imported), with
+    ``update(reference_um, measured_um)``. A name is thus a controller, never any importable
+    class with an ``update`` method (a study spec could otherwise construct, say, a shelf
+    writing files anywhere)."""
     import importlib
     import os
     import sys
 
     spec = controller_spec.parse(name)
     module, _, cls = spec.user.partition(":")
+    top = module.split(".")[0]
+    if top in sys.stdlib_module_names or top in ("microlathe_sim", "controllers"):
+        raise MicrolatheError(f"--controller {spec.name}: '{module}' is not your module (Python's "
+                              "standard library or the simulator's own): module:Name names "
+                              "your controller class")
     if os.getcwd() not in sys.path:  # a module in the folder the command runs from, last
         sys.path.append(os.getcwd())
     try:
@@ -63,10 +72,30 @@ def load_user_controller(name):
     klass = getattr(mod, cls, None)
     if klass is None:
         raise MicrolatheError(f"--controller {spec.name}: module '{module}' has no '{cls}'")
-    if not callable(klass) or not callable(getattr(klass, "update", None)):
-        raise MicrolatheError(f"--controller {spec.name}: '{cls}' is not a controller class (it "
-                              "needs update(reference_um, measured_um) -> command)")
+    if not _is_controller_class(klass, mod):
+        raise MicrolatheError(f"--controller {spec.name}: '{cls}' is not a controller class (a "
+                              f"class of module '{module}' with update(reference_um, "
+                              "measured_um) -> command)")
     return klass
+
+
+def _is_controller_class(klass, mod) -> bool:
+    """A class defined in ``mod`` whose ``update`` takes two positional arguments."""
+    import inspect
+
+    if not inspect.isclass(klass) or getattr(klass, "__module__", None) != mod.__name__:
+        return False
+    update = getattr(klass, "update", None)
+    if not callable(update):
+        return False
+    try:
+        params = list(inspect.signature(update).parameters.values())[1:]  # after self
+    except (TypeError, ValueError):
+        return False
+    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return len(positional) >= 2 and all(p.default is p.empty for p in positional[:2]) and \
+        all(p.default is not p.empty or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+            for p in params if p not in positional[:2])
 
 
 def _build_user(spec: ControllerSpec, kw: dict):
