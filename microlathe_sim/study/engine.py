@@ -12,7 +12,13 @@ from microlathe_sim.files import kind, output_file, write_text
 from microlathe_sim.servo import dumps
 from microlathe_sim.study.analysis import analyse
 from microlathe_sim.study.plots import plot_grid, plot_indices
-from microlathe_sim.study.runners import NO_WORKER, DaskRunner, LocalRunner, NoWorkers
+from microlathe_sim.study.runners import (
+    NO_WORKER,
+    DaskRunner,
+    LocalRunner,
+    NoWorkers,
+    SchedulerLost,
+)
 from microlathe_sim.study.sampling import sample_matrix
 from microlathe_sim.study.spec import StudySpec
 from microlathe_sim.study.store import (
@@ -214,12 +220,12 @@ def _run_locked(spec: StudySpec, out_dir: Path, *, workers, dask, resume, progre
             executor.run(evaluate_batch, jobs, on_result)
     except KeyboardInterrupt:
         stopped = True
-    except (NoWorkers, ResultsLost) as err:
+    except (NoWorkers, ResultsLost, SchedulerLost) as err:
         stopped = err
     finally:
         executor.close(cancel=bool(stopped))
         writer.close()
-    if isinstance(stopped, ResultsLost):
+    if isinstance(stopped, ResultsLost | SchedulerLost):
         raise stopped
     if isinstance(stopped, NoWorkers):
         raise StudyIncomplete(f"{stopped} in {results_path}; start workers and run again "

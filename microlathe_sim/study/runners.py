@@ -17,12 +17,14 @@ class LocalRunner:
 
     def __init__(self, workers: int) -> None:
         import multiprocessing as mp
+        import os
         from concurrent.futures import ProcessPoolExecutor
 
         self.workers = workers
         self._make = lambda: ProcessPoolExecutor(max_workers=workers,
                                                  mp_context=mp.get_context("spawn"),
-                                                 initializer=_ignore_sigint)
+                                                 initializer=worker_init,
+                                                 initargs=(os.getpid(),))
         with _sigint_blocked():
             self.pool = self._make()
 
@@ -73,7 +75,30 @@ class LocalRunner:
         self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
 
 
+WATCH_PARENT_S = 0.5
+"""How often a local worker checks that the study's main process is still alive."""
+
+
+def worker_init(parent_pid: int) -> None:
+    """A local worker's start: Ctrl-C left to the main process, and a watch on that process:
+    when it is gone (killed, even by SIGKILL, which it cannot pass on) the worker ends too,
+    within :data:`WATCH_PARENT_S`, instead of idling on the pool's queue."""
+    import os
+    import threading
+    import time
+
+    _ignore_sigint()
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(WATCH_PARENT_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
 NO_WORKER = "no Dask worker alive"  # the error of a sample that never ran for want of workers
+LOST = "Dask scheduler lost"  # the error of a study whose scheduler went away: rerun by --resume
 
 
 class DaskRunner:
@@ -91,10 +116,12 @@ class DaskRunner:
                                   "'microlathe[dask]'") from None
         self.address = address
         self.worker_timeout_s = worker_timeout_s
+        _quiet_dask()
         try:
             self.client = Client(address, timeout="10s")
-        except (OSError, TimeoutError) as err:
-            raise MicrolatheError(f"--scheduler {address}: cannot connect ({err})") from None
+        except (OSError, TimeoutError, ValueError, TypeError) as err:
+            raise MicrolatheError(f"--scheduler {address}: cannot connect "
+                                  f"({' '.join(str(err).split())[:120]})") from None
         self.workers = max(1, self._alive())
 
     def _alive(self) -> int:
@@ -115,12 +142,20 @@ class DaskRunner:
         while pending:
             batch = ac.next_batch(block=False)
             for fut in batch:
-                pending.discard(fut)
                 job = futures[fut]
                 try:
-                    on_result(fut.result())
+                    rows = fut.result()
                 except Exception as err:  # noqa: BLE001 - a worker died (KilledWorker) or similar
-                    on_result(_died(job, f"{type(err).__name__}: {err}"))
+                    if self._lost(err):
+                        break  # this job and the others pending: not run, no row written
+                    rows = _died(job, f"{type(err).__name__}: {err}")
+                pending.discard(fut)
+                on_result(rows)
+            if pending and self._lost():
+                lost = sum(len(futures[fut][2]) for fut in pending)
+                raise SchedulerLost(f"{LOST} at {self.address}: {lost} samples not run (no row "
+                                    "written); start the scheduler and run again with --resume "
+                                    "to run them")
             if batch or not pending:
                 alone_since = None
                 continue
@@ -138,9 +173,37 @@ class DaskRunner:
                                     "run, recorded as failed")
             time.sleep(self.poll_s)
 
+    def _lost(self, err: BaseException | None = None) -> bool:
+        """True when the scheduler is gone: the client no longer running, or a future
+        cancelled under it (its connection lost)."""
+        import concurrent.futures
+
+        if self.client.status not in ("running", "newly-created"):
+            return True
+        return err is not None and isinstance(err, concurrent.futures.CancelledError)
+
     def close(self, cancel: bool = False) -> None:
         if self.client.status != "closed":
-            self.client.close()
+            try:
+                self.client.close(timeout=5)
+            except Exception:  # noqa: BLE001 - a scheduler already gone: nothing to close
+                pass
+
+
+def _quiet_dask() -> None:
+    """dask.distributed's and asyncio's log lines (a lost connection's tracebacks) kept off the
+    terminal: what they mean is the study's own one line."""
+    import logging
+
+    for name in ("distributed", "asyncio", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
+class SchedulerLost(MicrolatheError):
+    """The Dask scheduler went away mid-study: the samples finished are saved, the others have
+    no row, so --resume runs them (exit code 3)."""
+
+    exit_code = 3
 
 
 class NoWorkers(MicrolatheError):
