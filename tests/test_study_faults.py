@@ -43,6 +43,7 @@ def test_workers_end_with_their_main_process(tmp_path):
     within their watch's period and exit; 30 s is a bound far above that 0.5 s period, not a
     timing the test depends on."""
     _, _, _, proc = _start_slow_study(tmp_path, workers=2, rows=2)
+    workers = []
     try:
         workers = _children(proc.pid)
         assert len(workers) == 2, workers
@@ -52,9 +53,10 @@ def test_workers_end_with_their_main_process(tmp_path):
         while any(map(_alive, workers)) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert not any(map(_alive, workers)), [w for w in workers if _alive(w)]
-    finally:
-        for w in _children(proc.pid):
-            os.kill(w, signal.SIGKILL)
+    finally:  # (this test's own processes, by their ids)
+        for w in [*workers, *_children(proc.pid)]:
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
 
 
 @pytest.mark.parametrize("address, needle", [
