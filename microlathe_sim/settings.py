@@ -176,10 +176,11 @@ def read_params_file(path) -> dict[str, object]:
     from pathlib import Path
 
     from microlathe_sim.errors import decode_text
-    from microlathe_sim.files import input_file
+    from microlathe_sim.files import input_file, kind
 
     where = f"--params-file {path}"
-    input_file(path, "--params-file")
+    if kind(path) != "missing":  # a folder, FIFO or device said so (a missing file below)
+        input_file(path, "--params-file")
     try:
         data = Path(path).read_bytes()
     except OSError as err:

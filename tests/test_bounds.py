@@ -24,7 +24,7 @@ SIZES = [
     (["reproduce", "--quick", "--set", "sim.timestep_s=1e-13"], "sim.timestep_s must be >= 1e-08"),
     (["machine", "--program", PROGRAM, "--set", "sim.timestep_s=1e-13"],
      "sim.timestep_s must be >= 1e-08"),
-    (["feed", "--timestep", "1e-13"], "timestep_s must be >= 1e-08"),
+    (["feed", "--timestep", "1e-13"], "--timestep 1e-13: must be >= 1e-08"),
     # at the lowest timestep a long feed is more steps than a command may take
     (["feed", "--set", "sim.timestep_s=1e-8", "--duration", "20"],
      f"makes 2e+09 physics steps for 20 s, more than {MAX_STEPS:.0e}"),
