@@ -129,3 +129,33 @@ def test_view_bind_takes_an_address_only(tmp_path):
     rec.write_bytes(b"x")
     r = microlathe("view", "--web", rec, "--bind", "localhost; rm -rf /", check=False)
     assert r.returncode == 2 and "--bind must be an IP address" in r.stderr
+
+
+@pytest.mark.parametrize("argv", [["drive-curve", "--out", "{out}"],
+                                  ["study", SPEC, "--out", "{out}"],
+                                  ["reproduce", "--quick", "--out", "{out}"]],
+                         ids=["drive-curve", "study", "reproduce"])
+def test_a_symbolic_link_planted_in_an_output_folder_is_never_written_through(tmp_path, argv):
+    """A link inside --out to a file outside it (where a command writes, or anywhere in the
+    folder): refused before any work, the target untouched; a link within the folder is
+    fine for the check."""
+    out = tmp_path / "out"
+    (out / "sub").mkdir(parents=True)
+    target = tmp_path / "precious.txt"
+    target.write_text("keep me\n")
+    (out / "sub" / "summary.json").symlink_to(target)
+    r = microlathe(*[a.replace("{out}", str(out)) for a in argv], check=False)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "is a symbolic link out of the folder" in lines[0], r.stderr
+    assert target.read_text() == "keep me\n"
+
+
+def test_a_link_inside_the_folder_passes_the_check(tmp_path):
+    from microlathe_sim.commands.base import links_out
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "a.txt").write_text("x")
+    (out / "b.txt").symlink_to(out / "a.txt")
+    links_out(out, "--out")  # no error

@@ -472,6 +472,32 @@ def positive_workers(args) -> None:
         raise MicrolatheError(f"--workers must be at least 1, got {args.workers}")
 
 
+MAX_SCANNED = 10_000
+"""Entries of an existing output folder scanned for symbolic links (its files, the subfolders'
+too); a folder larger than that is scanned that far."""
+
+
+def links_out(folder: Path, option: str) -> None:
+    """Refuse an output folder holding a symbolic link that leads out of it: a file the
+    command writes there would be written wherever the link points."""
+    import os
+
+    root = folder.resolve()
+    seen = 0
+    for base, dirs, files in os.walk(folder):
+        for name in dirs + files:
+            seen += 1
+            p = Path(base) / name
+            if p.is_symlink():
+                target = p.resolve()
+                if target != root and root not in target.parents:
+                    raise MicrolatheError(f"{option} {folder}: {p} is a symbolic link out of "
+                                          f"the folder (to {target}); outputs are not written "
+                                          "through it: remove it or choose another --out")
+            if seen >= MAX_SCANNED:
+                return
+
+
 def writable_at(path: Path | str, option: str, *, folder: bool) -> None:
     """Refuse, before any work, an output that cannot be written: an empty name, a name longer
     than the file system takes, a file where a folder is meant or the reverse, a FIFO, a
@@ -487,6 +513,8 @@ def writable_at(path: Path | str, option: str, *, folder: bool) -> None:
             raise MicrolatheError(f"{option} {path} is a folder; give a file name")
     if not folder:
         output_file(path, option)
+    elif path.is_dir():
+        links_out(path, option)
     base = path if folder and path.is_dir() else path.parent
     while not base.exists():
         base = base.parent
