@@ -195,8 +195,10 @@ def _quiet_dask() -> None:
     terminal: what they mean is the study's own one line."""
     import logging
 
-    for name in ("distributed", "asyncio", "tornado"):
-        logging.getLogger(name).setLevel(logging.CRITICAL)
+    names = [n for n in list(logging.root.manager.loggerDict)
+             if n.split(".")[0] in ("distributed", "asyncio", "tornado")]
+    for name in {"distributed", "asyncio", "tornado", *names}:
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 class SchedulerLost(MicrolatheError):
