@@ -29,8 +29,19 @@ def install() -> None:
 
 
 def real(err: BaseException) -> bool:
-    """True when ``err`` is a Ctrl-C the process received (not one raised by code)."""
-    return isinstance(err, KeyboardInterrupt) and _received > 0
+    """True when ``err`` is a Ctrl-C the process received (not one raised by code). Where the
+    handler is not :func:`install`'s (the Python API, a notebook) a ``KeyboardInterrupt`` is
+    taken as a real Ctrl-C, since nothing tells them apart; where SIGINT is ignored (a
+    study's workers) none can be."""
+    if not isinstance(err, KeyboardInterrupt):
+        return False
+    try:
+        handler = signal.getsignal(signal.SIGINT)
+    except ValueError:  # pragma: no cover - not the main thread
+        handler = None
+    if handler is _handler:
+        return _received > 0
+    return handler is not signal.SIG_IGN
 
 
 def stops(err: BaseException) -> bool:

@@ -227,3 +227,18 @@ def test_a_study_of_a_user_controller_says_so_first_and_where_it_comes_from(laws
     assert r.returncode == 2 and len(lines) == 3, r.stderr
     assert "runs your code: module 'laws'" in lines[0]
     assert lines[1].endswith(str(laws / "laws.py")) and "columns do not match" in lines[2]
+
+
+def test_what_counts_as_a_real_ctrl_c_where_it_cannot_be_counted(monkeypatch):
+    """Outside the command line (Python's own SIGINT handler: the API, a notebook) a
+    KeyboardInterrupt is taken as a real Ctrl-C; where SIGINT is ignored (a study's workers)
+    it can only be code's own; an exit is never one."""
+    import signal
+
+    from microlathe_sim import interrupts
+
+    monkeypatch.setattr(signal, "getsignal", lambda s: signal.default_int_handler)
+    assert interrupts.real(KeyboardInterrupt()) and not interrupts.stops(KeyboardInterrupt())
+    monkeypatch.setattr(signal, "getsignal", lambda s: signal.SIG_IGN)
+    assert not interrupts.real(KeyboardInterrupt()) and interrupts.stops(KeyboardInterrupt())
+    assert interrupts.stops(SystemExit(0)) and not interrupts.stops(ValueError())
