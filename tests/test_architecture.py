@@ -19,7 +19,7 @@ PACKAGE = ROOT / "microlathe_sim"
 
 LAYERS = [
     ("errors", "lazy"),
-    ("parameters", "controller_spec", "logs"),
+    ("parameters", "controller_spec", "logs", "files", "interrupts"),
     ("machine", "nc"),
     ("servo", "machining"),
     ("settings",),

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.files import input_file, kind, name_checked, output_file
+from microlathe_sim.parameters import MAX_STEPS
 from microlathe_sim.settings import Settings
 
 
@@ -96,23 +98,22 @@ class Command:
 
     def check_outputs(self, args) -> None:
         """Every output of the command checked before it runs: nothing computed is lost."""
-        if "rrd" in self.outputs and getattr(args, "rrd", None):
-            writable_at(Path(args.rrd), "--rrd", folder=False)
-        if "out" in self.outputs and getattr(args, "out", None):
-            writable_at(Path(args.out), "--out", folder=True)
+        if "rrd" in self.outputs and getattr(args, "rrd", None) is not None:
+            writable_at(args.rrd, "--rrd", folder=False)
+        if "out" in self.outputs and getattr(args, "out", None) is not None:
+            writable_at(args.out, "--out", folder=True)
         if "trace" in self.outputs:
             for option in ("--trace", "--trace-physics"):
                 target = getattr(args, option[2:].replace("-", "_"), None)
-                if target:
+                if target is not None:
+                    name_checked(target, option)
                     trace_file(target, option)
-                    writable_at(Path(target), option, folder=False)
+                    writable_at(target, option, folder=False)
 
 
 SIMULATION = ("numpy", "mujoco", "controllers", "microlathe_sim.machine", "microlathe_sim.servo")
 FIGURES = ("matplotlib.pyplot",)
 
-MAX_STEPS = 1e9
-"""Physics steps one command may take (about 2 hours at this machine's speed)."""
 
 
 def positive_float(name: str):
@@ -128,6 +129,20 @@ def positive_float(name: str):
     return parse
 
 
+def registry_float(option: str, name: str):
+    """argparse type: a number inside the range of registry setting ``name``, or one error
+    naming ``option`` and the value."""
+    from microlathe_sim.parameters import REGISTRY
+
+    def parse(text: str) -> float:
+        try:
+            return REGISTRY[name].parse(text, "")
+        except MicrolatheError as err:
+            raise argparse.ArgumentTypeError(f"{option} {text}: " + str(err).removeprefix(
+                name + " ")) from None
+    return parse
+
+
 def controller_type(*, cutting: bool = False):
     """argparse type of --controller: its :class:`~microlathe_sim.controller_spec.
     ControllerSpec` (a built-in name or a user's module:Name), decoded once here."""
@@ -140,6 +155,13 @@ def controller_type(*, cutting: bool = False):
             raise argparse.ArgumentTypeError(str(err).removeprefix("--controller: ")) from None
 
     return parse
+
+
+USER_CODE_NOTE = ("module:Name imports and runs your code in this process as it is, with no "
+                  "time limit: a law that never returns stops the run there (Ctrl-C ends it); "
+                  "an exit or exception it raises is its error, exit code 2")
+"""What --controller module:Name does, said next to the flag (there is no controller
+timeout)."""
 
 
 def rrd_options(p: argparse.ArgumentParser) -> None:
@@ -168,6 +190,10 @@ def nc_arguments(p: argparse.ArgumentParser) -> None:
 
 def nc_options(args) -> dict:
     """:func:`microlathe_sim.nc.load`'s options from --tool-table and --subroutine-path."""
+    for option, path in (("program", getattr(args, "program", None)),
+                         ("--tool-table", args.tool_table)):
+        if path is not None and kind(path) not in ("missing", "link"):
+            input_file(path, option)  # a folder, FIFO or device: said so, not "missing"
     dirs = [d for entry in args.subroutine_path for d in entry.split(":") if d]
     for d in dirs:
         if not Path(d).is_dir():
@@ -181,7 +207,8 @@ def common_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--no-hysteresis", action="store_true",
                    help="switch the feed PZT hysteresis off")
-    p.add_argument("--timestep", type=positive_float("--timestep"), default=None, metavar="S",
+    p.add_argument("--timestep", type=registry_float("--timestep", "sim.timestep_s"),
+                   default=None, metavar="S",
                    help="physics timestep in s (default: the model's own, or sim.preset's)")
 
 
@@ -320,10 +347,11 @@ def write_folder_traces(args, outcome: Outcome, out_dir: Path, runs: dict,
     return outcome.save(write, out_dir, "--out", folder=True)
 
 
-def bounded(duration_s: float, args, what: str, timestep_s: float | None = None,
+def bounded(duration_s: float, args, what: str, timestep_s: float | Settings | None = None,
             timestep_option: str = "--timestep") -> None:
     """Refuse, before anything is allocated, work beyond the documented limits, and a
-    ``--duration`` shorter than one servo period (nothing would be measured)."""
+    ``--duration`` shorter than one servo period (nothing would be measured). ``timestep_s``:
+    the run's timestep, or its settings (their sim.timestep_s, sim.preset or the model's)."""
     from microlathe_sim.servo import RunConfig
 
     period = RunConfig().servo_period_s
@@ -334,19 +362,46 @@ def bounded(duration_s: float, args, what: str, timestep_s: float | None = None,
         raise MicrolatheError(f"{what} is {duration_s:g} s simulated, more than --max-duration "
                               f"{args.max_duration:g} s; raise --max-duration to run it")
     dt = timestep_s if timestep_s is not None else model_timestep(getattr(args, "model", None))
+    if isinstance(timestep_s, Settings):
+        dt = effective_timestep(timestep_s, getattr(args, "model", None))
     if duration_s / dt > MAX_STEPS:
         raise MicrolatheError(f"{timestep_option} {dt:g} makes {duration_s / dt:.3g} physics "
                               f"steps for {duration_s:g} s, more than {MAX_STEPS:.0e}")
+
+
+def bounded_program(args, settings: Settings) -> None:
+    """Refuse a --max-duration whose physics steps a program could not take: a program as long
+    as it allows would be more than :data:`MAX_STEPS` steps (and its plan one sample per servo
+    period, in memory), so it is refused before the program is read."""
+    dt = effective_timestep(settings, getattr(args, "model", None))
+    if args.max_duration / dt > MAX_STEPS:
+        raise MicrolatheError(f"--max-duration {args.max_duration:g} s allows "
+                              f"{args.max_duration / dt:.3g} physics steps at the timestep "
+                              f"{dt:g} s, more than the {MAX_STEPS:.0e} a command may take; "
+                              f"give at most --max-duration {MAX_STEPS * dt:g}")
+
+
+def effective_timestep(settings: Settings, model=None) -> float:
+    """The physics timestep a run with ``settings`` takes: sim.timestep_s, else its
+    sim.preset's, else the model file's."""
+    from microlathe_sim.machine.model import PRESETS
+
+    if settings.machine.timestep_s is not None:
+        return settings.machine.timestep_s
+    return PRESETS[settings.machine.preset].get("timestep_s") or model_timestep(model)
 
 
 def model_timestep(path) -> float:
     """The timestep the model file sets (its spec is read, not compiled)."""
     import mujoco
 
+    from microlathe_sim.errors import ModelError
+    from microlathe_sim.files import input_file
     from microlathe_sim.machine import default_model_path
 
-    try:
-        return float(mujoco.MjSpec.from_file(str(path or default_model_path())).option.timestep)
+    p = input_file(path or default_model_path(), "model file", ModelError)
+    try:  # (MuJoCo warns on its own stderr and log file about a file it cannot read)
+        return float(mujoco.MjSpec.from_file(str(p)).option.timestep)
     except ValueError:
         return 5e-6  # unreadable: the load that follows names the file and line
 
@@ -417,16 +472,49 @@ def positive_workers(args) -> None:
         raise MicrolatheError(f"--workers must be at least 1, got {args.workers}")
 
 
-def writable_at(path: Path, option: str, *, folder: bool) -> None:
-    """Refuse, before any work, an output that cannot be written: a file where a folder is
-    meant or the reverse, a parent that is a file, a place where nothing can be created."""
+MAX_SCANNED = 10_000
+"""Entries of an existing output folder scanned for symbolic links (its files, the subfolders'
+too); a folder larger than that is scanned that far."""
+
+
+def links_out(folder: Path, option: str) -> None:
+    """Refuse an output folder holding a symbolic link that leads out of it: a file the
+    command writes there would be written wherever the link points."""
+    import os
+
+    root = folder.resolve()
+    seen = 0
+    for base, dirs, files in os.walk(folder):
+        for name in dirs + files:
+            seen += 1
+            p = Path(base) / name
+            if p.is_symlink():
+                target = p.resolve()
+                if target != root and root not in target.parents:
+                    raise MicrolatheError(f"{option} {folder}: {p} is a symbolic link out of "
+                                          f"the folder (to {target}); outputs are not written "
+                                          "through it: remove it or choose another --out")
+            if seen >= MAX_SCANNED:
+                return
+
+
+def writable_at(path: Path | str, option: str, *, folder: bool) -> None:
+    """Refuse, before any work, an output that cannot be written: an empty name, a name longer
+    than the file system takes, a file where a folder is meant or the reverse, a FIFO, a
+    device or a symbolic link where a file is meant (what is written would block or go
+    elsewhere), a parent that is a file, a place where nothing can be created."""
     import tempfile
 
+    path = name_checked(path, option)
     if path.exists():
         if folder and not path.is_dir():
             raise MicrolatheError(f"{option} {path} exists and is not a folder")
         if not folder and path.is_dir():
             raise MicrolatheError(f"{option} {path} is a folder; give a file name")
+    if not folder:
+        output_file(path, option)
+    elif path.is_dir():
+        links_out(path, option)
     base = path if folder and path.is_dir() else path.parent
     while not base.exists():
         base = base.parent

@@ -8,7 +8,9 @@ from pathlib import Path
 from microlathe_sim.commands.base import (
     FIGURES,
     SIMULATION,
+    USER_CODE_NOTE,
     Command,
+    bounded_program,
     controller_type,
     limit_options,
     nc_arguments,
@@ -31,7 +33,8 @@ def _arguments(p) -> None:
     p.add_argument("--controller", type=controller_type(cutting=True),
                    default="rm", metavar="{" + ",".join(CUTTING_CONTROLLERS) + "} or module:Name",
                    help="servo controller; rm_r1 adds the R1 rejection of eq. 4; module:Name "
-                        "is your own class, arguments from --set ctl.KEY=VALUE (default rm)")
+                        "is your own class, arguments from --set ctl.KEY=VALUE (default rm); "
+                        + USER_CODE_NOTE)
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="a controller, drive or machine parameter (as for run)")
     params_file_option(p)
@@ -75,6 +78,7 @@ def run_machine(args, outcome) -> dict:
     if not 1 <= args.upr <= 179:
         raise MicrolatheError(f"--upr must be between 1 and 179 (360 points a revolution), got "
                               f"{args.upr}")
+    bounded_program(args, settings)
     seed = settings.run.seed
     plan = cut_plan(args.controller, ErrorSources.parse(args.error_sources, seed=seed),
                     compare=args.compare, seed=seed)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 import time
 from pathlib import Path
 
@@ -120,9 +121,31 @@ def _load_summary(folder: str) -> tuple[str, dict]:
         summary = json.loads(decode_text(path.read_bytes(), str(path)))
     except json.JSONDecodeError as err:
         raise MicrolatheError(f"--compare {path}:{err.lineno}:{err.colno}: {err.msg}") from None
-    if not isinstance(summary, dict) or "runs" not in summary:
-        raise MicrolatheError(f"--compare {path}: not a reproduce summary (no 'runs')")
+    if not isinstance(summary, dict) or not isinstance(summary.get("runs"), list):
+        raise MicrolatheError(f"--compare {path}: not a reproduce summary (no list 'runs')")
+    _check_compared(path, summary)
     return folder, summary
+
+
+def _check_compared(path: Path, summary: dict) -> None:
+    """What REPORT.md reads of an earlier summary, read now (before the experiment's minutes):
+    its friction model and the paper's claims as numbers (or absent)."""
+    import numbers
+
+    from microlathe_sim.output.report import claims_rows, friction_label
+
+    try:
+        friction_label(summary)
+        rows = claims_rows(summary)
+    except Exception as err:  # noqa: BLE001 - any shape the report cannot read
+        raise MicrolatheError(f"--compare {path}: not a reproduce summary this version reads "
+                              f"({type(err).__name__}: {' '.join(str(err).split())[:80]})"
+                              ) from None
+    for label, value in rows:
+        if value is not None and (isinstance(value, bool) or
+                                  not isinstance(value, numbers.Real)):
+            raise MicrolatheError(f"--compare {path}: '{label[:50]}' is {value!r:.40}, not a "
+                                  "number")
 
 
 def _compare_arguments(p) -> None:
@@ -154,7 +177,7 @@ def run_compare(args, outcome) -> dict:
 
     positive_workers(args)
     ctrls = (tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-             if args.controllers else experiment.DEFAULT_CONTROLLERS)
+             if args.controllers is not None else experiment.DEFAULT_CONTROLLERS)
     if not ctrls:
         raise MicrolatheError("--controllers names no controller")
     experiment.check_controllers(ctrls)
@@ -222,16 +245,20 @@ def _study_arguments(p) -> None:
 def run_study(args, outcome) -> dict:
     from microlathe_sim.machine import Machine
     from microlathe_sim.study import format_table, load_spec, run_study
+    from microlathe_sim.study.spec import check_steps
 
     spec = load_spec(args.spec)
     positive_workers(args)
+    _announce_user_code(spec)
     if args.scheduler and args.workers:
         raise MicrolatheError("--workers applies to the local pool; a Dask cluster has its own")
     if args.scheduler and not re.match(r"^(tcp|tls|inproc|ucx)://", args.scheduler):
         raise MicrolatheError(f"--scheduler must look like tcp://HOST:PORT, got "
                               f"'{args.scheduler}'")
     out = Path(args.out) if args.out else Path("runs/study") / Path(args.spec).stem
-    xml = Machine.load(args.model).xml
+    machine = Machine.load(args.model)
+    check_steps(spec, machine.timestep_s)
+    xml = machine.xml
     summary = run_study(spec, out, workers=args.workers, scheduler=args.scheduler,
                         resume=args.resume, progress=not args.no_progress, machine_xml=xml,
                         worker_timeout_s=args.worker_timeout)
@@ -242,6 +269,25 @@ def run_study(args, outcome) -> dict:
               f"{summary['resumed_from']} from before) in {summary['wall_s']:.1f} s on "
               f"{summary['executor']}; results in {out}")
     return summary
+
+
+def _announce_user_code(spec) -> None:
+    """A spec whose controller is a user's class says so first, and where its module comes
+    from; the class is checked here, before any sample (one line if it is not a controller)."""
+    from microlathe_sim import controller_spec
+    from microlathe_sim.experiments.closed_loop import load_user_controller
+
+    ctl = controller_spec.parse(spec.controller)
+    if ctl.user is None:
+        return
+    module = ctl.user.partition(":")[0]
+    print(f"microlathe study: controller = \"{spec.controller}\" runs your code: module "
+          f"'{module}' is imported from the Python path or the current folder, in this process "
+          "and in every worker", file=sys.stderr)
+    klass = load_user_controller(ctl)
+    source = getattr(sys.modules.get(klass.__module__), "__file__", None)
+    print(f"microlathe study: {ctl.user} is {source or 'a module without a file'}",
+          file=sys.stderr)
 
 
 REPRODUCE = Command(

@@ -19,7 +19,7 @@ import numpy as np
 from controllers import OpenLoop
 from controllers.learning import IterativeLearning
 from controllers.observer import DisturbanceObserver
-from microlathe_sim import controller_spec, nc
+from microlathe_sim import controller_spec, interrupts, nc
 from microlathe_sim.controller_spec import ControllerSpec
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.names import CONTROLLERS  # noqa: F401 - compare and tests read it here
@@ -43,27 +43,59 @@ def check_controller_name(name, option: str = "--controller") -> ControllerSpec:
 
 def load_user_controller(name):
     """The class of a user's ``module:Name`` (a name or a spec), imported; one clear error if
-    the module does not import or the class has no ``update``."""
+    the module does not import or the class is not a controller: a class defined in that
+    module (not one it imports), outside Python's standard library (never imported), with
+    ``update(reference_um, measured_um)``. A name is thus a controller, never any importable
+    class with an ``update`` method (a study spec could otherwise construct, say, a shelf
+    writing files anywhere)."""
     import importlib
     import os
     import sys
 
     spec = controller_spec.parse(name)
     module, _, cls = spec.user.partition(":")
+    top = module.split(".")[0]
+    if top in sys.stdlib_module_names or top in ("microlathe_sim", "controllers"):
+        raise MicrolatheError(f"--controller {spec.name}: '{module}' is not your module (Python's "
+                              "standard library or the simulator's own): module:Name names "
+                              "your controller class")
     if os.getcwd() not in sys.path:  # a module in the folder the command runs from, last
         sys.path.append(os.getcwd())
     try:
         mod = importlib.import_module(module)
-    except Exception as err:  # noqa: BLE001 - any import failure is the user's to see
+    except BaseException as err:  # noqa: BLE001 - any import failure is the user's to see
+        if interrupts.real(err):
+            raise
+        sys.modules.pop(module, None)
         raise MicrolatheError(f"--controller {spec.name}: cannot import module '{module}' "
-                              f"({type(err).__name__}: {err})") from None
+                              f"({_what(err)})") from None
     klass = getattr(mod, cls, None)
     if klass is None:
         raise MicrolatheError(f"--controller {spec.name}: module '{module}' has no '{cls}'")
-    if not callable(klass) or not callable(getattr(klass, "update", None)):
-        raise MicrolatheError(f"--controller {spec.name}: '{cls}' is not a controller class (it "
-                              "needs update(reference_um, measured_um) -> command)")
+    if not _is_controller_class(klass, mod):
+        raise MicrolatheError(f"--controller {spec.name}: '{cls}' is not a controller class (a "
+                              f"class of module '{module}' with update(reference_um, "
+                              "measured_um) -> command)")
     return klass
+
+
+def _is_controller_class(klass, mod) -> bool:
+    """A class defined in ``mod`` whose ``update`` takes two positional arguments."""
+    import inspect
+
+    if not inspect.isclass(klass) or getattr(klass, "__module__", None) != mod.__name__:
+        return False
+    update = getattr(klass, "update", None)
+    if not callable(update):
+        return False
+    try:
+        params = list(inspect.signature(update).parameters.values())[1:]  # after self
+    except (TypeError, ValueError):
+        return False
+    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return len(positional) >= 2 and all(p.default is p.empty for p in positional[:2]) and \
+        all(p.default is not p.empty or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+            for p in params if p not in positional[:2])
 
 
 def _build_user(spec: ControllerSpec, kw: dict):
@@ -84,16 +116,71 @@ def _build_user(spec: ControllerSpec, kw: dict):
             kw.setdefault(k, v)
     try:
         ctl = klass(**kw)
-    except Exception as err:  # noqa: BLE001 - the user's constructor
+    except BaseException as err:  # noqa: BLE001 - the user's constructor
+        if interrupts.real(err):
+            raise
         raise MicrolatheError(f"--controller {name}: {cls_name(klass)}(**{kw}) failed: "
-                              f"{type(err).__name__}: {err}") from None
-    if not callable(getattr(ctl, "reset", None)):
-        ctl.reset = lambda: None  # a controller without state to reset
-    return ctl
+                              f"{_what(err)}") from None
+    return UserLaw(ctl, name)
 
 
 def cls_name(klass) -> str:
     return getattr(klass, "__name__", str(klass))
+
+
+def _what(err: BaseException) -> str:
+    """``Type: message`` of what user code raised; an exit or an interrupt it raised itself
+    says so (it may not end the command: it is this controller's error)."""
+    text = " ".join(str(err).split())[:200]
+    if interrupts.stops(err):
+        return (f"{type(err).__name__}({text}) raised by the controller's own code, which may "
+                "not exit or interrupt the run")
+    return f"{type(err).__name__}: {text}"
+
+
+class UserLaw:
+    """A user's controller as the servo loop runs it: its ``update`` and ``reset`` (optional:
+    a law without state has none) called as they are, but a ``SystemExit``,
+    ``KeyboardInterrupt`` (short of a real Ctrl-C) or a failing ``reset`` is one error naming
+    the controller, never the end of the command. Its other attributes and its ``repr`` are
+    the user's object's."""
+
+    def __init__(self, law, name: str) -> None:
+        self.law, self.name = law, name
+        self.controller_name = type(law).__name__
+
+    def update(self, reference_um: float, measured_um: float) -> float:
+        try:
+            return self.law.update(reference_um, measured_um)
+        except Exception:  # the loop names it, with the axis and the time
+            raise
+        except BaseException as err:
+            if interrupts.real(err):
+                raise
+            raise MicrolatheError(f"--controller {self.name}: update() failed: "
+                                  f"{_what(err)}") from None
+
+    def reset(self) -> None:
+        reset = getattr(self.law, "reset", None)
+        if reset is None:
+            return  # a controller without state to reset
+        try:
+            if not callable(reset):
+                raise TypeError(f"its reset is a {type(reset).__name__}, not a method")
+            reset()
+        except BaseException as err:  # noqa: BLE001 - the user's reset
+            if interrupts.real(err):
+                raise
+            raise MicrolatheError(f"--controller {self.name}: reset() failed: "
+                                  f"{_what(err)}") from None
+
+    def __getattr__(self, attr: str):
+        if attr == "law":  # (unpickling: not set yet)
+            raise AttributeError(attr)
+        return getattr(self.law, attr)
+
+    def __repr__(self) -> str:
+        return repr(self.law)
 STEADY_WINDOW_S = 0.5
 
 
