@@ -24,12 +24,16 @@ SERIES_NAMES = {"rm_best": "RM best wn", "rm_tustin": "RM Tustin"}
 
 DISTINCT_COLORS = {"pi_ilc": "#c9b003", "rm_ilc": "#fe86a4", "rm_adaptive": "#17becf",
                    "pi_dob": "#7a5901", "rm_dob": "#137e6d", "pi_hc": "#c20078",
-                   "rm_hc": "#556b2f", "pi_adaptive": "#601ef9"}
+                   "rm_hc": "#556b2f", "pi_adaptive": "#601ef9",
+                   "pi_ff": "#a2bffe", "rm_ff": "#673a3f", "pi_ff_ilc": "#12e193",
+                   "ccc_pi": "#96ae8d", "ccc_rm": "#fb5ffc", "ccc_pi_ff": "#ffb19a"}
 """The learning, observer, compensated and adaptive controllers' colours, in place of their
 registry's tab20 shades (where RM+ILC and RM+HC were both pink, the adaptive pair both brown):
 picked one by one from matplotlib's named colours (lightness 38-72, chroma 30 and up, seen on
 white and on the viewer's dark theme) as the farthest by CIEDE2000 from those before, after
-PI, RM, RM best, RM Tustin, RM+R1 and open loop kept theirs."""
+PI, RM, RM best, RM Tustin, RM+R1 and open loop kept theirs; the feedforward and
+cross-coupled ones (six more) the same way from matplotlib's named colours of lightness 30-80
+and chroma 20 and up (the narrower range has no six left that far apart)."""
 
 CONTROLLER_COLORS = {**{n: controller_spec.colour(n) for n in controller_spec.NAMES},
                      **DISTINCT_COLORS, **SERIES_COLORS}
