@@ -230,7 +230,7 @@ def test_run_program_command(tmp_path):
     import rerun.chunk as rc
 
     ents = {ch.entity_path for ch in rc.RrdReader(str(tmp_path / "p.rrd")).store().stream()}
-    assert {"/run/program/path", "/run/program/actual", "/run/x/reference"} <= ents
+    assert {"/run/program/feeds", "/run/program/actual", "/run/x/reference"} <= ents
     bad = tmp_path / "bad.ngc"
     bad.write_text("G21\nG1 X0.1 F6 G87\n")
     res = microlathe("run", "--program", str(bad), "--controller", "pi", check=False)

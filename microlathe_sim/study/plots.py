@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +11,14 @@ import numpy as np
 from microlathe_sim.output import palette
 from microlathe_sim.study.analysis import metric_matrix
 from microlathe_sim.study.spec import StudySpec
+
+
+def _quiet(fn, values) -> float:
+    """``fn`` (nanmean, nanmin, nanmax) of a cell; a cell of failed samples only is NaN, with
+    no RuntimeWarning on stderr (the command's output is one line)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(fn(values))
 
 _SUFFIX_UNITS = (("omega_n", "rad/s"), ("_n_per_m", "N/m"), ("_mm_s", "mm/s"), ("_um", "um"),
                  ("_nm", "nm"),
@@ -146,12 +155,12 @@ def plot_grid(path: Path, spec: StudySpec, rows: list[dict], results: dict[int, 
                 if r[b] == lev:
                     cells.setdefault(r[a], []).append(y[i, j])
             xa = sorted(cells)
-            mean = np.array([np.nanmean(cells[v]) for v in xa])
+            mean = np.array([_quiet(np.nanmean, cells[v]) for v in xa])
             shown = f"{lev:.4g}" if numeric else lev
             label = f"{b} = {shown}"
             if any(len(cells[v]) > 1 for v in xa):
-                lo = mean - np.array([np.nanmin(cells[v]) for v in xa])
-                hi = np.array([np.nanmax(cells[v]) for v in xa]) - mean
+                lo = mean - np.array([_quiet(np.nanmin, cells[v]) for v in xa])
+                hi = np.array([_quiet(np.nanmax, cells[v]) for v in xa]) - mean
                 n = max(len(cells[v]) for v in xa)
                 ax.errorbar(xa, mean, yerr=[lo, hi], fmt="o-", ms=4, capsize=3,
                             color=shades[lev], label=f"{label} (mean, min-max of {n} seeds)")
