@@ -23,11 +23,18 @@ TRUTH = {"drive.command_gain_um": 1.415, "drive.command_latency_s": 1.65e-3,
 TICKS = 61  # 0.3 s of 5 ms ticks: a rollout costs about 0.4 s
 
 
-def _log(tmp_path, name, seed, **kw):
+def _log(tmp_path, name, seed, *, settings=None, **kw):
     path = tmp_path / name
-    write_csv(simulate_log(TRUTH, {"x": excitation_commands(TICKS, seed, **kw)},
+    write_csv(simulate_log({**TRUTH, **(settings or {})},
+                           {"x": excitation_commands(TICKS, seed, **kw)},
                            noise_um=0.01, seed=50 + seed), path)
     return str(path)
+
+
+COARSE = {"sim.preset": "coarse"}
+"""The recovery test's machine: the shipped friction law stepped at 5 us (a third of the
+default's cost); the logs are made and fitted on it alike, so what is tested, the fit and
+its intervals, is the same."""
 
 
 def test_the_latency_split_inverts_the_push_phase():
@@ -60,9 +67,10 @@ def test_recovery_truth_inside_the_intervals(tmp_path):
     with TaskPool(2) as pool:
         for seed in (1, 2, 3):
             # two logs a seed: one 0.3 s log alone left 2 of 3 seeds in a local minimum
-            logs = [_log(tmp_path, f"s{seed}.csv", seed), _log(tmp_path, f"t{seed}.csv", seed + 10)]
+            logs = [_log(tmp_path, f"s{seed}.csv", seed, settings=COARSE),
+                    _log(tmp_path, f"t{seed}.csv", seed + 10, settings=COARSE)]
             summary, _ = fit_logs(logs, dict.fromkeys(TRUTH), pool=pool, max_evaluations=12,
-                                  seed=seed)
+                                  seed=seed, settings=COARSE)
             assert set(summary["params"]) == set(TRUTH), summary["not_identified"]
             for n, truth in TRUTH.items():
                 lo, hi = summary["params"][n]["interval_95"]

@@ -52,4 +52,5 @@ def simulate_log(values: Mapping[str, float], commands: Mapping[str, np.ndarray]
     result = ServoLoop(machine, cfg).run({a: ReplayController(u) for a, u in commands.items()})
     return log_from_run(result, axes=tuple(commands),
                         meta={"source": "simulated", "encoder_noise_um": noise_um,
-                              "seed": seed, "truth": {k: float(v) for k, v in values.items()}})
+                              "seed": seed, "truth": {k: v if isinstance(v, str) else float(v)
+                                                for k, v in values.items()}})

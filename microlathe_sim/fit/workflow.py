@@ -47,9 +47,11 @@ def encoder_floor_um(replays: Sequence[Replay], logs_meta: Sequence[Mapping]) ->
 def fit_logs(paths: Sequence[str], params: Mapping[str, float | None], *, pool,
              validate: Sequence[str] = (), model: str | None = None,
              max_evaluations: int = 40, seed: int = 0,
-             progress: Callable[[str], None] | None = None) -> tuple[dict, dict]:
+             progress: Callable[[str], None] | None = None,
+             settings: Mapping[str, object] | None = None) -> tuple[dict, dict]:
     """(summary, data): the fit of ``params`` (name -> start or None: the model's value) to
-    the logs at ``paths``; data holds the arrays for the figure."""
+    the logs at ``paths``; data holds the arrays for the figure. ``settings``: registry values
+    every rollout runs with (not fitted), e.g. ``{"sim.preset": "coarse"}``."""
     t0 = time.perf_counter()
     replays, prov = load_replays(paths, "LOG")
     val_replays, val_prov = load_replays(validate, "--validate")
@@ -61,7 +63,7 @@ def fit_logs(paths: Sequence[str], params: Mapping[str, float | None], *, pool,
     names = excitation["identified"]
     if progress:
         progress(f"excitation: {excitation['total']}; identified {', '.join(names) or 'none'}")
-    fixed = {n: v for n, v in start.items() if n not in names}
+    fixed = {**dict(settings or {}), **{n: v for n, v in start.items() if n not in names}}
     problem = estimate.Problem(replays, fixed, pool, model)
     floor = encoder_floor_um(replays, metas)
     result = estimate.staged_fit(problem, names, {n: start[n] for n in names}, excitation,
