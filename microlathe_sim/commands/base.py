@@ -168,9 +168,9 @@ def rrd_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", metavar="PATH", default=None,
                    help="write a rerun recording of the run (open it with 'microlathe view PATH')")
     p.add_argument("--magnification", type=positive_float("--magnification"), default=None,
-                   metavar="K", help="slide displacement magnification in the recording's 3D "
-                                     "view (default: the largest excursion shows as about 3 "
-                                     "mm, x1 to x1000)")
+                   metavar="K", help="the tool-tip error's magnification in the recording's "
+                                     "3D view (default: its 99.5th percentile shows as about "
+                                     "0.3 mm, x1 to x10000; the lathe moves at 1:1)")
 
 
 def limit_options(p: argparse.ArgumentParser) -> None:

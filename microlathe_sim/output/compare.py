@@ -38,7 +38,8 @@ def render(result: dict) -> str:
              "paper's model; RM: eq. 12 at wn = 320; the learning, adaptive and observer forms "
              "around them), x axis; the circle on both axes. Errors on the true position; "
              "last-period figures are those of the run's last period, after any learning. "
-             "n/a: learning needs a periodic reference. `compare.json` holds every number.\n",
+             "n/a: learning needs a periodic reference, cross-coupling a two-axis path. "
+             "`compare.json` holds every number.\n",
              "| controller | " + " | ".join(names) + " |",
              "|---|" + "---|" * len(names)]
     for c in ctrls:

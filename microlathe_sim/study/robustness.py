@@ -30,8 +30,14 @@ ROBUSTNESS_LEVELS = 3
 
 def robustness_test(controller: str, periods: int) -> tuple[str, str, float]:
     """The test, metric and duration of a controller's robustness study: the linear test's
-    maximum error after 0.1 s, or for a learning controller the sine's last-period RMS after
-    ``periods`` periods (the same figures :func:`compare` reports)."""
+    maximum error after 0.1 s, for a learning controller the sine's last-period RMS after
+    ``periods`` periods, for one that couples two axes the circle's last-period radial maximum
+    (the same figures :func:`compare` reports)."""
+    from microlathe_sim import controller_spec
+
+    if controller_spec.parse(controller).two_axis:
+        return ("circle", "last_period_radial_error_max_um",
+                TRAJECTORIES["circle"].period_s * periods)
     if not applies(controller, "linear"):
         return "sine", "last_period_rms_error_um", TRAJECTORIES["sine"].period_s * periods
     return "linear", "tracking_max_abs_error_um", TRAJECTORIES["linear"].default_duration_s
