@@ -636,7 +636,9 @@ def section(path: Path, heading: str, bullets: tuple[str, ...] = ()) -> list[str
         body = found[0]
     else:
         body = text.split("\n", 1)[1].strip()
-    body = body.split("\n![", 1)[0].rstrip()  # a figure is linked, not inlined into a quote
+    body = "\n".join(line for line in body.splitlines()  # a figure stays in its source (its
+                     if not line.startswith("!["))  # path is relative to it), the text is quoted
+    body = re.sub(r"\n{3,}", "\n\n", body).rstrip()
     if bullets:
         items = [line for line in body.splitlines()
                  if any(line.startswith(f"- {b}") for b in bullets)]
