@@ -625,6 +625,24 @@ def md_sections(text: str, level: int = 2) -> dict[str, str]:
     return out
 
 
+def _without_figures(body: str) -> str:
+    """``body`` without its figures (a line that starts with one) and their captions (the
+    italic line after one): a figure stays in its source, the text is quoted."""
+    out, after_figure = [], False
+    for line in body.splitlines():
+        if line.startswith("!["):
+            after_figure = True
+            continue
+        if after_figure and not line.strip():
+            continue
+        if after_figure and line.startswith("*") and line.rstrip().endswith("*"):
+            after_figure = False
+            continue
+        after_figure = False
+        out.append(line)
+    return re.sub(r"\n{3,}", "\n\n", "\n".join(out)).rstrip()
+
+
 def section(path: Path, heading: str, bullets: tuple[str, ...] = ()) -> list[str]:
     """The body of the section of ``path`` whose heading starts with ``heading`` (``""``: the
     whole file but its title), or only its bullets that start with ``bullets``."""
@@ -636,9 +654,7 @@ def section(path: Path, heading: str, bullets: tuple[str, ...] = ()) -> list[str
         body = found[0]
     else:
         body = text.split("\n", 1)[1].strip()
-    body = "\n".join(line for line in body.splitlines()  # a figure stays in its source (its
-                     if not line.startswith("!["))  # path is relative to it), the text is quoted
-    body = re.sub(r"\n{3,}", "\n\n", body).rstrip()
+    body = _without_figures(body)
     if bullets:
         items = [line for line in body.splitlines()
                  if any(line.startswith(f"- {b}") for b in bullets)]
