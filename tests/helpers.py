@@ -146,3 +146,19 @@ def strict_loads(text: str):
         raise ValueError(f"not JSON: {name}")
 
     return json.loads(text, parse_constant=refuse)
+
+
+TINY_SPEC = """\
+method = "morris"
+samples = 2
+seed = 3
+trajectory = "step"
+controller = "rm"
+duration_s = 0.02
+metrics = ["max_abs_error_um"]
+[parameters]
+"guide.friction" = [0.15, 0.35]
+"rm.omega_n" = [200.0, 320.0]
+"""
+"""A two-trajectory Morris study of a 20 ms step: the smallest real spec (the study readers'
+and resume tests' own)."""

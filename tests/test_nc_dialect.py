@@ -12,19 +12,21 @@ from microlathe_sim.nc import ProgramError, language, load, parse, plan
 
 
 # -- the end of a file -------------------------------------------------------------------------
-@pytest.mark.parametrize("text, needle", [
+@pytest.mark.parametrize("text, last, needle", [
     # rs274 -g: "File ended with no percent sign or program end"
-    ("G21 G18\nG0 X1\n", "no percent sign or program end"),
+    ("G21 G18\nG0 X1\n", 2, "no percent sign or program end"),
     # rs274 -g: "File ended with no percent sign" (it opened with one)
-    ("%\nG21 G18\nG0 X1\n", "no percent sign: it opens with '%'"),
+    ("%\nG21 G18\nG0 X1\n\n", 3, "no percent sign: it opens with '%'"),
 ])
-def test_a_file_without_its_end_is_refused_as_linuxcnc_refuses_it(tmp_path, text, needle):
+def test_a_file_without_its_end_is_refused_as_linuxcnc_refuses_it(tmp_path, text, last,
+                                                                   needle):
+    """Named at the file's last line that is not blank."""
     path = tmp_path / "p.ngc"
     path.write_text(text)
     with pytest.raises(ProgramError) as info:
         load(path)
     msg = str(info.value)
-    assert msg.startswith(f"{path}:3:1:") or msg.startswith(f"{path}:2:1:"), msg
+    assert msg.startswith(f"{path}:{last}:1:"), msg
     assert needle in msg and "\n" not in msg
     problems: list[str] = []  # check's mode: one problem, the moves kept
     prog = load(path, problems=problems)
@@ -63,7 +65,8 @@ def test_loops_are_bounded_by_work_and_a_long_straight_program_is_not(monkeypatc
     assert reader.executed == 5 + 1000 + 1
     assert "more than 1005 lines executed (the 5 lines of its files and 1000 more)" in \
         str(info.value)
-    assert str(info.value).startswith(("loop.ngc:3:1:", "loop.ngc:2:1:", "loop.ngc:4:1:"))
+    # executed: line 1, line 2, then lines 3 and 4 by turns; the 1006th is line 4
+    assert str(info.value).startswith("loop.ngc:4:1:"), str(info.value)
 
 
 # -- tool parameters ---------------------------------------------------------------------------

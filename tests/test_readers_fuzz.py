@@ -8,6 +8,7 @@ The examples are derandomized (the same on every run, as CI needs) and kept in n
 import string
 
 import pytest
+from helpers import TINY_SPEC
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -21,18 +22,7 @@ pytestmark = pytest.mark.timeout(120)
 FUZZ = settings(max_examples=150, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
-GOOD = """\
-method = "morris"
-samples = 2
-seed = 3
-trajectory = "step"
-controller = "rm"
-duration_s = 0.02
-metrics = ["max_abs_error_um"]
-[parameters]
-"guide.friction" = [0.15, 0.35]
-"rm.omega_n" = [200.0, 320.0]
-"""
+GOOD = TINY_SPEC
 SPEC = parse_spec(GOOD)
 MATRIX = sample_matrix(SPEC)
 

@@ -11,7 +11,7 @@ import hashlib
 import os
 
 import pytest
-from helpers import microlathe
+from helpers import TINY_SPEC, microlathe
 
 from microlathe_sim import MicrolatheError
 from microlathe_sim.machine import Machine
@@ -19,18 +19,7 @@ from microlathe_sim.study import columns, parse_spec, sample_matrix
 from microlathe_sim.study.engine import LOCK_FILE, MODEL_FILE, _digest
 from microlathe_sim.study.store import MAX_ROW_BYTES, ResultsLost, ResultsWriter, check_results
 
-SPEC = """\
-method = "morris"
-samples = 2
-seed = 3
-trajectory = "step"
-controller = "rm"
-duration_s = 0.02
-metrics = ["max_abs_error_um"]
-[parameters]
-"guide.friction" = [0.15, 0.35]
-"rm.omega_n" = [200.0, 320.0]
-"""
+SPEC = TINY_SPEC
 
 
 def _row_line(cols, sample, values, metric="1.5", status="ok", error="", wall="0.25"):

@@ -100,7 +100,7 @@ def passes(program, motion, stock: StockGeometry, nose_um: float, *,
             refused.append(seen[n_pass, kind])
 
     def where_at(k):  # the file of sample k's line (a subroutine file's own)
-        return motion.where(k, path) if hasattr(motion, "where") else path
+        return motion.where(k, path)
 
     path = getattr(program, "path", "<program>")
     deepest: dict = {}  # line -> the deepest sample of a refused pass

@@ -33,6 +33,7 @@ straight program is never refused for its length.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -84,10 +85,11 @@ _STRIPPED_MAX = 4096
 
 
 def strip_comments(text: str, where: str, lineno: int) -> list[tuple[int, str]]:
-    """Characters outside comments (spaces dropped, upper case) with their 1-based columns."""
+    """Characters outside comments (spaces dropped, upper case) with their 1-based columns
+    (shared with the cache: read it, do not change it)."""
     done = _STRIPPED.get(text)
     if done is not None:
-        return list(done)
+        return done
     if "(" not in text and ")" not in text and ";" not in text:  # no comment: the fast way
         out = [(col, ch.upper()) for col, ch in enumerate(text, 1) if not ch.isspace()]
     else:
@@ -95,7 +97,7 @@ def strip_comments(text: str, where: str, lineno: int) -> list[tuple[int, str]]:
     if len(_STRIPPED) >= _STRIPPED_MAX:
         _STRIPPED.clear()
     _STRIPPED[text] = out
-    return list(out)
+    return out
 
 
 def _strip(text: str, where: str, lineno: int) -> list[tuple[int, str]]:
@@ -448,11 +450,8 @@ def _scan(source: _Source, lines_chars: list, first_code: int) -> None:
     scan.finish()
 
 
-_M99 = __import__("re").compile(r"M0*99(?![0-9.])")
-
-
-def _has_m(chars, pattern) -> bool:
-    return bool(pattern.search("".join(c for _, c in chars)))
+_M99 = re.compile(r"M0*99(?![0-9.])")
+"""An M99 word in a line's characters (comments stripped, upper case)."""
 
 
 class _Scanner:
@@ -555,7 +554,7 @@ class _Scanner:
                                f"{self.stack[-1][0]}")
         lines = self.source.lines
         for k in range(ol.idx + 1, len(lines)):
-            if "9" in lines[k] and _has_m(_strip_quiet(lines[k]), _M99):
+            if "9" in lines[k] and _M99.search("".join(c for _, c in _strip_quiet(lines[k]))):
                 if ol.key in self.source.subs:
                     raise self.err(ol, f"O{ol.key} defined twice")
                 self.source.subs[ol.key] = (ol.idx, k)
