@@ -42,9 +42,9 @@ from microlathe_sim.errors import MicrolatheError, decode_text
 
 MAX_REPEATED = 500_000
 MAX_FILE_LINES = 200_000
-"""The longest file read (main program or subroutine file): at 100-300 us a line to read,
-plan and check for the cut (``benchmarks/bench_check.py``), a program that long takes under a
-minute to check; a longer one is refused at once with its size."""
+"""The longest file read (main program or subroutine file): at about 130 us a line to read,
+plan and check for the cut (``benchmarks/bench_check.py``), a program that long takes about
+half a minute to check; a longer one is refused at once with its size."""
 MAX_CALL_DEPTH = 50
 MAX_PARAMETER = 5602
 MAX_NESTING = 100
