@@ -29,6 +29,9 @@ SIZES = [
     (["feed", "--set", "sim.timestep_s=1e-8", "--duration", "20"],
      f"makes 2e+09 physics steps for 20 s, more than {MAX_STEPS:.0e}"),
     (["hold", "--set", "sim.timestep_s=1e-8", "--duration", "20"], "physics steps"),
+    # the whole experiment (quick: about 37 s simulated) at 10 ns is 3.7e9 steps
+    (["reproduce", "--quick", "--set", "sim.timestep_s=1e-8"],
+     "physics steps for the experiment's"),
     (["run", "--trajectory", "sine", "--controller", "rm_ilc", "--set", "servo.period_s=1e-9"],
      "servo.period_s must be >= 0.005"),
     (["run", *STEP, "--set", "servo.period_s=1e-6"], "servo.period_s must be >= 0.005"),

@@ -72,6 +72,11 @@ def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tm
     assert "radial_error_max_um" in runs[("circle", "pi")]
     assert set(runs[("circle", "rm")]["axes"]) == {"x", "z"}
     assert summary["wall_s"] > 0
+    # the step bound counts at least what was simulated (every run of every seed)
+    from microlathe_sim.experiments.reproduce import Plan
+
+    simulated = sum(r["duration_s"] * len(r.get("per_seed", [0])) for r in summary["runs"])
+    assert simulated <= Plan.quick().simulated_s(2)
     # every number in the report's tables equals the summary's
     report = (out_dir / "REPORT.md").read_text()
     # one column per distinct run: RM at the scan's best wn only when that is not 320

@@ -98,7 +98,7 @@ def run_compare() -> None:
 
 def run_robustness() -> None:
     out = RUNS / "compare"
-    microlathe("compare", "--robustness", "--max-duration", "1200", "--out",
+    microlathe("compare", "--robustness", "--max-duration", "2400", "--out",
                str(out.relative_to(ROOT)), "--no-progress")
     dest = RESULTS_DIR / "compare"
     for f in ("COMPARE.md", "compare.json", "compare.png"):
@@ -591,7 +591,7 @@ RESULTS: dict[str, Result] = {
                         "microlathe reproduce, three times (rigid, stribeck, default)"),
     "compare": Result(run_compare, render_compare, "microlathe compare"),
     "robustness": Result(run_robustness, render_compare,
-                         "microlathe compare --robustness --max-duration 1200"),
+                         "microlathe compare --robustness --max-duration 2400"),
     "machining": Result(run_machining, render_machining,
                         "microlathe machine --program examples/finishing_pass.ngc --compare"),
     "drive": Result(run_drive, render_drive, "microlathe feed (4 runs), microlathe hold"),

@@ -78,6 +78,7 @@ def run_reproduce(args, outcome) -> dict:
     from microlathe_sim.experiments.reproduce import read_pi_study
 
     pi_studies = [read_pi_study(d) for d in args.pi_study]
+    _bounded_reproduce(args, settings)
     machine = settings.load_machine(args.model)
     summary, data = reproduce(machine=machine, workers=args.workers, quick=args.quick,
                               progress=not args.no_progress, trace=bool(args.rrd),
@@ -98,6 +99,24 @@ def run_reproduce(args, outcome) -> dict:
               f"{time.perf_counter() - t0:.1f} s with the outputs; "
               f"open {paths[0].parent / 'REPORT.md'}")
     return summary
+
+
+def _bounded_reproduce(args, settings: Settings) -> None:
+    """Refuse, before any run, a timestep at which the whole experiment would take more
+    physics steps than any command may (:data:`MAX_STEPS`)."""
+    from microlathe_sim.commands.base import effective_timestep
+    from microlathe_sim.experiments.reproduce import DEFAULT_SEEDS, Plan
+    from microlathe_sim.parameters import MAX_STEPS
+
+    plan = Plan.quick() if args.quick else Plan.full()
+    seeds = args.seeds if args.seeds is not None else (1 if args.quick else DEFAULT_SEEDS)
+    sim_s = plan.simulated_s(min(max(1, seeds), 50))  # reproduce itself refuses others
+    dt = effective_timestep(settings, args.model)
+    if sim_s / dt > MAX_STEPS:
+        raise MicrolatheError(
+            f"--set sim.timestep_s {dt:g} makes {sim_s / dt:.3g} physics steps for the "
+            f"experiment's {sim_s:g} s simulated, more than the {MAX_STEPS:.0e} a command may "
+            f"take; give sim.timestep_s >= {sim_s / MAX_STEPS:.3g}")
 
 
 def _reproduce_runs(machine, summary, data) -> list:

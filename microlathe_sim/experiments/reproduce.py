@@ -93,6 +93,18 @@ class Plan:
         return cls(1.0, 0.8, (240.0, 320.0),
                    {"linear": 1.5, "sine": 1.0, "step": 0.8, "circle": 1.0}, 0.0625)
 
+    def simulated_s(self, seeds: int) -> float:
+        """Simulated seconds the whole experiment takes at most (the best wn's runs counted
+        as if it were not the paper's): what the step bound is checked against."""
+        from microlathe_sim.experiments.drive_curve import RUN_S
+
+        d = self.durations_s
+        identification = 2 * len(AXES) * self.identification_s
+        opened = CURVE_RUNGS * RUN_S + len(FINE_MOVES_UM) * FINE_S
+        scan = len(self.scan_omega_n) * (d["linear"] + min(d["sine"], 1.0))
+        runs = len(CONTROLLER_LABELS) * seeds * sum(d[t] for t in TRAJECTORY_ORDER)
+        return identification + opened + scan + runs + 2 * d["sine"]
+
 
 # -- tasks (module level: they run in worker processes) -----------------------------------------
 def task_identify(xml: str, axis: str, duration_s: float, amplitude: float,
@@ -133,6 +145,8 @@ def task_runs(many: list[tuple]) -> list:
 
 
 FINE_MOVES_UM = (0.05, 0.1, 0.2, 0.3)
+FINE_S = 0.03
+"""Each fine move's run [s]."""
 
 
 CURVE_RUNGS = 12
@@ -157,7 +171,7 @@ def task_fine(xml: str, run_fields: dict | None = None, what: str = "fine"):
         return {"sequence": cfg.drive_sequence, "d_um": d.tolist(), "move_um": moves.tolist(),
                 "monotone": bool(np.all(np.diff(moves) > 0)),
                 "smallest_move_um": float(moves.min())}
-    cfg = RunConfig(duration_s=0.03, **(run_fields or {}))
+    cfg = RunConfig(duration_s=FINE_S, **(run_fields or {}))
     gain = cfg.resolve(machine).gain_um("x")
     out = []
     for d_um in FINE_MOVES_UM:
