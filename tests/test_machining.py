@@ -360,6 +360,9 @@ def test_machine_compare_writes_its_table_from_the_runs_numbers(tmp_path):
     out = microlathe("machine", "--program", str(prog), "--compare", "--out",
                      str(tmp_path / "o"), "--json", "--set", "sim.preset=fast")
     result = json.loads(out.stdout)
+    # the six cuts share their controllers: each warning (RM's linear instability) once
+    warned = [line for line in out.stderr.splitlines() if "warning:" in line]
+    assert warned and len(warned) == len(set(warned)), out.stderr
     runs = result["controllers"]
     assert set(runs) == {"pi", "rm", "rm_r1"}
     assert set(result["error_sources"]) == {"none", "spindle", "compliance", "edge", "all"}

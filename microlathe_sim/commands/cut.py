@@ -83,13 +83,15 @@ def run_machine(args, outcome) -> dict:
     plan = cut_plan(args.controller, ErrorSources.parse(args.error_sources, seed=seed),
                     compare=args.compare, seed=seed)
     out = Path(args.out) if args.out else Path("runs/machine") / Path(args.program).stem
-    cuts = {}
+    cuts, warned = {}, set()
     for folder, cut in run_cuts(args.program, plan, settings=settings, scale=args.scale,
                                 max_duration_s=args.max_duration, lambda_c_mm=args.lambda_c,
                                 upr=args.upr, nc_options=nc_options(args)):
         if not any(c is cut for c in cuts.values()):  # a new cut, not one cut before
-            for w in cut.metrics["warnings"]:
-                print(f"microlathe machine: warning: {w}", file=sys.stderr)
+            for w in cut.metrics["warnings"]:  # each one once: the cuts share controllers
+                if w not in warned:
+                    print(f"microlathe machine: warning: {w}", file=sys.stderr)
+                warned.add(w)
         if cut.measured is None and args.compare:
             raise MicrolatheError(f"program {args.program}: the cut has no turned length to "
                                   "measure (a facing pass or a plunge): --compare compares "
