@@ -1,11 +1,15 @@
 """Files a user names, checked for what they are before they are read or written: a folder, a
 FIFO, a device or a symbolic link where a regular file is meant is one error saying so, and the
-outputs are opened without following a symbolic link (``O_NOFOLLOW``)."""
+outputs are opened without following a symbolic link (``O_NOFOLLOW``), or written beside their
+name and renamed over it (:func:`replacing`: a link planted there is replaced, never written
+through)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import stat
+import tempfile
 from pathlib import Path
 
 from microlathe_sim.errors import MicrolatheError
@@ -118,4 +122,40 @@ def write_text(path: Path | str, text: str) -> Path:
     fd = open_new(path)
     with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
         f.write(text)
+    return Path(path)
+
+
+@contextlib.contextmanager
+def replacing(path: Path | str, mode: str = "w", **open_kwargs):
+    """A file object whose contents become ``path`` when the block ends: written to a new
+    file beside it (created exclusively, so no symbolic link is followed), then renamed over
+    ``path``. A link planted at ``path`` after the outputs were checked is replaced, never
+    written through; a write that fails (the disk full) leaves ``path`` as it was and raises
+    the ``OSError``."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".microlathe-", suffix=".part")
+    try:
+        with os.fdopen(fd, mode, **open_kwargs) as f:
+            yield f
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def replace_text(path: Path | str, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` as :func:`replacing` does."""
+    with replacing(path, "w", encoding="utf-8", newline="") as f:
+        f.write(text)
+    return Path(path)
+
+
+def save_figure(fig, path: Path | str, **savefig_kwargs) -> Path:
+    """``fig.savefig`` into ``path`` as :func:`replacing` writes it (the format from the
+    name's suffix, as matplotlib takes it from a name)."""
+    fmt = Path(path).suffix.lstrip(".") or None
+    with replacing(path, "wb") as f:
+        fig.savefig(f, format=fmt, **savefig_kwargs)
     return Path(path)

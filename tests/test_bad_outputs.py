@@ -7,6 +7,7 @@ nothing created (and nothing blocks: a FIFO is never opened)."""
 import json
 import os
 import subprocess
+from pathlib import Path
 
 import pytest
 from helpers import CHECKOUT, microlathe
@@ -159,3 +160,67 @@ def test_a_link_inside_the_folder_passes_the_check(tmp_path):
     (out / "a.txt").write_text("x")
     (out / "b.txt").symlink_to(out / "a.txt")
     links_out(out, "--out")  # no error
+
+
+def test_a_recording_on_a_full_disk_is_one_line_and_leaves_no_torn_file(tmp_path, monkeypatch,
+                                                                         capsys):
+    """The recording is written by Python from rerun's encoded stream: the kernel's own ENOSPC
+    (a file descriptor on /dev/full, which fails every write with it) is the one error line's
+    reason, the recording is rescued whole, and the folder holds no partial file. Oracle: the
+    kernel's errno text and rerun's own reader on the rescued file."""
+    import tempfile
+
+    import rerun.chunk as rc
+
+    import microlathe_sim.files as files
+    from microlathe_sim import cli
+
+    real = tempfile.mkstemp
+
+    def full(*args, dir=None, **kw):  # noqa: A002 (tempfile's own name)
+        if Path(dir) == tmp_path:
+            return os.open("/dev/full", os.O_WRONLY), str(tmp_path / ".never-made.part")
+        return real(*args, dir=dir, **kw)
+
+    monkeypatch.setattr(files.tempfile, "mkstemp", full)
+    code = cli.main(["run", "--trajectory", "step", "--controller", "pi", "--duration", "0.05",
+                     "--rrd", str(tmp_path / "a.rrd"), "--json"])
+    out = capsys.readouterr()
+    assert code == 2
+    lines = [line for line in out.err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "No space left on device" in lines[0], out.err
+    rescued = Path(lines[0].rsplit(" saved in ", 1)[1].removesuffix(" instead"))
+    entities = {str(c.entity_path) for c in rc.RrdReader(str(rescued)).store().stream()}
+    assert any(e.startswith("/run/x/") for e in entities), sorted(entities)[:20]
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("writer", ["text", "figure"])
+def test_an_output_replaces_a_planted_link_and_never_writes_through_it(tmp_path, writer):
+    """A symbolic link planted at an output's name after the outputs were checked (here: before
+    the write) is replaced by the file; the link's target outside keeps its bytes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from microlathe_sim.files import replace_text, save_figure
+
+    outside = tmp_path / "outside.txt"
+    outside.write_text("secret\n")
+    folder = tmp_path / "out"
+    folder.mkdir()
+    target = folder / ("REPORT.md" if writer == "text" else "figure.png")
+    target.symlink_to(outside)
+    if writer == "text":
+        replace_text(target, "# report\n")
+    else:
+        fig, ax = plt.subplots()
+        ax.plot([0, 1], [0, 1])
+        save_figure(fig, target, dpi=50)
+        plt.close(fig)
+    assert outside.read_text() == "secret\n"
+    assert target.is_file() and not target.is_symlink()
+    head = target.read_bytes()[:8]
+    assert head == (b"# report" if writer == "text" else b"\x89PNG\r\n\x1a\n")
+    assert sorted(p.name for p in folder.iterdir()) == [target.name]  # no part file left

@@ -25,6 +25,7 @@ from microlathe_sim.commands.base import (
 )
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.names import CUTTING_CONTROLLERS
+from microlathe_sim.files import replace_text
 from microlathe_sim.settings import Settings
 
 
@@ -120,7 +121,7 @@ def run_machine(args, outcome) -> dict:
         report = machining.compare_report({c: cuts[c].metrics for c in ctrls}, args.program,
                                           sources=by_source, controller=args.controller.name,
                                           figures=figures)
-        outcome.save(lambda d: (d / "MACHINING.md").write_text(report), out, "--out",
+        outcome.save(lambda d: replace_text(d / "MACHINING.md", report), out, "--out",
                      folder=True)
         if not args.json:
             print(report)
@@ -142,7 +143,7 @@ def _write(machining, cut, out: Path) -> list:
     from microlathe_sim.servo import dumps
 
     out.mkdir(parents=True, exist_ok=True)
-    (out / "machining.json").write_text(dumps(cut.metrics, indent=2))
+    replace_text(out / "machining.json", dumps(cut.metrics, indent=2))
     return [out / "machining.json"]
 
 

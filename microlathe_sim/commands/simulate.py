@@ -32,6 +32,7 @@ from microlathe_sim.commands.base import (
 )
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.names import AXES, CONTROLLERS, TRAJECTORY_NAMES
+from microlathe_sim.files import replace_text
 from microlathe_sim.settings import Settings, registry_help
 
 
@@ -160,7 +161,7 @@ def run_drive_curve(args, outcome) -> dict:
             from microlathe_sim.servo import dumps
 
             folder.mkdir(parents=True, exist_ok=True)
-            (folder / "drive_curve.json").write_text(dumps(out, indent=2))
+            replace_text(folder / "drive_curve.json", dumps(out, indent=2))
             return [folder / "drive_curve.json",
                     drive_curve_figure(model, folder / "drive_curve.png", args.axis, out)]
 

@@ -13,11 +13,11 @@ import dataclasses
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.files import replace_text
 from microlathe_sim.logs import Log, LogAxis, read_log
 
 AXES = ("x", "z")
@@ -187,4 +187,4 @@ def write_csv(log: Log, path) -> None:
     lines = ["# microlathe: " + json.dumps(log.meta, sort_keys=True), ",".join(cols)]
     arr = np.column_stack(list(cols.values()))
     lines += [",".join(repr(float(v)) for v in row) for row in arr]
-    Path(path).write_text("\n".join(lines) + "\n")
+    replace_text(path, "\n".join(lines) + "\n")

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from microlathe_sim.files import replace_text, save_figure
+
 FILES = ("fitted.toml", "FIT.md", "fit.json", "fit.png")
 
 
@@ -129,7 +131,7 @@ def figure(data: dict, path: Path) -> Path:
     axes[0][0].legend(fontsize=8)
     axes[1][0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -142,9 +144,9 @@ def write_outputs(summary: dict, data: dict, folder: Path) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".fit-", dir=folder))
     try:
-        (tmp / "fitted.toml").write_text(render_toml(summary))
-        (tmp / "FIT.md").write_text(render_markdown(summary))
-        (tmp / "fit.json").write_text(dumps(summary, indent=2) + "\n")
+        replace_text(tmp / "fitted.toml", render_toml(summary))
+        replace_text(tmp / "FIT.md", render_markdown(summary))
+        replace_text(tmp / "fit.json", dumps(summary, indent=2) + "\n")
         figure(data, tmp / "fit.png")
         paths = []
         for name in FILES:

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from microlathe_sim.files import replace_text
+
 
 def write_reproduce_outputs(summary: dict, data: dict, out_dir: Path,
                             compared=()) -> list[Path]:
@@ -35,6 +37,6 @@ def write_reproduce_outputs(summary: dict, data: dict, out_dir: Path,
             study["figure"] = dest.name
             paths.append(dest)
     summary["figures"] = [p.name for p in paths]
-    (out_dir / "summary.json").write_text(dumps(summary, indent=2))
-    (out_dir / "REPORT.md").write_text(report.render(summary, compared))
+    replace_text(out_dir / "summary.json", dumps(summary, indent=2))
+    replace_text(out_dir / "REPORT.md", report.render(summary, compared))
     return [out_dir / "summary.json", out_dir / "REPORT.md", *paths]

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from microlathe_sim.experiments.reproduce import PAPER
+from microlathe_sim.files import replace_text, save_figure
 from microlathe_sim.output import palette
 
 PAPER_LINES = {
@@ -134,7 +135,7 @@ def figure(result: dict, path: Path) -> Path:
     for ax in axes.ravel()[len(names):]:
         ax.axis("off")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -143,7 +144,7 @@ def write(result: dict, out_dir: Path) -> list[Path]:
     from microlathe_sim.servo import dumps
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "compare.json").write_text(dumps(result, indent=2))
-    (out_dir / "COMPARE.md").write_text(render(result))
+    replace_text(out_dir / "compare.json", dumps(result, indent=2))
+    replace_text(out_dir / "COMPARE.md", render(result))
     return [out_dir / "compare.json", out_dir / "COMPARE.md",
             figure(result, out_dir / "compare.png")]

@@ -21,6 +21,7 @@ from microlathe_sim.experiments.trajectories import (  # noqa: E402
     CIRCLE_CENTRE_UM,
     CIRCLE_RADIUS_UM,
 )
+from microlathe_sim.files import save_figure
 from microlathe_sim.output import palette, views  # noqa: E402
 
 
@@ -124,7 +125,7 @@ def trajectory_figure(summary, experiments, trajectory: str, path: Path) -> Path
     fig.suptitle(f"{trajectory}: response and following error (simulated micro-lathe)",
                  fontsize=12)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -190,7 +191,7 @@ def circle_figure(summary, experiments, path: Path) -> Path:
     fig.suptitle("circle test, 20 um radius, in the x-z plane of the two slides; one scale: "
                  + views.circle_note(k, peak), fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -271,7 +272,7 @@ def drive_curve_figure(model, path: Path, axis: str = "x", curve: dict | None = 
     for a in (ax, ax_c):
         a.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -323,7 +324,7 @@ def identification_figure(summary, ident: dict, path: Path) -> Path:
             ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -348,7 +349,7 @@ def scan_figure(summary, path: Path) -> Path:
     ax.set_title("RM (eq. 12) scan of omega_n on the simulated machine, x axis", fontsize=10)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from microlathe_sim.files import replace_text, replacing, save_figure
 from microlathe_sim.output import palette
 
 if TYPE_CHECKING:
@@ -56,7 +57,7 @@ def profile_figure(cut: CutResult, path) -> None:
     bot.grid(alpha=0.3)
     fig.suptitle(f"machined profile along the axis, ISO 21920 ({m['controller']})", fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -96,7 +97,7 @@ def roundness_figure(cut: CutResult, path) -> None:
                  f"\nLSCI, {q.upr} UPR Gaussian filter; eccentricity "
                  f"{q.eccentricity_um * 1e3:.2f} nm removed", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -106,12 +107,12 @@ def write_profiles(cut: CutResult, out) -> list:
     deviation = radius minus the programmed radius, Z as ISO 841 (0 at the face)."""
     sm = cut.measured
     z = -sm.profile_a_um / 1000.0
-    with open(out / "profile.csv", "w") as f:
+    with replacing(out / "profile.csv", "w") as f:
         f.write("angle_deg,z_mm,deviation_um\n")
         for ang, row in zip(sm.generatrix_deg, sm.profiles_um, strict=True):
             f.writelines(f"{ang:.3f},{zi:.7f},{v:.7f}\n" for zi, v in zip(z, row, strict=True))
     n = sm.sections_um.shape[1]
-    with open(out / "roundness.csv", "w") as f:
+    with replacing(out / "roundness.csv", "w") as f:
         f.write("z_mm,angle_deg,deviation_um\n")
         for a_um, row in zip(sm.section_a_um, sm.sections_um, strict=True):
             f.writelines(f"{-a_um / 1000.0:.7f},{360.0 * i / n:.3f},{v:.7f}\n"
@@ -128,7 +129,7 @@ def write_cut(cut: CutResult, out_dir) -> list:
     out.mkdir(parents=True, exist_ok=True)
     profile_figure(cut, out / "profile.png")
     roundness_figure(cut, out / "roundness.png")
-    (out / "machining.json").write_text(dumps(cut.metrics, indent=2))
+    replace_text(out / "machining.json", dumps(cut.metrics, indent=2))
     return [out / "machining.json", out / "profile.png", out / "roundness.png",
             *write_profiles(cut, out)]
 
@@ -221,7 +222,7 @@ def profiles_overlay_figure(cuts: dict, path) -> None:
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

@@ -44,6 +44,7 @@ from microlathe_sim.experiments.trajectories import (
     CIRCLE_CENTRE_UM,
     CIRCLE_RADIUS_UM,
 )
+from microlathe_sim.files import replacing
 from microlathe_sim.machine import AXES, Machine
 from microlathe_sim.output import palette, views
 from microlathe_sim.servo.result import RunResult
@@ -1001,20 +1002,27 @@ def write_recording(path: str | Path, runs: Sequence[RecordedRun], *,
     path = Path(path)
     if path.parent and not path.parent.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
+    # the encoded stream is read back and written by Python, not by rerun's file sink: a
+    # write that fails (the disk full) is an OSError here, with its reason, and leaves no torn
+    # file (files.replacing), where rerun's own sink logs its failure and may never return
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    stream = rec.binary_stream()
     try:
-        rec.save(str(path), default_blueprint=blueprint(runs, shared=shared,
-                                                         active_tab=active_tab))
-        for run in runs:
-            log_run(rec, run, magnification=shared.error_k, shared=shared)
-        groups: dict[str, list[RecordedRun]] = {}
-        for run in runs:
-            groups.setdefault(_group(run.prefix), []).append(run)
-        for group, members in groups.items():
-            rec.log(f"{group}/figures", rr.TextDocument(figures_text(members, shared),
-                                                        media_type="text/markdown"),
-                    static=True)
-        rec.flush()
+        with replacing(path, "wb") as f:
+            rec.send_blueprint(blueprint(runs, shared=shared, active_tab=active_tab),
+                               make_active=False, make_default=True)
+            for run in runs:
+                log_run(rec, run, magnification=shared.error_k, shared=shared)
+            groups: dict[str, list[RecordedRun]] = {}
+            for run in runs:
+                groups.setdefault(_group(run.prefix), []).append(run)
+            for group, members in groups.items():
+                rec.log(f"{group}/figures", rr.TextDocument(figures_text(members, shared),
+                                                            media_type="text/markdown"),
+                        static=True)
+            rec.flush()
+            rec.disconnect()
+            f.write(stream.read() or b"")  # read once: reads in pieces break the footer's CRC
     finally:
         rec.disconnect()
     return path

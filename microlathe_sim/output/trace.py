@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from microlathe_sim.errors import MicrolatheError
+from microlathe_sim.files import replacing
 from microlathe_sim.machine import AXES
 from microlathe_sim.servo import CycleTrace, RunResult, strict
 
@@ -189,7 +190,8 @@ def _write_parquet(path: Path, columns, schema, text: str) -> None:
         arrays.append(arr)
         fields.append(pa.field(name, arr.type, metadata={"unit": schema[name][0]}))
     table = pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata={META_KEY: text}))
-    pq.write_table(table, path)
+    with replacing(path, "wb") as f:
+        pq.write_table(table, f)
 
 
 def _write_csv(path: Path, columns, text: str) -> None:
@@ -197,7 +199,7 @@ def _write_csv(path: Path, columns, text: str) -> None:
     cols = [np.asarray(columns[n]) for n in names]
     as_text = [[repr(float(v)) for v in c] if c.dtype.kind == "f" else [str(int(v)) for v in c]
                for c in cols]
-    with open(path, "w", encoding="utf-8", newline="\n") as f:
+    with replacing(path, "w", encoding="utf-8", newline="\n") as f:
         f.write(f"# {META_KEY}: {text}\n")
         f.write(",".join(names) + "\n")
         for row in zip(*as_text, strict=True):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from microlathe_sim.files import save_figure
 from microlathe_sim.output import palette
 from microlathe_sim.study.analysis import metric_matrix
 from microlathe_sim.study.spec import StudySpec
@@ -122,7 +123,7 @@ def plot_indices(path: Path, indices: list[dict], spec: StudySpec) -> Path:
     fig.suptitle(f"{spec.method} study: {spec.trajectory}, {spec.controller} "
                  f"({Path(spec.path).name})", fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -177,6 +178,6 @@ def plot_grid(path: Path, spec: StudySpec, rows: list[dict], results: dict[int, 
     fig.suptitle(f"grid study: {spec.trajectory}, {spec.controller} ({Path(spec.path).name})",
                  fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
