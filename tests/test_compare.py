@@ -3,6 +3,7 @@
 import json
 import re
 
+import numpy as np
 import pytest
 from helpers import microlathe, strict_loads
 
@@ -10,7 +11,8 @@ from helpers import microlathe, strict_loads
 @pytest.mark.slow
 def test_compare_writes_a_table_that_equals_its_runs(tmp_path):
     out = microlathe("compare", "--controllers", "pi,pi_ilc", "--periods", "1", "--out",
-                     tmp_path / "c", "--workers", "2", "--no-progress", "--json", timeout=600)
+                     tmp_path / "c", "--workers", "2", "--no-progress", "--json",
+                     "--rrd", tmp_path / "c.rrd", timeout=600)
     result = strict_loads(out.stdout)
     saved = json.loads((tmp_path / "c" / "compare.json").read_text())
     assert saved["figures"] == result["figures"]
@@ -32,6 +34,19 @@ def test_compare_writes_a_table_that_equals_its_runs(tmp_path):
     assert cells[4] == f"{result['figures']['pi_ilc']['sine last-period RMS [um]']:.3f}"
     assert (tmp_path / "c" / "compare.png").stat().st_size > 0
     assert re.search(r"1 periods? of the sine", md)
+    # --rrd: every run recorded under /<test>/<controller>, each circle in a view of its own
+    # at identical bounds; the recorded errors are the runs' (their metric, computed apart)
+    from test_recording import _flat, column, read
+
+    chunks, views = read(tmp_path / "c.rrd")
+    prefixes = {"/".join(str(e).split("/")[:3]) for e in chunks}
+    assert {"/linear/pi", "/step/pi", "/sine/pi", "/sine/pi_ilc", "/circle/pi",
+            "/circle/pi_ilc"} <= prefixes and "/linear/pi_ilc" not in prefixes
+    error = _flat(column(chunks, "/linear/pi/x/error", "Scalars:scalars"))
+    assert np.max(np.abs(error)) == pytest.approx(
+        runs["linear"]["pi"]["axes"]["x"]["max_abs_error_um"], rel=1e-9)
+    circles = [v for v in views if v[0] == "2D" and "circle" in (v[1] or "")]
+    assert len(circles) == 2, views
 
 
 def test_compare_refuses_an_unknown_controller_and_controller_settings(tmp_path):

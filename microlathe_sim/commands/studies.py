@@ -186,6 +186,7 @@ def _compare_arguments(p) -> None:
                         "noise 0-20 nm): one study per controller in DIR/robustness/")
     p.add_argument("--json", action="store_true", help="print compare.json to stdout")
     p.add_argument("--no-progress", action="store_true", help="no progress display")
+    rrd_options(p)
     folder_trace_option(p)
     limit_options(p)
 
@@ -213,7 +214,7 @@ def run_compare(args, outcome) -> dict:
     machine = settings.load_machine(None)
     result = experiment.compare(machine, ctrls, periods=args.periods, workers=args.workers,
                                 progress=not args.no_progress, run_fields=_run_fields(settings),
-                                keep_results=bool(args.trace))
+                                keep_results="poses" if args.rrd else bool(args.trace))
     results = result.pop("results", {})
     result["settings"] = dict(settings.values)
 
@@ -233,11 +234,25 @@ def run_compare(args, outcome) -> dict:
             raise
     paths = outcome.save(write, Path(args.out), "--out", folder=True)
     paths += write_folder_traces(args, outcome, Path(args.out), results, settings)
+    if args.rrd:
+        paths.append(record(args, outcome, _compare_runs(machine, ctrls, results)))
     if not args.json:
         print("\n".join(line for line in compare_out.render(result).splitlines()
                         if line.startswith(("|", "- "))))  # the table and who is best
         print(f"wrote {', '.join(str(p) for p in paths)}")
     return result
+
+
+def _compare_runs(machine, ctrls, results) -> list:
+    """The recording of ``compare --rrd``: every test a tab, its controllers overlaid (the
+    circle one small view per controller, at identical bounds)."""
+    from microlathe_sim.experiments.compare import TESTS
+    from microlathe_sim.output.palette import error_from_s
+    from microlathe_sim.output.recording import RecordedRun
+
+    return [RecordedRun(f"/{test}/{c}", machine, results[(test, c)], circle=test == "circle",
+                        controller=c, error_from_s=error_from_s(test))
+            for test in TESTS for c in ctrls if (test, c) in results]
 
 
 def _study_arguments(p) -> None:
@@ -321,7 +336,7 @@ COMPARE = Command(
     "compare", "every controller on the paper's four tests, learning measured after",
     "Run every controller (or --controllers) with its defaults on linear, step, sine and "
     "circle, the sine and the circle for --periods periods, and write COMPARE.md, compare.json "
-    "and compare.png.", _compare_arguments, run_compare, prints="own", outputs=("out",),
+    "and compare.png.", _compare_arguments, run_compare, prints="own", outputs=("out", "rrd"),
     preload=(*SIMULATION, *FIGURES, "microlathe_sim.experiments.compare",
              "microlathe_sim.output.compare"),
     preload_more=lambda args: (["microlathe_sim.study.robustness",

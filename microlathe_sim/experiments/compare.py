@@ -37,7 +37,7 @@ def _tasks(many: list[tuple]) -> list:
     """Runs ``(xml, trajectory, controller, duration_s, run_fields, drives, keep)`` stepped
     together (``run_trajectories``), each on its own machine; a run that failed raises its
     error, as it would alone. Returns each run's metrics, controller reprs and, with ``keep``,
-    its result (without the poses)."""
+    its result (without the poses unless ``keep`` is ``"poses"``)."""
     import dataclasses
 
     from microlathe_sim.machine import Machine
@@ -46,7 +46,8 @@ def _tasks(many: list[tuple]) -> list:
              "machine": Machine.from_xml(xml), "drives": drives}
             for xml, t, c, d, f, drives, _ in many]
     return [(ex.metrics, ex.controller_repr,
-             dataclasses.replace(ex.result, qpos=ex.result.qpos[:, :0]) if keep else None)
+             (ex.result if keep == "poses" else
+              dataclasses.replace(ex.result, qpos=ex.result.qpos[:, :0])) if keep else None)
             for ex, (*_, keep) in zip(run_trajectories(jobs, raise_errors=True), many,
                                       strict=True)]
 
@@ -96,10 +97,11 @@ def _drives(machine, controllers, run_fields) -> dict:
 
 def compare(machine, controllers=DEFAULT_CONTROLLERS, *, periods: int = 10,
             workers: int | None = None, progress: bool = True,
-            run_fields: dict | None = None, keep_results: bool = False) -> dict:
+            run_fields: dict | None = None, keep_results: bool | str = False) -> dict:
     """Run ``controllers`` on the four tests; return ``{"runs": {test: {controller: metrics}},
     "figures": {controller: {figure: value or None}}, ...}``; with ``keep_results`` also
-    ``"results": {(test, controller): RunResult}`` (the poses left out)."""
+    ``"results": {(test, controller): RunResult}`` (the poses left out, unless
+    ``keep_results="poses"``: a recording draws the lathe)."""
     check_controllers(controllers)
     if not 1 <= periods <= 100:
         raise MicrolatheError(f"--periods must be between 1 and 100, got {periods}")
