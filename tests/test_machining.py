@@ -150,7 +150,14 @@ def test_machine_command_writes_metrics_and_figures(tmp_path):
     import rerun.chunk as rc
 
     ents = {ch.entity_path for ch in rc.RrdReader(str(tmp_path / "cut.rrd")).store().stream()}
-    assert "/run/scene/spindle/machined_surface" in ents
+    assert {"/run/scene/spindle/machined_surface", "/run/scene/spindle/form_surface",
+            "/run/scene/spindle/roughness_surface"} <= ents
+    reader = rc.RrdReader(str(tmp_path / "cut.rrd"))  # the form and roughness skins hidden
+    hidden = {str(ch.entity_path).split("/overrides", 1)[1].removesuffix("/visualizers")
+              for e in reader.blueprints() for ch in reader.store(store=e).stream()
+              if "EntityBehavior:visible" in ch.to_record_batch().schema.names
+              and ch.to_record_batch().column("EntityBehavior:visible").to_pylist() == [[False]]}
+    assert hidden == {"/run/scene/spindle/form_surface", "/run/scene/spindle/roughness_surface"}
     assert {"/run/cutting/main_force_n", "/run/cutting/thrust_force_n"} <= ents
 
 
@@ -527,3 +534,27 @@ def test_machining_report_sentences_follow_odd_numbers(rz, needle):
     assert needle in report
     assert " 1 times" not in report  # a ratio near 1 keeps its decimal
     assert all(int(p) <= 100 for p in re.findall(r"(\d+) % of all sources", report))
+
+
+def test_the_form_skin_is_the_taper_and_the_roughness_skin_the_feed_marks():
+    """A planted texture: a taper of 1 um over the 2 mm length plus feed marks of 0.2 um at a
+    10 um feed. The form skin (lambda_c 0.08 mm: a sine of 10 um keeps exp(-pi (alpha 80 /
+    10)^2) ~ 1e-30 of its amplitude) is the taper, the roughness skin the marks; the ends,
+    half a cut-off, are the Gaussian filter's own and left out."""
+    from types import SimpleNamespace
+
+    from microlathe_sim.output.recording import form_skin
+
+    a = np.arange(0.0, 2000.0, 1.0)  # axial positions [um]
+    surface = SimpleNamespace(a_um=a, da_um=1.0)
+    cut = SimpleNamespace(surface=surface, metrics={"lambda_c_mm": 0.08})
+    taper = 1e-3 * (a - a.mean()) / 2.0  # 1 um over the length, zero mean
+    marks = 0.1 * np.sin(2 * np.pi * a / 10.0)
+    texture = np.tile(taper + marks, (4, 1))
+    form, h, k = form_skin(cut, np.arange(a.size), texture)
+    inner = slice(40, -40)  # half the 80 um cut-off at each end
+    # the taper passes a Gaussian filter unchanged (a line), the marks are gone: 1 nm
+    assert np.max(np.abs(form[:, inner] - taper[inner])) < 1e-3
+    assert np.max(np.abs((texture - form)[:, inner] - marks[inner])) < 1e-3
+    assert h == pytest.approx(0.5 * 0.98, rel=0.02)  # half the taper's 1-99 % span
+    assert k * h == pytest.approx(5.0, rel=0.6)  # a 1-2-5 factor shows h as about 5 um

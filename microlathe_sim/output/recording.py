@@ -450,6 +450,8 @@ def log_cycle(rec: rr.RecordingStream, p: str, res: RunResult) -> None:
             scalars=tr.clamp_engaged[axis].astype(float)))
 
 
+HIDDEN_SKINS = ("form_surface", "roughness_surface")
+"""The skins the 3D view hides until the user switches them on (the texture shows)."""
 SKIN_GRID = (90, 300)
 """Angles and axial positions of the surface skin's mesh."""
 
@@ -472,14 +474,31 @@ def skin_scale(cut, n_theta: int = SKIN_GRID[0], n_axial: int = SKIN_GRID[1]):
     return ti, ai, texture, h, palette.nice_factor(5.0 / h)
 
 
-def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
-            n_theta: int = SKIN_GRID[0], n_axial: int = SKIN_GRID[1], color: str = "#1f77b4",
-            who: str = "") -> None:
-    """The machined surface as a mesh on the spindle (its texture magnified and coloured),
-    and the cutting forces over time."""
+def form_skin(cut, ai, texture: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """The form skin from the skin's texture: its Gaussian mean line along the axis (ISO
+    16610-21, the cut's lambda_c), what is left of the surface above the roughness (taper,
+    waviness), its colour range +/-h [um] (half its 1-99 % span) and magnification k (h as
+    about 5 um, a 1-2-5 factor)."""
+    from microlathe_sim.machining.metrology import gaussian_mean_line
+
     s = cut.surface
-    ti, ai, texture, h, k = skin_scale(cut, n_theta, n_axial)
-    shown = np.clip(texture, -2 * h, 2 * h)
+    dx_um = float(np.mean(np.diff(s.a_um[ai]))) if len(ai) > 1 else s.da_um
+    form = gaussian_mean_line(texture, dx_um, _lambda_c_um(cut))
+    lo, hi = np.percentile(form, [1, 99])
+    h = max(0.5 * float(hi - lo), 1e-6)
+    return form, h, palette.nice_factor(5.0 / h)
+
+
+def _lambda_c_um(cut) -> float:
+    """The cut's lambda_c [um] (its metrics'; ISO 4288's 0.8 mm without one)."""
+    return 1e3 * float(cut.metrics.get("lambda_c_mm") or 0.8)
+
+
+def _skin_mesh(cut, ti, ai, values: np.ndarray, h: float, k: float) -> rr.Mesh3D:
+    """A skin: ``values`` [um] on the grid, clipped at +/-2 h, magnified k, 20 um outside the
+    stock, coloured blue (-h and below), white, red (+h and above)."""
+    s = cut.surface
+    shown = np.clip(values, -2 * h, 2 * h)
     r_vis = (s.r0_um + 20.0 + k * shown) * 1e-6  # m
     th = ti * s.dtheta
     # spindle body frame: axis +y, free end at y = 8 mm, the cut's angle psi = spindle angle
@@ -491,7 +510,7 @@ def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
     zs = r_vis * np.sin(th)[:, None]
     ys = np.broadcast_to(y[None, :], xs.shape)
     verts = np.stack([xs, ys, zs], axis=-1).reshape(-1, 3)
-    na = len(ai)
+    n_theta, na = len(ti), len(ai)
     i = np.arange(n_theta)[:, None]
     j = np.arange(na - 1)[None, :]
     a0, a1 = i * na + j, ((i + 1) % n_theta) * na + j
@@ -500,16 +519,36 @@ def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
     u = np.clip(shown.reshape(-1) / h, -1, 1)  # blue below, white, red above
     colors = np.stack([np.where(u > 0, 255, 255 * (1 + u)), 255 * (1 - np.abs(u)),
                        np.where(u < 0, 255, 255 * (1 - u))], axis=-1).astype(np.uint8)
-    rec.log(f"{prefix}/scene/spindle/machined_surface",
-            rr.Mesh3D(vertex_positions=verts, triangle_indices=tris, vertex_colors=colors),
+    return rr.Mesh3D(vertex_positions=verts, triangle_indices=tris, vertex_colors=colors)
+
+
+def log_cut(rec: rr.RecordingStream, prefix: str, cut, *, magnification: float,
+            n_theta: int = SKIN_GRID[0], n_axial: int = SKIN_GRID[1], color: str = "#1f77b4",
+            who: str = "") -> None:
+    """The machined surface as a mesh on the spindle (its texture magnified and coloured),
+    and the cutting forces over time."""
+    ti, ai, texture, h, k = skin_scale(cut, n_theta, n_axial)
+    rec.log(f"{prefix}/scene/spindle/machined_surface", _skin_mesh(cut, ti, ai, texture, h, k),
             static=True)
+    form, hf, kf = form_skin(cut, ai, texture)
+    rec.log(f"{prefix}/scene/spindle/form_surface", _skin_mesh(cut, ti, ai, form, hf, kf),
+            static=True)
+    rec.log(f"{prefix}/scene/spindle/roughness_surface",  # the texture less its form
+            _skin_mesh(cut, ti, ai, texture - form, h, k), static=True)
     legend = (f"Surface skin ({who or 'the cut'}): the texture (the sections' least-squares "
               f"circle offsets and the mean diameter removed: no runout, no diameter error), "
               f"magnified x{k:g}, 20 um outside "
               f"the pin.\n\n- red: +{h:.3f} um and above\n- white: at the mean diameter\n"
               f"- blue: -{h:.3f} um and below\n\n+/-{h:.3f} um is half the cut's "
               + ("Rz" if cut.metrics.get("sampling_lengths", 1) else
-                 "texture's 1-99 % span (Rz undefined: 0 of 5 sampling lengths)") + ".")
+                 "texture's 1-99 % span (Rz undefined: 0 of 5 sampling lengths)") + "."
+              f"\n\nForm skin (`form_surface`, hidden: switch it on with its eye in the 3D "
+              f"view, the texture's off): the texture's Gaussian mean line along the axis "
+              f"(lambda_c {1e-3 * _lambda_c_um(cut):g} mm), what remains above the "
+              f"roughness (taper, waviness), magnified x{kf:g}; red +{hf:.3f} um and above, "
+              f"blue -{hf:.3f} um and below (half its 1-99 % span). Roughness skin "
+              f"(`roughness_surface`, hidden): the texture less its form, at the texture's "
+              f"scale.")
     rec.log(f"{prefix}/scene/spindle/machined_surface/note", rr.TextDocument(legend),
             static=True)
     rec.log(f"{prefix}/scene/skin_legend", rr.TextDocument(legend, media_type="text/markdown"),
@@ -931,7 +970,9 @@ def blueprint(runs: Sequence[RecordedRun], *, magnification: float | None = None
                  if closed_first is not None else "true motion 1:1")
         scene = rrb.Spatial3DView(
             origin=f"{first.prefix}/scene", name=f"{title}: lathe 3D ({trail}{skin})",
-            eye_controls=scene_camera(first.machine))
+            eye_controls=scene_camera(first.machine),
+            overrides={f"{r.prefix}/scene/spindle/{skin_name}": rrb.EntityBehavior(
+                visible=False) for r in cuts for skin_name in HIDDEN_SKINS})
         close = rrb.Spatial3DView(
             origin=f"{first.prefix}/closeup",
             name=f"{title}: the cut, 3 mm from the tool tip ({trail})",
