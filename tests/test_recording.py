@@ -82,6 +82,14 @@ def test_recording_holds_every_series_equal_to_the_result(tmp_path, machine, cir
     clamp = _flat(column(chunks, "/run/cycle/z/clamp_engaged", "Scalars:scalars"))
     np.testing.assert_array_equal(clamp, res.trace.clamp_engaged["z"].astype(float))
     assert len(column(chunks, "/run/cycle/phase", "Scalars:scalars")) == steps
+    # the phase boundaries as marks: four phases a 5 ms cycle (the paper's 200 Hz), so 15 or 16
+    # in the 20 ms window, each phase's starts 5 ms apart (to one physics step)
+    marks = [t.total_seconds() for t in column(chunks, "/run/cycle/x/events/phase", "sim_time")]
+    assert len(marks) in (15, 16)
+    phase = np.asarray(res.trace.phase)
+    for p in range(4):
+        starts = [t for t in marks if phase[np.argmin(np.abs(res.trace.time_s - t))] == p]
+        np.testing.assert_allclose(np.diff(starts), 0.005, atol=1.01 * res.timestep_s)
     # the 3D scene: static geoms and body poses over time (the slides at 1:1; the tool-tip
     # error magnified x100)
     assert column(chunks, "/run/scene/x_main/x_main_slide", "Boxes3D:half_sizes")

@@ -448,6 +448,22 @@ def log_cycle(rec: rr.RecordingStream, p: str, res: RunResult) -> None:
             _points(rec, path, c, "z clamp engaged (1) / released (0)", 2.0)
         rec.send_columns(path, indexes=tidx, columns=rr.Scalars.columns(
             scalars=tr.clamp_engaged[axis].astype(float)))
+        # the phase boundaries as marks on the extension: where each phase begins
+        starts = phase_starts(tr.phase)
+        if starts.size:
+            path = f"{p}/cycle/{axis}/events/phase"
+            _points(rec, path, "#ffffff", f"{axis} phase boundary (release, settle, push, "
+                                          "dwell begin)", 4.0)
+            rec.send_columns(path, indexes=[rr.TimeColumn("sim_time",
+                                                          duration=tr.time_s[starts])],
+                             columns=rr.Scalars.columns(scalars=tr.extension_um[axis][starts]))
+
+
+def phase_starts(phase: np.ndarray) -> np.ndarray:
+    """The samples at which a new phase of the cycle begins (the first sample is no
+    boundary: the window starts there)."""
+    phase = np.asarray(phase)
+    return np.flatnonzero(phase[1:] != phase[:-1]) + 1
 
 
 HIDDEN_SKINS = ("form_surface", "roughness_surface")
@@ -1012,8 +1028,10 @@ def _cycle_tab(run: RecordedRun, title: str):
     span = f"{title}, {who} run, {t0:.3f}-{t1:.3f} s"
     axes = active_axes(run) or list(AXES)
     return rrb.Vertical(
-        rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): feed PZT extension [um]",
-                           contents=[f"+ {c}/{a}/extension_um" for a in axes],
+        rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): feed PZT extension [um]; "
+                                          "dots: phase boundaries",
+                           contents=[f"+ {c}/{a}/{k}" for a in axes
+                                     for k in ("extension_um", "events/phase")],
                            plot_legend=_legend()),
         rrb.TimeSeriesView(origin=c, name=f"clamp/push cycle ({span}): main slide and clamping "
                                           "stage from the window's start [um]",
