@@ -23,7 +23,8 @@ interpreter whose ``sys.path`` starts with that tree, so both use this environme
     python benchmarks/bench_speed.py [--baseline-rev REV] [--duration 1] [--repeat 3]
                                      [--reproduce] [--study SPEC ...] [--json] [--write]
 
-``--write`` also puts the printed table into README.md (between its bench_speed markers).
+``--write`` also puts the printed table into docs/development.md (between its bench_speed
+markers).
 """
 
 from __future__ import annotations
@@ -127,7 +128,7 @@ def main() -> None:
     p.add_argument("--reproduce", action="store_true")
     p.add_argument("--study", nargs="+", default=[], metavar="SPEC")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--write", action="store_true", help="write the table into README.md")
+    p.add_argument("--write", action="store_true", help="write the table into docs/development.md")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp) / "baseline"
@@ -209,9 +210,9 @@ def main() -> None:
         sys.path.insert(0, str(ROOT / "tools"))
         from readme_blocks import write_block
 
-        write_block(ROOT / "README.md", "bench_speed", lines,
+        write_block(ROOT / "docs" / "development.md", "bench_speed", lines,
                     "python benchmarks/bench_speed.py --write")
-        print(f"wrote {ROOT / 'README.md'}")
+        print(f"wrote {ROOT / 'docs' / 'development.md'}")
 
 
 if __name__ == "__main__":

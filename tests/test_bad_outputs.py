@@ -119,15 +119,26 @@ def test_view_web_listens_on_this_machine_unless_bind_says_otherwise(tmp_path, m
     seen = []
     monkeypatch.setattr(subprocess, "run", lambda cmd, **kw: seen.append(cmd))
     rec = tmp_path / "r.rrd"
-    rec.write_bytes(b"x")
+    rec.write_bytes(b"RRF2" + bytes(16))  # an .rrd header
     microlathe("view", "--web", rec, *extra)
     (cmd,) = seen
     assert cmd[cmd.index("--bind") + 1] == bound and "--web-viewer" in cmd
 
 
+@pytest.mark.parametrize("content", [b"junk\n", b"", b"RRFx1234"])
+def test_view_refuses_a_file_that_is_no_recording(tmp_path, content):
+    """Not an .rrd (rerun's files start with RRF and a version digit, as the recordings this
+    package writes do): one line, exit 2, the viewer never started on it."""
+    rec = tmp_path / "r.rrd"
+    rec.write_bytes(content)
+    r = microlathe("view", "--web", rec, check=False)
+    assert r.returncode == 2 and "is not a rerun recording" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
 def test_view_bind_takes_an_address_only(tmp_path):
     rec = tmp_path / "r.rrd"
-    rec.write_bytes(b"x")
+    rec.write_bytes(b"RRF2" + bytes(16))  # an .rrd header
     r = microlathe("view", "--web", rec, "--bind", "localhost; rm -rf /", check=False)
     assert r.returncode == 2 and "--bind must be an IP address" in r.stderr
 

@@ -100,7 +100,7 @@ def test_every_quote_is_its_results_file():
 def test_every_block_of_the_pages_is_known():
     """A generated block is one that a tool writes: a quote of regenerate_docs or one of the
     blocks of friction_convergence.py and bench_speed.py."""
-    others = {("README.md", "presets"), ("README.md", "bench_speed"),
+    others = {("README.md", "presets"), ("docs/development.md", "bench_speed"),
               ("docs/data.md", "trace_columns"), ("docs/data.md", "physics_columns")}
     known = {(q.page, q.tag) for q in rd.QUOTES} | others
     for page in pages():

@@ -177,8 +177,10 @@ def test_circle_layout_every_view_shows_data_errors_apart(tmp_path, machine, cir
     # per axis a position and an error view; command, spindle, radial error; four cycle views
     assert kinds.count("TimeSeries") == 2 * 2 + 3 + 4
     # the PZT's extension in a view of its own scale, apart from the slides' displacement
-    (ext,) = [v for v in views if v["name"].endswith("feed PZT extension [um]")]
-    assert ext["queries"] and all(q.endswith("/extension_um") for q in ext["queries"])
+    # (with the phase boundaries as marks on it)
+    (ext,) = [v for v in views if "feed PZT extension [um]" in v["name"]]
+    assert any(q.endswith("/extension_um") for q in ext["queries"])
+    assert all(q.endswith(("/extension_um", "/events/phase")) for q in ext["queries"])
     for needle in ("x position", "z error", "circle, x across, z up", "radial error [um]",
                    "command u (saturates at", "spindle speed", "tool-tip error x100 ",
                    "phase (0 release", "PI run"):

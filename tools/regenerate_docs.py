@@ -715,6 +715,8 @@ QUOTES = [
           False),
     Quote("docs/reproduce.md", "reproduce_friction", REPORT,
           (("Friction and fine positioning", ()),), False),
+    Quote("README.md", "controllers", "docs/results/compare/COMPARE.md",
+          (("Nominal and worst case", ()),)),
     Quote("docs/controllers.md", "compare", "docs/results/compare/COMPARE.md", (("", ()),)),
     Quote("docs/controllers.md", "analysis", "docs/results/analysis.md", (("", ()),)),
     Quote("docs/controllers.md", "contouring", "docs/results/contouring.md", (("", ()),)),

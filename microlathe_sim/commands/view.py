@@ -32,6 +32,11 @@ def run_view(args, outcome) -> dict:
     import subprocess
 
     path = input_file(args.path, "recording")
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if not (len(head) == 4 and head[:3] == b"RRF" and head[3:].isdigit()):
+        raise MicrolatheError(f"recording {path} is not a rerun recording (an .rrd file "
+                              f"starts with RRF and a version digit; this one with {head!r})")
     exe = shutil.which("rerun")
     cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
     if args.web:

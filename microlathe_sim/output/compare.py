@@ -70,7 +70,8 @@ def render_robustness(result: dict) -> list[str]:
              "the centre of the ranges with another noise seed) and the centre (13 samples). "
              "Nominal: the shipped machine, the same test in the table above. Figure: the "
              "linear test's maximum error after 0.1 s; for the learning controllers the sine's "
-             "last-period RMS.\n",
+             "last-period RMS; for the cross-coupled ones (two axes) the circle's last-period "
+             "maximum radial error.\n",
              "| controller | figure | nominal [um] | centre [um] | worst [um] | worst / nominal "
              "| worst at | failed |",
              "|---|---|---|---|---|---|---|---|"]
@@ -98,6 +99,29 @@ def render_robustness(result: dict) -> list[str]:
         within = [c for c, e in have.items() if e["worst_over_nominal"] <= 1.2]
         lines.append(f"- Within 1.2 x their nominal: "
                      f"{', '.join(f'`{c}`' for c in within) or 'none'}.")
+    lines += ["", *render_nominal_worst(result)]
+    return lines
+
+
+FIGURE_NAMES = {"tracking_max_abs_error_um": "max after 0.1 s",
+                "last_period_rms_error_um": "last-period RMS",
+                "last_period_radial_error_max_um": "last-period max radial"}
+"""The robustness figures' short names (the README's table)."""
+
+
+def render_nominal_worst(result: dict) -> list[str]:
+    """Each controller's figure at the nominal machine and at its worst over the ranges, in
+    one short table (the README quotes it)."""
+    def f(v):
+        return "n/a" if v is None else f"{v:.3f}"
+
+    lines = ["## Nominal and worst case\n",
+             "| controller | test: figure | nominal [um] | worst [um] | worst at |",
+             "|---|---|---|---|---|"]
+    for c, e in result["robustness"].items():
+        figure_name = FIGURE_NAMES.get(e["metric"], e["metric"])
+        lines.append(f"| {palette.name(c)} (`{c}`) | {e['test']}: {figure_name} | "
+                     f"{f(e['nominal_um'])} | {f(e['worst_um'])} | {e['worst_at'] or 'n/a'} |")
     return lines
 
 
