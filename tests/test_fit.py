@@ -93,11 +93,14 @@ def _fit_md_row(text: str) -> list[float]:
 def test_fit_md_validation_is_a_rerun_of_the_fitted_machine(tmp_path):
     """The 'after' columns of FIT.md's validation equal the fitted.toml machine re-run on the
     validation log, its metrics computed here from their definitions."""
-    fit = _log(tmp_path, "fit.csv", 5)
-    val = _log(tmp_path, "validate.csv", 6)
+    # the coarse preset, on the logs and held fixed in the fit (--set): the validation's
+    # agreement with a re-run does not depend on the timestep
+    fit = _log(tmp_path, "fit.csv", 5, settings=COARSE)
+    val = _log(tmp_path, "validate.csv", 6, settings=COARSE)
     out = tmp_path / "out"
     r = microlathe("fit", fit, "--params", "drive.command_gain_um", "--validate", val,
-                   "--out", str(out), "--workers", "2", "--no-progress", check=False)
+                   "--out", str(out), "--workers", "2", "--no-progress",
+                   "--set", "sim.preset=coarse", check=False)
     assert r.returncode == 0, r.stderr
     assert {p.name for p in out.iterdir()} == {"fitted.toml", "FIT.md", "fit.json", "fit.png"}
     fitted = tomllib.loads((out / "fitted.toml").read_text())
@@ -105,7 +108,7 @@ def test_fit_md_validation_is_a_rerun_of_the_fitted_machine(tmp_path):
     replay = Replay.of(__import__("microlathe_sim.fit.replay", fromlist=["read_log"])
                        .read_log(val), "validate.csv")
     y = replay.measured_um["x"]
-    s = rollout(None, fitted, replay)["x"]
+    s = rollout(None, {**fitted, **COARSE}, replay)["x"]
     err = s - y
     fit_pct = 100 * (1 - np.sqrt(np.sum(err ** 2)) / np.sqrt(np.sum((y - y.mean()) ** 2)))
     row = _fit_md_row((out / "FIT.md").read_text())
@@ -116,17 +119,22 @@ def test_fit_md_validation_is_a_rerun_of_the_fitted_machine(tmp_path):
     assert data["validation"]["rows"][0]["after"]["nrmse_fit_pct"] == pytest.approx(fit_pct,
                                                                                    rel=1e-9)
     assert data["provenance"]["logs"][0]["sha256"]
+    assert data["settings"] == COARSE and "`sim.preset` = coarse" in (out / "FIT.md").read_text()
 
 
 @pytest.mark.parametrize("params, message", [
     ("guide.frction", "unknown parameter 'guide.frction'"),
     ("guide.friction=5", "guide.friction must be <= 2"),
     ("pi.kp", "pi.kp is not seen in an encoder log"),
+    ("guide.friction --set guide.friction=0.3", "--set guide.friction: it is fitted"),
+    ("guide.friction --set sim.preset=quick", "sim.preset"),
 ])
 def test_bad_parameters_are_one_line_exit_2(tmp_path, params, message):
     log = tmp_path / "l.csv"
     log.write_text("time_s,x_command,x_encoder_um\n0,1,0\n0.005,0,1\n0.01,0,2\n")
-    r = microlathe("fit", str(log), "--params", params, "--out", str(tmp_path / "o"), check=False)
+    params, *more = params.split(" ")
+    r = microlathe("fit", str(log), "--params", params, *more, "--out", str(tmp_path / "o"),
+                   check=False)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in r.stderr, r.stderr

@@ -38,6 +38,10 @@ def _arguments(p) -> None:
                    help="seed of the block bootstrap (default 0)")
     p.add_argument("--model", metavar="PATH", default=None,
                    help="MJCF of the machine (default: the shipped model/microlathe.xml)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a machine setting every rollout runs with, not fitted, e.g. "
+                        "sim.preset=coarse for a quicker first look (repeatable; fit.json "
+                        "records them)")
     p.add_argument("--json", action="store_true", help="print fit.json to stdout")
     p.add_argument("--no-progress", action="store_true", help="no progress lines")
 
@@ -56,6 +60,13 @@ def run_fit(args, outcome) -> dict:
     for p in [*args.logs, *args.validate]:
         if not Path(p).is_file():
             raise MicrolatheError(f"{p}: no such log file")
+    from microlathe_sim.settings import Settings
+
+    held = dict(Settings.parse(args.set).values)
+    both = sorted(set(held) & set(params))
+    if both:
+        raise MicrolatheError(f"--set {both[0]}: it is fitted (--params); a setting is held "
+                              "fixed")
 
     def say(text: str) -> None:
         if not args.no_progress:
@@ -64,7 +75,7 @@ def run_fit(args, outcome) -> dict:
     with TaskPool(args.workers or min(default_workers(), 2 * len(args.logs) + 2)) as pool:
         summary, data = fit_logs(args.logs, params, pool=pool, validate=args.validate,
                                  model=args.model, max_evaluations=args.max_evaluations,
-                                 seed=args.seed, progress=say)
+                                 seed=args.seed, progress=say, settings=held)
     paths = outcome.save(lambda d: write_outputs(summary, data, d), Path(args.out), "--out",
                          folder=True)
     if not args.json:

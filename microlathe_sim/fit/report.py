@@ -39,8 +39,11 @@ def render_markdown(summary: dict) -> str:
     ok = summary["converged"]
     out = ["# Fit of registry parameters to encoder logs", "",
            "Converged." if ok else "**The fit did NOT converge** (the joint refinement ran out "
-           "of evaluations): the values below are where it stopped.", "",
-           "## Excitation", "",
+           "of evaluations): the values below are where it stopped.", ""]
+    if summary.get("settings"):
+        out += ["Held fixed in every rollout (`--set`): " + ", ".join(
+            f"`{k}` = {v}" for k, v in summary["settings"].items()) + ".", ""]
+    out += ["## Excitation", "",
            "| log | axis | cycles | fine | steps | saturated | reversals | speeds [mm/s] | "
            "move split at next sample |", "|---|---|---|---|---|---|---|---|---|"]
     for x in summary["excitation"]["axes"]:

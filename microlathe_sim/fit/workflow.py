@@ -79,6 +79,7 @@ def fit_logs(paths: Sequence[str], params: Mapping[str, float | None], *, pool,
         method, rows = "none (one log, no --validate)", []
     summary = _summary(result, start, excitation, floor, method, rows)
     summary["provenance"] = _provenance(prov, val_prov, model, seed)
+    summary["settings"] = dict(settings or {})  # held fixed in every rollout
     summary["runs"] = problem.runs
     summary["wall_s"] = time.perf_counter() - t0
     data = _figure_data(problem, replays, before, after)
