@@ -97,3 +97,17 @@ def test_robustness_reports_the_worst_of_its_studys_own_results(tmp_path, machin
     assert spec.controller == "pi" and spec.method == "oat" and spec.trajectory == "linear"
     result["robustness"] = {"pi": out}
     assert f"| {figs[worst]:.3f} |" in render(result)
+
+
+def test_the_nominal_of_a_two_axis_figure_is_the_runs_own():
+    """A cross-coupled controller's robustness figure is the circle's radial error, a figure
+    of both axes that compare's run holds at its top level, not under an axis."""
+    from microlathe_sim.study.robustness import nominal_figure, robustness_test
+
+    test, metric, _ = robustness_test("ccc_pi", 10)
+    assert (test, metric) == ("circle", "last_period_radial_error_max_um")
+    result = {"runs": {"circle": {"ccc_pi": {metric: 0.372, "axes": {"x": {}, "z": {}}}},
+                       "linear": {"pi": {"axes": {"x": {"tracking_max_abs_error_um": 2.4}}}}}}
+    assert nominal_figure(result, "ccc_pi", test, metric) == 0.372
+    assert nominal_figure(result, "pi", "linear", "tracking_max_abs_error_um") == 2.4
+    assert nominal_figure(result, "rm", "linear", "tracking_max_abs_error_um") is None

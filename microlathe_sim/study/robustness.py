@@ -90,9 +90,17 @@ def robustness(machine, result: dict, out_dir: Path, *, workers: int | None = No
         if progress:
             print(f"robustness {i + 1}/{len(ctrls)}: {c}", file=sys.stderr, flush=True)
         run_study(spec, folder, workers=workers, progress=progress, machine_xml=machine.xml)
-        nominal = result["runs"][test].get(c, {}).get("axes", {}).get("x", {}).get(metric)
-        out[c] = summarise(folder, spec, nominal)
+        out[c] = summarise(folder, spec, nominal_figure(result, c, test, metric))
     return out
+
+
+def nominal_figure(result: dict, controller: str, test: str, metric: str) -> float | None:
+    """The figure of :func:`compare`'s run of ``controller`` on ``test``: the x axis's
+    ``metric``, or the run's own for a figure of both axes (the circle's radial error)."""
+    run = result["runs"][test].get(controller, {})
+    if metric in run:
+        return run[metric]
+    return run.get("axes", {}).get("x", {}).get(metric)
 
 
 def summarise(folder: Path, spec, nominal: float | None) -> dict:
