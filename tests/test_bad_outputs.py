@@ -235,3 +235,27 @@ def test_an_output_replaces_a_planted_link_and_never_writes_through_it(tmp_path,
     head = target.read_bytes()[:8]
     assert head == (b"# report" if writer == "text" else b"\x89PNG\r\n\x1a\n")
     assert sorted(p.name for p in folder.iterdir()) == [target.name]  # no part file left
+
+
+def test_rrd_tab_names_the_tab_the_recording_opens_on(tmp_path, monkeypatch, capsys):
+    """--rrd-tab reaches the recording's blueprint: its Tabs container opens on the tab whose
+    name starts with it (the cycle tab: index 1 of a run's two tabs)."""
+    import microlathe_sim.output.recording as recording
+    from microlathe_sim import cli
+
+    seen = {}
+    real = recording.blueprint
+
+    def spy(runs, **kw):
+        bp = real(runs, **kw)
+        seen["tab"] = kw.get("active_tab")
+        seen["names"] = [str(t.name) for t in bp.root_container.contents]
+        seen["active"] = bp.root_container.active_tab
+        return bp
+
+    monkeypatch.setattr(recording, "blueprint", spy)
+    code = cli.main(["run", "--trajectory", "circle", "--controller", "pi", "--duration",
+                     "0.15", "--rrd", str(tmp_path / "a.rrd"), "--rrd-tab", "cycle", "--json"])
+    capsys.readouterr()
+    assert code == 0 and seen["tab"] == "cycle"
+    assert seen["names"][1].startswith("cycle") and seen["active"] == 1

@@ -171,6 +171,9 @@ def rrd_options(p: argparse.ArgumentParser) -> None:
                    metavar="K", help="the tool-tip error's magnification in the recording's "
                                      "3D view (default: its 99.5th percentile shows as about "
                                      "0.3 mm, x1 to x10000; the lathe moves at 1:1)")
+    p.add_argument("--rrd-tab", metavar="NAME", default=None,
+                   help="the tab the recording opens on, by the start of its name (e.g. "
+                        "circle, cycle; default, or a name no tab has: the first)")
 
 
 def limit_options(p: argparse.ArgumentParser) -> None:
@@ -431,7 +434,9 @@ def record(args, outcome: Outcome, runs) -> Path | None:
         return None
     from microlathe_sim.output.recording import write_recording
 
-    path = outcome.save(lambda p: write_recording(p, runs, magnification=args.magnification),
+    tab = getattr(args, "rrd_tab", None)
+    path = outcome.save(lambda p: write_recording(p, runs, magnification=args.magnification,
+                                                  active_tab=tab),
                         args.rrd, "--rrd", folder=False)
     if str(args.rrd) not in outcome.rescued:  # else main's error line says where it went
         print(f"wrote {path}", file=sys.stderr)
