@@ -10,9 +10,11 @@ from helpers import microlathe, strict_loads
 
 @pytest.mark.slow
 def test_compare_writes_a_table_that_equals_its_runs(tmp_path):
+    # the fast preset (rigid contacts, 10 us): the table and the recording are the runs'
+    # whatever the physics
     out = microlathe("compare", "--controllers", "pi,pi_ilc", "--periods", "1", "--out",
                      tmp_path / "c", "--workers", "2", "--no-progress", "--json",
-                     "--rrd", tmp_path / "c.rrd", timeout=600)
+                     "--rrd", tmp_path / "c.rrd", "--set", "sim.preset=fast", timeout=600)
     result = strict_loads(out.stdout)
     saved = json.loads((tmp_path / "c" / "compare.json").read_text())
     assert saved["figures"] == result["figures"]
@@ -79,7 +81,9 @@ def test_robustness_reports_the_worst_of_its_studys_own_results(tmp_path, machin
               "durations_s": {"sine": 1.0, "circle": 2.0}}
     (tmp_path / "pi").mkdir()
     (tmp_path / "pi" / "results.csv").write_text("stale\n")  # compare's own earlier output
-    out = rob.robustness(machine, result, tmp_path, workers=2, progress=False)["pi"]
+    # the fast preset in every sample: the worst case is its results' whatever the physics
+    out = rob.robustness(machine, result, tmp_path, workers=2, progress=False,
+                         settings={"sim.preset": "fast"})["pi"]
     with open(tmp_path / "pi" / "results.csv", newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["status"] == "ok"]
     by_sample = {int(r["sample"]): r for r in rows}  # rows land in the order they finish

@@ -322,8 +322,10 @@ def test_compare_runs_the_feedforward_on_every_test_and_the_coupling_on_the_circ
     from tests.helpers import microlathe, strict_loads
 
     assert {"pi_ff", "rm_ff", "pi_ff_ilc", "ccc_pi", "ccc_rm"} <= set(DEFAULT_CONTROLLERS)
+    # the fast preset: which tests a controller runs does not depend on the physics
     out = microlathe("compare", "--controllers", "pi_ff,ccc_pi", "--periods", "1", "--out",
-                     tmp_path / "c", "--workers", "2", "--no-progress", "--json", timeout=600)
+                     tmp_path / "c", "--workers", "2", "--no-progress", "--json",
+                     "--set", "sim.preset=fast", timeout=600)
     runs = strict_loads(out.stdout)["runs"]
     assert {t for t, r in runs.items() if "pi_ff" in r} == {"linear", "step", "sine", "circle"}
     assert {t for t, r in runs.items() if "ccc_pi" in r} == {"circle"}

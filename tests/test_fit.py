@@ -69,8 +69,10 @@ def test_recovery_truth_inside_the_intervals(tmp_path):
             # two logs a seed: one 0.3 s log alone left 2 of 3 seeds in a local minimum
             logs = [_log(tmp_path, f"s{seed}.csv", seed, settings=COARSE),
                     _log(tmp_path, f"t{seed}.csv", seed + 10, settings=COARSE)]
+            # validate on a log of the fit: two rollouts, not the leave-one-log-out refits
+            # (a fifth of the time) that the intervals tested here do not use
             summary, _ = fit_logs(logs, dict.fromkeys(TRUTH), pool=pool, max_evaluations=12,
-                                  seed=seed, settings=COARSE)
+                                  seed=seed, settings=COARSE, validate=logs[1:])
             assert set(summary["params"]) == set(TRUTH), summary["not_identified"]
             for n, truth in TRUTH.items():
                 lo, hi = summary["params"][n]["interval_95"]

@@ -170,8 +170,9 @@ def test_drive_curve_traces_its_ladder(tmp_path):
 @pytest.mark.slow
 def test_compare_writes_one_trace_per_run(tmp_path):
     out = tmp_path / "cmp"
+    # the fast preset: a trace equals its run's figures whatever the physics
     microlathe("compare", "--controllers", "pi", "--periods", "1", "--out", out, "--trace",
-               "csv", "--no-progress", "--workers", "1")
+               "csv", "--no-progress", "--workers", "1", "--set", "sim.preset=fast")
     files = sorted(p.name for p in (out / "traces").iterdir())
     assert files == ["circle_pi.csv", "linear_pi.csv", "sine_pi.csv", "step_pi.csv"]
     summary = json.loads((out / "compare.json").read_text())
