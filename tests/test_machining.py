@@ -331,7 +331,6 @@ def test_the_chips_torque_reaches_mujoco_within_a_few_cycles(machine):
     assert cutting.qvel[dof] - free.qvel[dof] == pytest.approx(predicted, rel=1e-3)
 
 
-@pytest.mark.slow
 def test_roughness_removes_each_profiles_own_mean():
     """Ra and Rz are per profile (each generatrix its own mean line), then averaged: an
     out-of-round part with the same sine roughness along every generatrix has the sine's
@@ -558,3 +557,25 @@ def test_the_form_skin_is_the_taper_and_the_roughness_skin_the_feed_marks():
     assert np.max(np.abs((texture - form)[:, inner] - marks[inner])) < 1e-3
     assert h == pytest.approx(0.5 * 0.98, rel=0.02)  # half the taper's 1-99 % span
     assert k * h == pytest.approx(5.0, rel=0.6)  # a 1-2-5 factor shows h as about 5 um
+
+
+@pytest.mark.parametrize("n, dx_um, cutoff_um", [
+    pytest.param(20001, 0.01, 800.0, marks=pytest.mark.slow),  # the oracle's sum: seconds
+    (3000, 1.0, 2500.0), (5000, 0.1, 80.0)])
+def test_the_mean_line_is_scipys_gaussian_filter_also_by_fft(n, dx_um, cutoff_um):
+    """The long kernels (0.8 mm at 10 nm: 3e5 weights; a kernel longer than the profile) are
+    convolved by FFT; the oracle is scipy.ndimage.gaussian_filter1d summed point by point, its
+    sigma from ISO 16610-21's s(x) (alpha lambda_c / sqrt(2 pi)). Rounding only: 1e-12 um on
+    profiles of about 1 um."""
+    from scipy.ndimage import gaussian_filter1d
+
+    from microlathe_sim.machining.metrology import gaussian_mean_line
+
+    rng = np.random.default_rng(3)
+    y = np.cumsum(rng.normal(size=(2, n)), axis=-1) * 1e-2 + rng.normal(size=(2, n)) * 0.05
+    sigma = math.sqrt(math.log(2) / math.pi) * cutoff_um / math.sqrt(2 * math.pi) / dx_um
+    expected = gaussian_filter1d(y, sigma, mode="nearest", truncate=6.0)
+    np.testing.assert_allclose(gaussian_mean_line(y, dx_um, cutoff_um), expected, rtol=0,
+                               atol=1e-12)
+    np.testing.assert_allclose(gaussian_mean_line(y[0], dx_um, cutoff_um), expected[0], rtol=0,
+                               atol=1e-12)

@@ -53,14 +53,34 @@ SAMPLING_LENGTHS = 5
 """The standard evaluation length, in sampling lengths."""
 
 
+TRUNCATE = 6.0
+"""The Gaussian weighting function is cut at this many standard deviations."""
+DIRECT_MAX = 2_000_000
+"""Up to this many multiply-adds a profile the filter is a direct sum, beyond it an FFT
+convolution (the same weights and the same end padding: equal to rounding)."""
+
+
 def gaussian_mean_line(y: np.ndarray, dx_um: float, cutoff_um: float) -> np.ndarray:
-    """The Gaussian filter's mean line of ``y`` (ISO 16610-21), cut-off ``cutoff_um``; the
-    ends (half a cut-off) are unreliable and left out by the callers."""
+    """The Gaussian filter's mean line of ``y`` along its last axis (ISO 16610-21), cut-off
+    ``cutoff_um``; the ends (half a cut-off) are unreliable and left out by the callers.
+    The weights are scipy.ndimage.gaussian_filter1d's (normalised, cut at :data:`TRUNCATE`
+    sigma, the ends padded with the end values); a long kernel on a fine grid (lambda_c 0.8 mm
+    at 10 nm: 3e5 weights) is convolved by FFT instead of summed point by point."""
     from scipy.ndimage import gaussian_filter1d
 
-    sigma_um = ALPHA * cutoff_um / math.sqrt(2 * math.pi)  # s(x) as a normal density
-    return gaussian_filter1d(np.asarray(y, dtype=float), sigma_um / dx_um, mode="nearest",
-                             truncate=6.0)
+    y = np.asarray(y, dtype=float)
+    sigma = ALPHA * cutoff_um / math.sqrt(2 * math.pi) / dx_um  # s(x) as a normal density
+    radius = int(TRUNCATE * sigma + 0.5)
+    if (2 * radius + 1) * y.shape[-1] <= DIRECT_MAX:
+        return gaussian_filter1d(y, sigma, mode="nearest", truncate=TRUNCATE)
+    from scipy.signal import fftconvolve
+
+    x = np.arange(-radius, radius + 1, dtype=float)
+    w = np.exp(-0.5 * (x / sigma) ** 2)
+    w /= w.sum()
+    pad = [(0, 0)] * (y.ndim - 1) + [(radius, radius)]
+    padded = np.pad(y, pad, mode="edge")
+    return fftconvolve(padded, w.reshape((1,) * (y.ndim - 1) + (-1,)), mode="valid", axes=-1)
 
 
 def gaussian_transmission(wavelength_um, cutoff_um: float):
