@@ -39,7 +39,6 @@ HEAVY_FIRST = (  # the slow tier's longest tests, longest first (pytest --durati
     "test_machine_compare_writes_its_table_from_the_runs_numbers",
     "test_an_interrupted_study_resumes_without_repeating_or_losing_samples",
     "test_compare_runs_the_feedforward_on_every_test_and_the_coupling_on_the_circle",
-    "test_roughness_removes_each_profiles_own_mean",
     "test_the_smooth_drive_makes_every_move_monotone_within_its_band",
     "test_fit_md_validation_is_a_rerun_of_the_fitted_machine",
     "test_a_lost_scheduler_is_one_line_and_resume_runs_what_it_did_not_finish",
