@@ -3,6 +3,7 @@ its constructor, in ``update`` or ``reset``) is one error of that controller wit
 never the command's end with its code; a missing ``reset`` is no error, a raising one is one
 line; a real Ctrl-C arriving while its code runs still stops the command (130)."""
 
+import signal
 import sys
 import textwrap
 
@@ -129,7 +130,13 @@ def test_a_controller_without_reset_runs(laws):
 def test_a_real_ctrl_c_inside_user_code_is_still_ctrl_c(laws):
     """SIGINT sent to the process while the user's update runs: exit code 130, "interrupted"
     (the signal was received, so it is not the controller's own doing)."""
-    r = _run("laws:CtrlC")
+    # a shell that started the tests in the background may have set SIGINT to "ignored"
+    # (Python then installs no handler): give this process the terminal's Ctrl-C
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        r = _run("laws:CtrlC")
+    finally:
+        signal.signal(signal.SIGINT, old)
     assert r.returncode == 130, r.stderr
     assert r.stderr.strip().endswith("interrupted")
 
