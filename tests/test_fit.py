@@ -146,10 +146,11 @@ def test_bad_parameters_are_one_line_exit_2(tmp_path, params, message):
 @pytest.mark.slow
 def test_a_fit_that_does_not_converge_exits_3_with_its_report(tmp_path):
     """One evaluation for the joint refinement cannot converge: exit 3, FIT.md says so."""
-    fit = _log(tmp_path, "fit.csv", 7)
+    fit = _log(tmp_path, "fit.csv", 7, settings=COARSE)  # the exit code, whatever the physics
     out = tmp_path / "out"
     r = microlathe("fit", fit, "--params", "drive.command_gain_um", "--max-evaluations", "1",
-                   "--out", str(out), "--workers", "1", "--no-progress", check=False)
+                   "--out", str(out), "--workers", "1", "--no-progress",
+                   "--set", "sim.preset=coarse", check=False)
     assert r.returncode == 3, r.stderr
     assert "did not converge" in r.stderr
     assert re.search(r"did NOT converge", (out / "FIT.md").read_text())
