@@ -791,16 +791,23 @@ class Interpreter:
             self._spindle_now(line, 0.0 if op[0] == "spindle_stop"
                               else sign * state.rpm_at(pos[0]))
 
-    def _g33(self, line: Line, target: np.ndarray, col: int) -> None:
-        """G33: a move synchronised to the spindle, K a revolution."""
+    @staticmethod
+    def _pitch_k(line: Line, col: int, code: str, what: str) -> tuple[float, int]:
+        """A synchronised move's K (taken from the line) and its column: required, positive,
+        and with no F beside it (the feed is K a revolution)."""
         vals = line.vals
         if "K" not in vals:
-            raise line.err(col, "G33 needs K (the distance per revolution)")
+            raise line.err(col, f"{code} needs K ({what})")
         if "F" in vals:
-            raise line.err(vals["F"][1], "G33 takes no F: its feed is K a revolution")
+            raise line.err(vals["F"][1], f"{code} takes no F: its feed is K a revolution")
         k, kcol = vals.pop("K")
         if k <= 0:
-            raise line.err(kcol, f"G33 K must be positive, got {k:g}")
+            raise line.err(kcol, f"{code} K must be positive, got {k:g}")
+        return k, kcol
+
+    def _g33(self, line: Line, target: np.ndarray, col: int) -> None:
+        """G33: a move synchronised to the spindle, K a revolution."""
+        k, kcol = self._pitch_k(line, col, "G33", "the distance per revolution")
         line.pitch_um = abs(k) * self.state.unit_um()
         if self.state.comp is not None:
             raise line.err(col, "G33 with nose radius compensation on")
@@ -811,14 +818,8 @@ class Interpreter:
         """G33.1: rigid tapping along Z, K a revolution: in synchronised to the bottom, the
         spindle reversed, out synchronised to the start, the spindle's direction restored (as
         LinuxCNC's RIGID_TAP; the spindle follower times both by the measured spindle)."""
-        state, vals = self.state, line.vals
-        if "K" not in vals:
-            raise line.err(col, "G33.1 needs K (the tap's pitch, a revolution)")
-        if "F" in vals:
-            raise line.err(vals["F"][1], "G33.1 takes no F: its feed is K a revolution")
-        k, kcol = vals.pop("K")
-        if k <= 0:
-            raise line.err(kcol, f"G33.1 K must be positive, got {k:g}")
+        state = self.state
+        k, kcol = self._pitch_k(line, col, "G33.1", "the tap's pitch, a revolution")
         if state.comp is not None:
             raise line.err(col, "G33.1 with nose radius compensation on")
         if abs(target[0] - state.pos[0]) > 1e-9:
