@@ -117,13 +117,6 @@ def _why(err: OSError) -> str:
     return err.strerror or str(err)
 
 
-def write_text(path: Path | str, text: str) -> Path:
-    """Write ``text`` to ``path`` as :func:`open_new` opens it (no symbolic link followed)."""
-    fd = open_new(path)
-    with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-        f.write(text)
-    return Path(path)
-
 
 @contextlib.contextmanager
 def replacing(path: Path | str, mode: str = "w", **open_kwargs):

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from microlathe_sim.errors import MicrolatheError
-from microlathe_sim.files import kind, output_file, write_text
+from microlathe_sim.files import kind, output_file, replace_text
 from microlathe_sim.servo import dumps
 from microlathe_sim.study.analysis import analyse
 from microlathe_sim.study.plots import plot_grid, plot_indices
@@ -197,7 +197,7 @@ def _run_locked(spec: StudySpec, out_dir: Path, *, workers, dask, resume, progre
     # written only once every check has passed: a refused study leaves the folder as it was
     for name, text in (("spec.toml", spec.text), (MODEL_FILE, _digest(xml) + "\n")):
         if kind(out_dir / name) == "missing" or (out_dir / name).read_bytes() != text.encode():
-            write_text(out_dir / name, text)
+            replace_text(out_dir / name, text)
     todo = [i for i in range(len(rows)) if i not in done]
     wspec = spec.for_worker()
     executor = dask or LocalRunner(workers or default_workers())
@@ -249,7 +249,7 @@ def _run_locked(spec: StudySpec, out_dir: Path, *, workers, dask, resume, progre
                "wall_s": time.perf_counter() - t0, "indices": indices,
                "files": ["results.csv", "indices.csv", plot.name, *extra, "summary.json",
                          "spec.toml", MODEL_FILE]}
-    write_text(out_dir / "summary.json", dumps(summary, indent=2))
+    replace_text(out_dir / "summary.json", dumps(summary, indent=2))
     if rows and summary["samples_ok"] == 0:
         first = min(final.values(), key=lambda r: int(r["sample"]))
         raise StudyIncomplete(f"every sample failed ({len(final)} of {len(rows)}), the first "
