@@ -1067,21 +1067,20 @@ def write_recording(path: str | Path, runs: Sequence[RecordedRun], *,
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
     stream = rec.binary_stream()
     try:
-        with replacing(path, "wb") as f:
-            rec.send_blueprint(blueprint(runs, shared=shared, active_tab=active_tab),
-                               make_active=False, make_default=True)
-            for run in runs:
-                log_run(rec, run, magnification=shared.error_k, shared=shared)
-            groups: dict[str, list[RecordedRun]] = {}
-            for run in runs:
-                groups.setdefault(_group(run.prefix), []).append(run)
-            for group, members in groups.items():
-                rec.log(f"{group}/figures", rr.TextDocument(figures_text(members, shared),
-                                                            media_type="text/markdown"),
-                        static=True)
-            rec.flush()
-            rec.disconnect()
-            f.write(stream.read() or b"")  # read once: reads in pieces break the footer's CRC
+        rec.send_blueprint(blueprint(runs, shared=shared, active_tab=active_tab),
+                           make_active=False, make_default=True)
+        for run in runs:
+            log_run(rec, run, magnification=shared.error_k, shared=shared)
+        groups: dict[str, list[RecordedRun]] = {}
+        for run in runs:
+            groups.setdefault(_group(run.prefix), []).append(run)
+        for group, members in groups.items():
+            rec.log(f"{group}/figures", rr.TextDocument(figures_text(members, shared),
+                                                        media_type="text/markdown"),
+                    static=True)
+        rec.flush()
     finally:
-        rec.disconnect()
+        rec.disconnect()  # ends the stream (its footer)
+    with replacing(path, "wb") as f:
+        f.write(stream.read() or b"")  # read once: reads in pieces break the footer's CRC
     return path
