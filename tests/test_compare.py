@@ -101,6 +101,8 @@ def test_robustness_reports_the_worst_of_its_studys_own_results(tmp_path, machin
     assert spec.controller == "pi" and spec.method == "oat" and spec.trajectory == "linear"
     result["robustness"] = {"pi": out}
     assert f"| {figs[worst]:.3f} |" in render(result)
+    # the text names the figure of the tests studied, only those
+    assert "Figure: the linear test's maximum error after 0.1 s." in render(result)
 
 
 def test_the_nominal_of_a_two_axis_figure_is_the_runs_own():

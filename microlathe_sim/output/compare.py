@@ -59,6 +59,15 @@ def render(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+ROBUSTNESS_FIGURES = {
+    "linear": "the linear test's maximum error after 0.1 s",
+    "sine": "for the learning controllers the sine's last-period RMS",
+    "circle": "for the cross-coupled ones (two axes) the circle's last-period maximum radial "
+              "error",
+}
+"""What each test's robustness figure is (study.robustness.robustness_test picks the test)."""
+
+
 def render_robustness(result: dict) -> list[str]:
     """The worst case of each controller over the ranges, beside its nominal."""
     rob = result["robustness"]
@@ -68,10 +77,9 @@ def render_robustness(result: dict) -> list[str]:
              "0.15-0.35, the x plate's mass 10.5-22.5 g (x0.7-x1.5), PZT stiffness 5e6-2e7 N/m "
              "(x0.5-x2) and encoder noise 0-20 nm, three levels each (the middle one repeats "
              "the centre of the ranges with another noise seed) and the centre (13 samples). "
-             "Nominal: the shipped machine, the same test in the table above. Figure: the "
-             "linear test's maximum error after 0.1 s; for the learning controllers the sine's "
-             "last-period RMS; for the cross-coupled ones (two axes) the circle's last-period "
-             "maximum radial error.\n",
+             "Nominal: the shipped machine, the same test in the table above. Figure: "
+             + "; ".join(ROBUSTNESS_FIGURES.get(t, t) for t in
+                         dict.fromkeys(e["test"] for e in rob.values())) + ".\n",
              "| controller | figure | nominal [um] | centre [um] | worst [um] | worst / nominal "
              "| worst at | failed |",
              "|---|---|---|---|---|---|---|---|"]
