@@ -282,3 +282,27 @@ def test_a_cut_whose_folder_fails_at_the_end_is_saved_elsewhere(tmp_path, monkey
     rescued = _rescued_path(out.err)
     assert strict_loads((rescued / "machining.json").read_text())["ra_um"] == metrics["ra_um"]
     assert (rescued / "profile.png").stat().st_size > 0
+
+
+def test_a_morris_study_preloads_salib_while_ctrl_c_waits(tmp_path):
+    """SALib imports pandas (seconds in a fresh environment): for a Morris or Sobol spec it is
+    among the modules loaded while Ctrl-C is held back, for a grid it is not, and a FIFO named
+    as the spec is not opened (it would block before the command refuses it)."""
+    import os
+
+    from helpers import TINY_SPEC
+
+    from microlathe_sim.cli import COMMANDS, build_parser
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(TINY_SPEC)
+    grid = tmp_path / "g.toml"
+    grid.write_text(TINY_SPEC.replace('"morris"', '"grid"'))
+    fifo = tmp_path / "f.toml"
+    os.mkfifo(fifo)
+
+    def modules(path):
+        return COMMANDS["study"].modules(build_parser().parse_args(["study", str(path)]))
+
+    assert {"SALib.sample.morris", "SALib.analyze.morris"} <= set(modules(spec))
+    assert not any(m.startswith("SALib") for m in modules(grid) + modules(fifo))

@@ -255,6 +255,27 @@ def _compare_runs(machine, ctrls, results) -> list:
             for test in TESTS for c in ctrls if (test, c) in results]
 
 
+def _salib_modules(spec_path) -> list[str]:
+    """SALib's sampler and analysis for a Morris or Sobol spec (they import pandas: seconds in
+    a fresh environment, during which a Ctrl-C must find them loaded, not half imported); none
+    for another method or a spec that does not read (the command then says why)."""
+    import os
+    import tomllib
+
+    from microlathe_sim.files import kind
+
+    try:  # a regular file of spec size only (a FIFO would block; the command refuses both)
+        if kind(spec_path) != "file" or os.path.getsize(spec_path) > 1_000_000:
+            return []
+        with open(spec_path, "rb") as f:
+            method = tomllib.load(f).get("method")
+    except (OSError, ValueError, RecursionError):
+        return []
+    if method not in ("morris", "sobol"):
+        return []
+    return [f"SALib.sample.{method}", f"SALib.analyze.{method}"]
+
+
 def _study_arguments(p) -> None:
     p.add_argument("spec", metavar="SPEC.toml", help="the study spec (see studies/)")
     p.add_argument("--out", metavar="DIR", default=None,
@@ -349,4 +370,5 @@ STUDY = Command(
     outputs=("out",),
     preload=(*SIMULATION, *FIGURES, "microlathe_sim.study", "microlathe_sim.study.engine",
              "concurrent.futures.process"),
+    preload_more=lambda args: _salib_modules(args.spec),
     epilog=lambda: "Parameters, with their valid ranges: " + registry_help() + ".")
