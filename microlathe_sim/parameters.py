@@ -161,9 +161,14 @@ REGISTRY: dict[str, Param] = {p.name: p for p in [
            "than 1e8 steps, and a drive cycle's steps overflow MuJoCo's step count)"),
     _P("sim.preset", "machine", "preset", kind="str", lower=None,
        choices=("default", "reference", "coarse", "fast"),
-       doc="stepping: default (pre-sliding elements, Euler, 2.5 us), reference (the same at "
+       doc="stepping: default (pre-sliding elements, Euler, 2.5 us in the release, 5 us in the "
+           "cycle's other phases), reference (the same at "
            "0.625 us, converged), coarse (the same at 5 us), fast (rigid contacts, 10 us, "
            "PGS); each one's error in model/README.md"),
+    _P("sim.phase_strides", "machine", "phase_strides", kind="str", lower=None,
+       doc="the multiple of sim.timestep_s each of the drive cycle's 4 phases is stepped at, "
+           "e.g. 1,2,2,2 (the shipped: the release at the timestep, the rest at twice it); "
+           "1,1,1,1 steps every phase at the timestep"),
     _P("guide.presliding_um", "machine", "guide_presliding_um", lower_open=False, upper=20.0,
        doc="pre-sliding distance of the guide contacts at breakaway [um]; 0 = rigid Coulomb"),
     _P("guide.static_ratio", "machine", "guide_static_ratio", lower=1.0, lower_open=False,

@@ -47,6 +47,10 @@
     <numeric name="drive_command_gain_z_um" data="1.41"/> <!-- the same, z -->
     <numeric name="drive_command_latency_s" data="1.35e-3"/> <!-- encoder sample to cycle start -->
     <numeric name="drive_fine_threshold_um" data="0.4"/>  <!-- below: feed PZT alone -->
+    <!-- stepping (model/README.md, "Timestep and solver"): phase j of the drive cycle is
+         stepped at stride j x the timestep; the release (phase 0), where the clamping stage's
+         elements change state many times a cycle, at 2.5 us, the other three at 5 us -->
+    <numeric name="sim_phase_strides" data="1 2 2 2"/>
   </custom>
 
   <!-- the `default` preset (model/README.md, "Timestep and solver"): the pre-sliding elements'

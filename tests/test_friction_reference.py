@@ -112,16 +112,17 @@ def presliding():
 
 @pytest.mark.parametrize("axis", ["x", "z"])
 def test_the_pre_sliding_machine_steps_as_the_exact_maxwell_slip_law(presliding, axis):
-    """The shipped machine (2 elements per contact, the default preset): a full step within
-    0.7 % and a quarter step within 5 nm of the same law solved exactly (measured at the
-    2.604 um swing -0.61 % / -0.16 % full on x / z, +0.17 nm / 0.00 nm quarter at 2.5 us; the
-    error is first order in the timestep, -0.30 % at 1.25 us and -1.21 % at 5 us on x, so the
-    band is the shipped step's own error with a margin). Both directions: the reverse full step
-    is the forward one mirrored (the machine is symmetric along its axis)."""
+    """The shipped machine (2 elements per contact, the default preset: 2.5 us in the release,
+    5 us in the other phases): a full step within 0.3 % and a quarter step within 5 nm of the
+    same law solved exactly, issue 25's targets (measured at the 2.604 um swing -0.285 % /
+    -0.005 % full on x / z, +2.00 nm / 0.00 nm quarter; the error is first order in the
+    timestep, and stepping the release at 5 us too puts x at -0.48 %, beyond the band). Both
+    directions: the reverse full step is the forward one mirrored (the machine is symmetric
+    along its axis)."""
     design = design_axis(presliding, axis)
     assert design.presliding_m == pytest.approx(0.5e-6)
     full, move = simulated_step_um(presliding, axis, 1.0)
-    assert full == pytest.approx(presliding_mean_step_um(design, move, CYCLES, SKIP), rel=7e-3)
+    assert full == pytest.approx(presliding_mean_step_um(design, move, CYCLES, SKIP), rel=3e-3)
     back, _ = simulated_step_um(presliding, axis, -1.0)
     assert back == pytest.approx(-full, rel=1e-9)
     quarter, move_q = simulated_step_um(presliding, axis, 0.25)

@@ -132,10 +132,13 @@ def test_a_physics_trace_covers_its_window(tmp_path):
                "0.01:0.02")
     df = pd.read_csv(out, comment="#")
     assert list(df.columns) == list(PHYSICS_COLUMNS)
-    dt = trace.read_meta(out)["run"]["timestep_s"]
-    # one row per physics step of the 10 ms window (the bounds within a step)
-    assert abs(len(df) - 0.01 / dt) <= 1
-    assert 0.01 <= df["time_s"].min() and df["time_s"].max() <= 0.02 + dt
+    run = trace.read_meta(out)["run"]
+    dt, strides = run["timestep_s"], np.array(run["phase_strides"])
+    # one row per physics step of the 10 ms window (the bounds within a step), each step the
+    # timestep times its phase's stride
+    t = df["time_s"].to_numpy()
+    np.testing.assert_allclose(np.diff(t), dt * strides[df["phase"].to_numpy()[1:]], rtol=1e-6)
+    assert 0.01 <= t.min() < 0.01 + 2 * dt and 0.02 - 2 * dt < t.max() <= 0.02 + dt
     # at full stroke the drive steps every other cycle (a fine move fits between): the step
     # releases the clamp
     assert set(df["x_clamp_engaged"]) == {0, 1}

@@ -142,9 +142,14 @@ def test_result_arrays_have_servo_rate_shapes(machine):
     np.testing.assert_allclose(ax.reference_um, 100.0 * 0.005 * np.arange(n), rtol=1e-12)
     assert np.all(np.abs(ax.measured_um - ax.true_um) <= 0.0625 / 2 + 1e-9)
     tr = r.trace
-    steps = int(round(0.01 / machine.timestep_s))
-    assert tr.time_s.shape == (steps,)
-    np.testing.assert_allclose(np.diff(tr.time_s), machine.timestep_s, rtol=1e-6)
+    # one row per physics step: each step as long as its phase's stride makes it (the shipped
+    # 1,2,2,2: 2.5 us in the release, 5 us elsewhere), the rows spanning the 10 ms window
+    strides = np.array(machine.phase_strides)
+    assert tuple(strides) == (1, 2, 2, 2)
+    np.testing.assert_allclose(np.diff(tr.time_s), machine.timestep_s * strides[tr.phase[1:]],
+                               rtol=1e-6)
+    assert tr.time_s[0] - 0.01 <= 2 * machine.timestep_s
+    assert 0.02 - tr.time_s[-1] < 2 * machine.timestep_s
     # the clamp is released in phase 0 of a step cycle and engaged otherwise (a fine cycle,
     # every other one at full stroke): the flags are the clamping stage's friction MuJoCo
     # integrated with, not the plan's intention
@@ -182,12 +187,12 @@ def test_the_traced_feed_force_belongs_to_the_same_instant_as_the_positions(mach
             assert f == pytest.approx(d.actuator_force[machine.axis[a].feed_actuator],
                                       rel=1e-9, abs=1e-12)
     # the traced force, recomputed from the trace's own rows: MuJoCo updates positions with
-    # the new velocity, so v_k = (q_k - q_k-1) / dt, and F = k (ext - (main - stage)) - c v
+    # the new velocity, so v_k = (q_k - q_k-1) / h (h the step's length), and F = k (ext - (main - stage)) - c v
     act = machine.axis["x"].feed_actuator
     k_n, c = float(m.actuator_gainprm[act, 0]), -float(m.actuator_biasprm[act, 2])
     elong = (tr.main_um["x"] - tr.clamp_stage_um["x"]) * 1e-6
     force = k_n * (tr.extension_um["x"][1:] * 1e-6 - elong[1:]) \
-        - c * np.diff(elong) / machine.timestep_s
+        - c * np.diff(elong) / np.diff(tr.time_s)  # each step's own length (its stride)
     # 1e-6 N: float rounding of micrometre positions times 1e7 N/m; the force of the state
     # before the step (what mj_step leaves in actuator_force) is off by up to 0.3 N here
     np.testing.assert_allclose(tr.feed_force_n["x"][1:], force, rtol=0, atol=1e-6)

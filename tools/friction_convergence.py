@@ -10,10 +10,13 @@ quarter (its step is a few nanometres). ``--write`` puts the table into model/RE
 tests/test_friction_reference.py checks the default preset's row against its own run, and the
 presets' rows into README.md (its presets markers).
 
-    python tools/friction_convergence.py [--divisors 1 2 4] [--integrators] [--write]
+    python tools/friction_convergence.py [--divisors 1 2 4] [--integrators] [--strides]
+                                         [--write]
 
 ``--integrators`` adds a second table: the pre-sliding machine at 5 us under each of MuJoCo's
-integrators, full strokes (the choice of Euler, model/README.md).
+integrators, full strokes (the choice of Euler, model/README.md). ``--strides`` adds the phase
+strides (``sim.phase_strides``: each drive phase stepped at a multiple of the 2.5 us timestep)
+beside the elements' stick/slip changes per phase (the choice of the shipped 1,2,2,2).
 """
 
 from __future__ import annotations
@@ -36,6 +39,10 @@ README = ROOT / "model" / "README.md"
 MAIN_README = ROOT / "README.md"
 PRESET_NAMES = ("default", "reference", "coarse", "fast")
 INTEGRATORS = ("Euler", "implicitfast", "implicit", "discrete", "RK4")
+STRIDES = ("1,1,1,1", "2,2,2,2", "2,1,1,1", "1,2,1,1", "1,1,2,1", "1,1,1,2", "1,2,2,2")
+"""The phase strides compared (``--strides``): every phase at 2.5 us, every one at 5 us, one
+phase at a time at 5 us, and the shipped (the release at 2.5 us, the rest at 5 us)."""
+SHIPPED_STRIDES = "1,2,2,2"
 
 
 def row(machine: Machine, rigid: bool, cache: dict) -> list[str]:
@@ -75,9 +82,11 @@ def table(divisors) -> list[str]:
     for rigid in (True, False):
         name = "rigid" if rigid else "pre-sliding"
         for n in divisors:
+            # an explicit timestep steps every phase at it (no phase strides)
             params = MachineParams(pzt_hysteresis=False, timestep_s=shipped_dt / n,
                                    **({"guide_presliding_um": 0.0} if rigid else {}))
-            label = f"{name}, {shipped_dt / n * 1e6:g} us" + (" (shipped)" if n == 1 else "")
+            label = f"{name}, {shipped_dt / n * 1e6:g} us" + (
+                " (shipped)" if n == 1 and rigid else " every phase" if not rigid else "")
             lines.append(f"| {label} | " + " | ".join(row(Machine.load(params=params), rigid,
                                                           cache)) + " |")
             print(lines[-1], flush=True)
@@ -85,12 +94,100 @@ def table(divisors) -> list[str]:
         machine = Machine.load(params=MachineParams(pzt_hysteresis=False, preset=preset))
         rigid = machine.design.guide_presliding_m == 0
         label = (f"preset {preset} ({'rigid' if rigid else 'pre-sliding'}, "
-                 f"{machine.timestep_s * 1e6:g} us)")
+                 f"{_stepping(machine)})")
         lines.append(f"| {label} | " + " | ".join(row(machine, rigid, cache)) + " |")
         print(lines[-1], flush=True)
     exact = [f"{a} {f:g}: {cache[(False, a, f)]:.5f}" for a, f in CASES]
     lines += ["", "Exact Maxwell-slip steps [um], 20 cycles after the first 4: "
               + ", ".join(exact) + "."]
+    return lines
+
+
+def _stepping(machine: Machine) -> str:
+    """The machine's steps in words: "5 us", or "2.5 us release, 5 us other phases"."""
+    dt = machine.timestep_s * 1e6
+    steps = [f * dt for f in machine.phase_strides]
+    if len(set(steps)) == 1:
+        return f"{steps[0]:g} us"
+    others = (f"{steps[1]:g} us" if len(set(steps[1:])) == 1
+              else "/".join(f"{h:g}" for h in steps[1:]) + " us")
+    return f"{steps[0]:g} us release, {others} other phases"
+
+
+def transitions(machine: Machine, axis: str, cycles: int = 20) -> list[int]:
+    """Stick/slip changes of the axis's pre-sliding elements in each drive phase over
+    ``cycles`` full-stroke cycles: the elements' anchors (``mjData.plastic``) stepped one
+    timestep at a time, each phase's drive set as the servo loop sets it."""
+    import mujoco
+    import numpy as np
+
+    from microlathe_sim import RunConfig
+    from microlathe_sim.machine.drive import StepFeedDrive
+    from microlathe_sim.servo import full_stroke_command
+
+    m, d = machine.model, mujoco.MjData(machine.model)
+    mujoco.mj_forward(m, d)
+    cfg = RunConfig(duration_s=cycles * machine.cycle_period_s, hysteresis=False,
+                    command_latency_s=0.0, drive_sequence="threshold")
+    res = cfg.resolve(machine)
+    drive = StepFeedDrive(machine.design, phase_s=machine.cycle_period_s / 4,
+                          command_gain_um=res.command_gain_um,
+                          fine_threshold_um=res.fine_threshold_um, hysteresis=False,
+                          sequence="threshold")
+    ids = machine.axis[axis]
+    plastic = np.array([m.tendon_plasticadr[i] for i in
+                        (*ids.main_friction.tendons, *ids.clamp_friction.tendons)])
+    on, off = machine.design.clamp_engaged_friction_n, machine.design.clamp_released_friction_n
+    counts, before, slipping = [0, 0, 0, 0], d.plastic[plastic].copy(), None
+    u = full_stroke_command(machine, cfg)
+    for _ in range(cycles):
+        plan = drive.plan(u)  # the drive keeps its extension from cycle to cycle
+        for j in range(4):
+            d.ctrl[ids.feed_actuator] = plan.rates_m_s[j]
+            ids.clamp_friction.write(m, on if plan.clamp[j] else off)
+            for _ in range(machine.steps_per_phase):
+                mujoco.mj_step(m, d)
+                now = d.plastic[plastic].copy()
+                slips = np.abs(now - before) > 1e-16
+                if slipping is not None:
+                    counts[j] += int(np.count_nonzero(slips != slipping))
+                before, slipping = now, slips
+    return counts
+
+
+def stride_table(cache: dict | None = None) -> list[str]:
+    """Full and quarter strokes of the pre-sliding machine under each of :data:`STRIDES`."""
+    cache = {} if cache is None else cache
+    lines = ["| `sim.phase_strides` (x 2.5 us unless said) | physics steps a cycle | x, 1/4 stroke | "
+             "x, full | z, 1/4 | z, full |", "|---|---|---|---|---|---|"]
+    shipped_dt = Machine.load().timestep_s
+    # the strides, then the shipped ones on finer timesteps (their convergence)
+    for strides, n in [*((s, 1) for s in STRIDES), (SHIPPED_STRIDES, 2), (SHIPPED_STRIDES, 4)]:
+        machine = Machine.load(params=MachineParams(pzt_hysteresis=False, phase_strides=strides,
+                                                    timestep_s=shipped_dt / n))
+        cells = []
+        for axis in ("x", "z"):
+            for fraction in (0.25, 1.0):
+                step, move = simulated_step_um(machine, axis, fraction)
+                key = (False, axis, fraction)
+                if key not in cache:
+                    cache[key] = presliding_mean_step_um(design_axis(machine, axis), move,
+                                                         CYCLES, SKIP)
+                ref = cache[key]
+                cells.append(f"{(step - ref) * 1e3:+.2f} nm" if fraction < 0.5
+                             else f"{(step / ref - 1) * 100:+.3f} %")
+        label = (f"{strides} (shipped)" if strides == SHIPPED_STRIDES and n == 1 else strides
+                 if n == 1 else f"{strides} x {shipped_dt / n * 1e6:g} us")
+        lines.append(f"| {label} | {machine.physics_steps_per_cycle()} | "
+                     + " | ".join(cells) + " |")
+        print(lines[-1], flush=True)
+    fine = Machine.load(params=MachineParams(pzt_hysteresis=False, phase_strides="1,1,1,1"))
+    counts = {a: transitions(fine, a) for a in ("x", "z")}
+    lines += ["", "Stick/slip changes of the axis's elements (main slide and clamping stage) "
+              "in each phase, 20 full-stroke cycles at 2.5 us: "
+              + "; ".join(f"{a}: " + ", ".join(f"phase {j} {c}" for j, c in enumerate(counts[a]))
+                          for a in ("x", "z")) + "."]
+    print(lines[-1], flush=True)
     return lines
 
 
@@ -121,17 +218,25 @@ def main() -> None:
     p.add_argument("--divisors", type=int, nargs="+", default=[1, 2, 4])
     p.add_argument("--integrators", action="store_true",
                    help="also compare MuJoCo's integrators on the pre-sliding machine at 5 us")
+    p.add_argument("--strides", action="store_true",
+                   help="also compare phase strides (sim.phase_strides) and count the "
+                        "elements' stick/slip changes per phase")
     p.add_argument("--write", action="store_true",
                    help="write the table into model/README.md between its markers")
     args = p.parse_args()
     lines = table(args.divisors)
     print("\n".join(lines[-2:]))
     integrators = integrator_table() if args.integrators else None
+    strides = stride_table() if args.strides else None
     if args.write:
-        writer = "python tools/friction_convergence.py --write"
+        writer = ("python tools/friction_convergence.py"
+                  + (" --integrators" if integrators else "")
+                  + (" --strides" if strides else "") + " --write")
         write_block(README, "friction_convergence", lines, writer)
         if integrators:
             write_block(README, "friction_integrators", integrators, writer)
+        if strides:
+            write_block(README, "friction_strides", strides, writer)
         write_block(MAIN_README, "presets", preset_table(lines), writer)
         print(f"wrote {README}, {MAIN_README}")
 

@@ -49,6 +49,7 @@ def feed(machine, config: RunConfig, axis: str, *, stroke: float = 1.0,
         "wall_s": result.wall_s,
         "rtf": result.rtf,
         "timestep_s": result.timestep_s,
+        "phase_strides": list(result.phase_strides),
     }, result
 
 
@@ -97,5 +98,5 @@ def hold(machine, config: RunConfig, axis: str, plan: HoldPlan) -> tuple[dict, R
     out["drift_nm"] = out[f"drift_nm_{axis}"]
     out["hold_s"] = float(result.time_s[-1] - result.time_s[start])
     out.update(sim_s=result.sim_s, wall_s=result.wall_s, rtf=result.rtf,
-               timestep_s=result.timestep_s)
+               timestep_s=result.timestep_s, phase_strides=list(result.phase_strides))
     return out, result

@@ -71,8 +71,12 @@ class MachineParams:
         guide_presliding_law: the pre-sliding curve's form (``guide.presliding_law``,
             :data:`~microlathe_sim.machine.friction.PRESLIDING_LAWS`); ``None`` = ``maxwell2``.
         preset: ``sim.preset``, the stepping choices (:data:`PRESETS`): ``default``,
-            ``reference``, ``coarse`` or ``fast``; ``timestep_s`` and ``guide_presliding_um``
-            override it.
+            ``reference``, ``coarse`` or ``fast``; ``timestep_s``, ``guide_presliding_um``
+            and ``phase_strides`` override it.
+        phase_strides: ``sim.phase_strides``, the multiple of ``timestep_s`` each of the drive
+            cycle's four phases is stepped at (:data:`PHASE_STRIDES_NUMERIC`), as 4 whole
+            numbers or their text ``"1,2,2,2"``; ``None`` = the model's (or the preset's), or
+            every phase at ``timestep_s`` when that is given.
     """
 
     guide_friction: float | None = None
@@ -92,8 +96,11 @@ class MachineParams:
     guide_stribeck_velocity_mm_s: float | None = None
     guide_presliding_law: str | None = None
     preset: str = "default"
+    phase_strides: tuple[int, ...] | str | None = None
 
     def __post_init__(self) -> None:
+        if self.phase_strides is not None:
+            object.__setattr__(self, "phase_strides", parse_strides(self.phase_strides))
         if self.guide_presliding_law not in (None, *PRESLIDING_LAWS):
             raise ModelError(f"parameter guide_presliding_law must be one of "
                              f"{', '.join(PRESLIDING_LAWS)}, got {self.guide_presliding_law!r}")
@@ -116,17 +123,41 @@ class MachineParams:
 
 PRESETS = {
     "default": {},
-    "reference": {"timestep_s": 0.625e-6},
-    "coarse": {"timestep_s": 5e-6},
+    "reference": {"timestep_s": 0.625e-6, "phase_strides": (1, 1, 1, 1)},
+    "coarse": {"timestep_s": 5e-6, "phase_strides": (1, 1, 1, 1)},
     "fast": {"timestep_s": 1e-5, "guide_presliding_um": 0.0, "solver": "PGS",
-             "integrator": "implicitfast"},
+             "integrator": "implicitfast", "phase_strides": (1, 1, 1, 1)},
 }
 """``sim.preset``: the stepping choices a user makes knowingly (model/README.md, "Timestep and
 solver", has each one's measured error). ``default``: the MJCF's own (pre-sliding elements,
-Euler, 2.5 us); ``reference``: the same law at dt/4 (converged, 4 times the steps); ``coarse``:
-the same law at 5 us (half the steps, about twice the error); ``fast``: rigid Coulomb contacts at
+Euler, 2.5 us in the release and 5 us in the other phases: its phase strides); ``reference``:
+the same law at 0.625 us in every phase (converged); ``coarse``: the same law at 5 us in every
+phase (the release's error doubled); ``fast``: rigid Coulomb contacts at
 10 us with PGS, for exploratory studies. A setting given explicitly
-(``sim.timestep_s``, ``guide.presliding_um``) overrides the preset's."""
+(``sim.timestep_s``, ``guide.presliding_um``, ``sim.phase_strides``) overrides the preset's."""
+
+PHASE_STRIDES_NUMERIC = "sim_phase_strides"
+"""The model file's ``<numeric>`` of the phase strides: phase j of the drive cycle is stepped at
+stride[j] x the timestep (model/README.md, "Timestep and solver": the shipped 1 2 2 2 steps the
+release, where the clamping stage's elements change state many times a cycle, at 2.5 us and the
+other three phases at 5 us). Absent: every phase at the timestep."""
+
+MAX_STRIDED_STEP_S = 2.5e-5
+"""The longest step a stride may make [s]: ``sim.timestep_s``'s own bound (the feed PZT's
+explicit stiffness diverges at 5e-5 s)."""
+
+
+def parse_strides(value) -> tuple[int, ...]:
+    """Four phase strides from ``value`` (4 whole numbers >= 1, or their text "1,2,2,2")."""
+    items = value.replace(",", " ").split() if isinstance(value, str) else list(value)
+    try:
+        numbers = [float(v) for v in items]
+    except (TypeError, ValueError):
+        numbers = []
+    if len(numbers) != 4 or any(not n.is_integer() or n < 1 for n in numbers):
+        raise ModelError(f"sim.phase_strides must be 4 whole numbers >= 1, one a phase "
+                         f"of the drive cycle (e.g. 1,2,2,2), got {value!r}")
+    return tuple(int(n) for n in numbers)
 
 
 RIGID_INTEGRATOR = "implicitfast"
@@ -215,6 +246,41 @@ _OPTIONAL_NUMERICS = {  # absent from a model file: rigid Coulomb contacts, stat
 }
 
 
+def _phase_strides(spec, params: MachineParams, given: MachineParams, values: dict,
+                   where: str) -> tuple[int, ...]:
+    """The phase strides of this machine, written into the spec (a worker's rebuild from the
+    XML steps alike). A timestep given (``sim.timestep_s``) without strides steps every phase
+    at it. Rigid contacts step every phase at the timestep: their friction rows' time constant
+    is 2 timesteps, which a longer step would halve."""
+    num = spec.numeric(PHASE_STRIDES_NUMERIC)
+    if params.phase_strides is not None:
+        strides = params.phase_strides
+    elif num is not None and given.timestep_s is None:
+        strides = parse_strides(list(num.data))
+    else:
+        strides = (1, 1, 1, 1)
+    if values["guide_presliding_m"] == 0 and strides != (1, 1, 1, 1):
+        if given.phase_strides is not None:
+            raise ModelError(f"sim.phase_strides={','.join(map(str, strides))} needs "
+                             "pre-sliding contacts (guide.presliding_um > 0): rigid contacts' "
+                             "friction rows follow the timestep; use sim.timestep_s")
+        strides = (1, 1, 1, 1)
+    n = round(0.25 / values["cycle_hz"] / spec.option.timestep)
+    for j, f in enumerate(strides):
+        if f * spec.option.timestep > MAX_STRIDED_STEP_S * (1 + 1e-9):
+            raise ModelError(f"{where}: sim.phase_strides: phase {j}'s stride {f} makes "
+                             f"steps of {f * spec.option.timestep:g} s, above "
+                             f"{MAX_STRIDED_STEP_S:g} s (the feed PZT diverges at 5e-05 s)")
+        if n % f:
+            raise ModelError(f"{where}: sim.phase_strides: phase {j}'s stride {f} does "
+                             f"not divide the phase's {n} timesteps of {spec.option.timestep:g} s")
+    if num is None:
+        spec.add_numeric(name=PHASE_STRIDES_NUMERIC, data=[float(f) for f in strides])
+    else:
+        num.data = [float(f) for f in strides]
+    return strides
+
+
 def _one_line(err: Exception) -> str:
     """MuJoCo's multi-line parse message as one line, with its line number as 'line N'."""
     text = "; ".join(line.strip() for line in str(err).splitlines() if line.strip())
@@ -230,8 +296,10 @@ class Machine:
     """
 
     def __init__(self, model: mujoco.MjModel, design: Design, params: MachineParams,
-                 xml: str, path: Path | None) -> None:
+                 xml: str, path: Path | None, phase_strides: tuple[int, ...] = (1, 1, 1, 1)
+                 ) -> None:
         self.model = model
+        self.phase_strides = tuple(phase_strides)
         self.design = design
         self.params = params
         self.xml = xml
@@ -277,7 +345,8 @@ class Machine:
         given = params
         params = dataclasses.replace(params, **{
             k: v for k, v in preset.items()
-            if k in ("timestep_s", "guide_presliding_um") and getattr(params, k) is None})
+            if k in ("timestep_s", "guide_presliding_um", "phase_strides")
+            and getattr(params, k) is None})
         integrator = preset.get("integrator")
         if "solver" in preset:
             spec.option.solver = getattr(mujoco.mjtSolver, f"mjSOL_{preset['solver'].upper()}")
@@ -358,6 +427,7 @@ class Machine:
             raise ModelError(
                 f"timestep {spec.option.timestep:g} s does not divide the cycle's quarter period "
                 f"{quarter:g} s")
+        strides = _phase_strides(spec, params, given, values, where)
         if integrator is None and values["guide_presliding_m"] == 0:
             integrator = RIGID_INTEGRATOR
         if integrator is not None:
@@ -378,7 +448,7 @@ class Machine:
                 if model.dof_frictionloss[model.jnt_dofadr[model.joint(n).id]] > 0]
         exact_friction_rows(model, dofs)
         design = Design(pzt_stiffness_n_per_m=stiffness, guide_presliding_law=law, **values)
-        return cls(model, design, given, xml, path)
+        return cls(model, design, given, xml, path, strides)
 
     # -- lookup -------------------------------------------------------------------------------
     def _id(self, kind: mujoco.mjtObj, name: str) -> int:
@@ -428,7 +498,13 @@ class Machine:
 
     @property
     def steps_per_phase(self) -> int:
+        """Timesteps in one phase of the drive cycle (a phase of stride f takes 1/f of them,
+        each f timesteps long)."""
         return int(round(0.25 * self.cycle_period_s / self.timestep_s))
+
+    def physics_steps_per_cycle(self) -> int:
+        """The physics steps of one drive cycle, strides counted."""
+        return sum(self.steps_per_phase // f for f in self.phase_strides)
 
     def total_mass_kg(self) -> float:
         return float(np.sum(self.model.body_mass))

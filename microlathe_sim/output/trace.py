@@ -145,6 +145,7 @@ def run_info(result: RunResult) -> dict:
     """What a trace's metadata records of the run itself."""
     meta = result.meta
     return {"servo_period_s": result.servo_period_s, "timestep_s": result.timestep_s,
+            "phase_strides": list(result.phase_strides),
             "sim_s": result.sim_s, "samples": int(result.time_s.size),
             "encoder_count_um": meta.get("encoder_count_um"),
             "command_limit": meta.get("command_limit"),

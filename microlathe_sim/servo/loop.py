@@ -505,19 +505,31 @@ class ServoLoop:
                 process.after(m, d)
 
     def _physics(self, nstep: int, phase: int, tracing: bool):
-        """``nstep`` physics steps: one native call, or step by step when the trace records
-        or the Stribeck mode sets the friction before each step (yielded, as
-        :meth:`advance_steps`)."""
+        """``nstep`` timesteps of physics in ``phase``: one native call, or step by step when
+        the trace records or the Stribeck mode sets the friction before each step (yielded, as
+        :meth:`advance_steps`). A phase of stride f (``Machine.phase_strides``) takes them as
+        nstep // f steps f timesteps long (the model's timestep set for them), then the
+        remainder at the timestep: the same span of time."""
         m, d, stribeck = self.machine.model, self.data, self._stribeck
-        if stribeck is None and not tracing:
-            yield nstep
-            return
-        for _ in range(nstep):
-            if stribeck is not None:
-                stribeck.update(m, d)
-            yield 1
-            if tracing:
-                self._tracer.record(m, d, phase)
+        f = self.machine.phase_strides[phase]
+        long_steps, rest = divmod(nstep, f) if f > 1 else (0, nstep)
+        dt = m.opt.timestep
+        try:
+            for count, step_s in ((long_steps, f * dt), (rest, dt)):
+                if count == 0:
+                    continue
+                m.opt.timestep = step_s
+                if stribeck is None and not tracing:
+                    yield count
+                    continue
+                for _ in range(count):
+                    if stribeck is not None:
+                        stribeck.update(m, d)
+                    yield 1
+                    if tracing:
+                        self._tracer.record(m, d, phase)
+        finally:
+            m.opt.timestep = dt
 
     def _close(self) -> None:
         """Restore the model's clamp friction and idle the PZTs (the run is over)."""
@@ -552,6 +564,7 @@ class ServoLoop:
         return RunResult(time_s=t, axes=axes, spindle_speed_rad_s=self._speed[:n],
                          qpos=self._qpos[:n], sim_s=max(n - 1, 0) * cfg.servo_period_s,
                          wall_s=self._wall, timestep_s=self.machine.timestep_s,
+                         phase_strides=self.machine.phase_strides,
                          servo_period_s=cfg.servo_period_s,
                          trace=self._tracer.result() if self._tracer else None,
                          meta={"controllers": sorted(self.controllers),

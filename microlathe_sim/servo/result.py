@@ -62,6 +62,8 @@ class RunResult:
     servo_period_s: float
     trace: CycleTrace | None = None
     meta: dict = field(default_factory=dict)
+    phase_strides: tuple[int, ...] = (1, 1, 1, 1)
+    """Each drive phase's physics step in timesteps (``Machine.phase_strides``)."""
 
     @property
     def rtf(self) -> float:
