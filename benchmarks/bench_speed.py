@@ -56,9 +56,12 @@ loop = ServoLoop(machine, cfg)
 c0, w0 = time.process_time(), time.perf_counter()
 r = loop.run({"x": OpenLoop(command=u), "z": OpenLoop(command=-u)})
 wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+strides = getattr(machine, "phase_strides", (1, 1, 1, 1))  # the baseline has none
 out = {"rtf": r.sim_s / wall, "cpu_per_sim_s": cpu / r.sim_s, "timestep_s": machine.timestep_s,
-       "nv": machine.model.nv}
-if len(sys.argv) > 2:  # the bare native replay of the same motion, one call per phase
+       "nv": machine.model.nv,
+       "steps_per_cycle": sum(machine.steps_per_phase // f for f in strides)}
+if len(sys.argv) > 2:  # the bare native replay of the same motion, one call per phase at
+    # the phase's stride
     from microlathe_sim.machine.drive import StepFeedDrive
     m, d = machine.model, mujoco.MjData(machine.model)
     mujoco.mj_forward(m, d)
@@ -73,17 +76,20 @@ if len(sys.argv) > 2:  # the bare native replay of the same motion, one call per
     plans = [{a: drives[a].plan(s * u) for a, s in (("x", 1), ("z", -1))} for _ in range(cycles)]
     on, off = machine.design.clamp_engaged_friction_n, machine.design.clamp_released_friction_n
     d.ctrl[machine.spindle_actuator] = machine.design.spindle_voltage_v
-    n = machine.steps_per_phase
+    n, dt = machine.steps_per_phase, m.opt.timestep
     w0 = time.perf_counter()
     for p in plans:
         for j in range(4):
             for a in ("x", "z"):
                 d.ctrl[ids[a].feed_actuator] = p[a].rates_m_s[j]
                 ids[a].clamp_friction.write(m, on if p[a].clamp[j] else off)
-            mujoco.mj_step(m, d, nstep=n)
+            m.opt.timestep = strides[j] * dt
+            mujoco.mj_step(m, d, nstep=n // strides[j])
+    m.opt.timestep = dt
     out["bare_replay_rtf"] = cycles * machine.cycle_period_s / (time.perf_counter() - w0)
     # MuJoCo's own floor: a chain of as many slide joints as the machine has dofs, no geom, no
-    # tendon, no actuator, at the same timestep and integrator: what any model of this size costs
+    # tendon, no actuator, as many steps of the same integrator: what any model of this size
+    # costs
     chain = "".join(f'<body><joint type="slide" axis="1 0 0"/><inertial pos="0 0 0" '
                     f'mass="0.01" diaginertia="1e-6 1e-6 1e-6"/>' for _ in range(m.nv))
     bare = mujoco.MjModel.from_xml_string(
@@ -91,10 +97,10 @@ if len(sys.argv) > 2:  # the bare native replay of the same motion, one call per
         + "</body>" * m.nv + "</worldbody></mujoco>")
     bare.opt.integrator = m.opt.integrator
     bd = mujoco.MjData(bare)
-    steps = cycles * 4 * n
+    steps = cycles * out["steps_per_cycle"]
     w0 = time.perf_counter()
     mujoco.mj_step(bare, bd, nstep=steps)
-    out["floor_rtf"] = steps * m.opt.timestep / (time.perf_counter() - w0)
+    out["floor_rtf"] = cycles * machine.cycle_period_s / (time.perf_counter() - w0)
 print(json.dumps(out))
 """
 
@@ -118,6 +124,14 @@ def wall(tree: Path, *args: str) -> float:
     if out.returncode != 0:
         raise SystemExit(f"microlathe {' '.join(args)} in {tree} failed: {out.stderr.strip()}")
     return time.perf_counter() - t0
+
+
+def _strides() -> str:
+    """Today's phase strides, as sim.phase_strides writes them."""
+    sys.path.insert(0, str(ROOT))
+    from microlathe_sim import Machine
+
+    return ",".join(map(str, Machine.load().phase_strides))
 
 
 def main() -> None:
@@ -185,7 +199,10 @@ def main() -> None:
              f"{args.baseline_rev} (pad bodies, 5 us) against today, medians of {args.repeat} "
              f"interleaved runs, {args.duration:g} s simulated, both axes at full stroke:", "",
              "| | baseline | today |", "|---|---|---|",
-             f"| timestep | {b['timestep_s'] * 1e6:g} us | {t['timestep_s'] * 1e6:g} us |",
+             f"| timestep | {b['timestep_s'] * 1e6:g} us | {t['timestep_s'] * 1e6:g} us "
+             f"(phase strides {_strides()}) |",
+             f"| physics steps a drive cycle | {b['steps_per_cycle']:.0f} | "
+             f"{t['steps_per_cycle']:.0f} |",
              f"| nv | {b['nv']:.0f} | {t['nv']:.0f} |",
              f"| servo RTF | {b['rtf']:.3f} | {t['rtf']:.3f} |",
              f"| CPU s per simulated s | {b['cpu_per_sim_s']:.3f} | {t['cpu_per_sim_s']:.3f} |",
@@ -203,8 +220,8 @@ def main() -> None:
               f"{summary['cpu_ratio']:.2f}x); today's servo loop runs at "
               f"{summary['servo_over_bare_replay']:.3f} of its bare native replay (RTF "
               f"{t['bare_replay_rtf']:.3f}), and at {summary['servo_over_floor']:.3f} of "
-              f"MuJoCo's own floor at its timestep (a bare chain of {t['nv']:.0f} slide joints, "
-              f"no geom, tendon or actuator: RTF {t['floor_rtf']:.3f})."]
+              f"MuJoCo's own floor for as many steps (a bare chain of {t['nv']:.0f} slide "
+              f"joints, no geom, tendon or actuator: RTF {t['floor_rtf']:.3f})."]
     print("\n".join(lines))
     if args.write:
         sys.path.insert(0, str(ROOT / "tools"))

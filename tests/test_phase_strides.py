@@ -43,7 +43,8 @@ def test_the_shipped_model_steps_the_release_finely_and_the_rest_at_twice_the_ti
 
 def _replay(machine: Machine, u: float, cycles: int) -> tuple[np.ndarray, float]:
     """The open-loop run of ``u`` on x (and -u on z), no latency, the spindle at its nominal
-    voltage: each phase's PZT rate and clamp friction written, the model's timestep set to the phase's stride, one mj_step call."""
+    voltage: each phase's PZT rate and clamp friction written, the model's timestep set to
+    the phase's stride, one mj_step call."""
     m = machine.model
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)

@@ -187,7 +187,8 @@ def test_the_traced_feed_force_belongs_to_the_same_instant_as_the_positions(mach
             assert f == pytest.approx(d.actuator_force[machine.axis[a].feed_actuator],
                                       rel=1e-9, abs=1e-12)
     # the traced force, recomputed from the trace's own rows: MuJoCo updates positions with
-    # the new velocity, so v_k = (q_k - q_k-1) / h (h the step's length), and F = k (ext - (main - stage)) - c v
+    # the new velocity, so v_k = (q_k - q_k-1) / h (h the step's length), and
+    # F = k (ext - (main - stage)) - c v
     act = machine.axis["x"].feed_actuator
     k_n, c = float(m.actuator_gainprm[act, 0]), -float(m.actuator_biasprm[act, 2])
     elong = (tr.main_um["x"] - tr.clamp_stage_um["x"]) * 1e-6

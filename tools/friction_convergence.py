@@ -158,8 +158,8 @@ def transitions(machine: Machine, axis: str, cycles: int = 20) -> list[int]:
 def stride_table(cache: dict | None = None) -> list[str]:
     """Full and quarter strokes of the pre-sliding machine under each of :data:`STRIDES`."""
     cache = {} if cache is None else cache
-    lines = ["| `sim.phase_strides` (x 2.5 us unless said) | physics steps a cycle | x, 1/4 stroke | "
-             "x, full | z, 1/4 | z, full |", "|---|---|---|---|---|---|"]
+    lines = ["| `sim.phase_strides` (x 2.5 us unless said) | physics steps a cycle | "
+             "x, 1/4 stroke | x, full | z, 1/4 | z, full |", "|---|---|---|---|---|---|"]
     shipped_dt = Machine.load().timestep_s
     # the strides, then the shipped ones on finer timesteps (their convergence)
     for strides, n in [*((s, 1) for s in STRIDES), (SHIPPED_STRIDES, 2), (SHIPPED_STRIDES, 4)]:
