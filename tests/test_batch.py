@@ -129,6 +129,38 @@ def test_a_pool_runs_tasks_in_batches_and_returns_each_tasks_result_under_its_ke
     assert steps == [k for k, _ in tasks]  # one progress step per task
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_jobs_give_each_result_when_asked_and_all_of_them_in_the_order_submitted(workers):
+    """Jobs (reproduce's stages): a result waits only for what it needs; tasks submitted
+    after a result was taken still run; every task's result under its key, in order; a
+    task's error reaches the caller. Checked against the arithmetic itself."""
+    import operator
+
+    from microlathe_sim.experiments.parallel import Jobs, TaskPool
+
+    steps = []
+
+    class Seen:
+        def step(self, label):
+            steps.append(label)
+
+    with TaskPool(workers) as pool:
+        jobs = Jobs(pool, Seen())
+        jobs.submit(pow, [("a", (2, 10)), ("b", (3, 3))])
+        jobs.submit_batched(_square_all, [(f"s{i}", (i,)) for i in range(5)], size=2)
+        assert jobs.result("a") == 1024
+        jobs.submit(operator.add, [("c", (jobs.result("b"), 1))])  # a later stage
+        got = jobs.all()
+        assert got == {"a": 1024, "b": 27, **{f"s{i}": i * i for i in range(5)}, "c": 28}
+        assert list(got) == ["a", "b", *(f"s{i}" for i in range(5)), "c"]
+        assert sorted(steps) == sorted(got)  # one progress step per task
+        with pytest.raises(ZeroDivisionError):
+            jobs.submit(operator.truediv, [("bad", (1, 0))])
+            jobs.result("bad")
+        with pytest.raises(KeyError, match="no task 'never'"):
+            jobs.result("never")
+
+
 def test_run_trajectories_gives_what_run_trajectory_gives():
     """The batched experiments (compare, reproduce, studies) equal the single runs: same
     metrics to the last digit."""

@@ -162,3 +162,64 @@ class TaskPool:
             for (key, _), result in zip(c, got[k], strict=True):
                 out[key] = result
         return {key: out[key] for key, _ in tasks}
+
+
+class Jobs:
+    """Tasks on a :class:`TaskPool` submitted as soon as their arguments are known and
+    collected when needed: a stage that needs only some results waits for those alone while
+    the workers go on with the rest (``reproduce``: the runs that follow the identification,
+    the scan's best wn's runs while the other runs go on). The pool takes tasks in the order
+    submitted. With ``workers <= 1`` each task runs when submitted, in this process."""
+
+    def __init__(self, pool: TaskPool, progress: Progress | None = None) -> None:
+        self.pool = pool
+        self.progress = progress
+        self._pending: dict[Any, list[tuple[str, Any]]] = {}  # future: [(key, chunk position)]
+        self._done: dict[str, Any] = {}
+        self._order: list[str] = []
+
+    def submit(self, fn: Callable[..., Any], tasks: Iterable[tuple[str, tuple]]) -> None:
+        """``fn(*args)`` for each ``(key, args)``."""
+        for key, args in tasks:
+            self._order.append(key)
+            self._start(fn, args, [(key, None)])
+
+    def submit_batched(self, fn_many: Callable[[list], list], tasks: Iterable[tuple[str, tuple]],
+                       size: int = BATCH_RUNS) -> None:
+        """As :meth:`TaskPool.run_batched`: ``size`` tasks to a call of ``fn_many``."""
+        tasks = list(tasks)
+        size = max(1, min(size, -(-len(tasks) // self.pool.workers)))
+        for i in range(0, len(tasks), size):
+            chunk = tasks[i:i + size]
+            self._order += [key for key, _ in chunk]
+            self._start(fn_many, ([a for _, a in chunk],),
+                        [(key, j) for j, (key, _) in enumerate(chunk)])
+
+    def _start(self, fn, args, keys) -> None:
+        if self.pool.pool is None:
+            self._finish(keys, fn(*args))
+            return
+        with sigint_blocked():  # the pool starts its processes inside submit()
+            self._pending[self.pool.pool.submit(fn, *args)] = keys
+
+    def _finish(self, keys, result) -> None:
+        for key, j in keys:
+            self._done[key] = result if j is None else result[j]
+            if self.progress:
+                self.progress.step(key)
+
+    def result(self, key: str) -> Any:
+        """The result of task ``key``, waiting for it (and for whatever finishes first)."""
+        while key not in self._done:
+            if not self._pending:
+                raise KeyError(f"no task {key!r} was submitted")
+            finished, _ = wait(self._pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                self._finish(self._pending.pop(fut), fut.result())
+        return self._done[key]
+
+    def all(self) -> dict[str, Any]:
+        """Every task's result, in the order submitted, once all are done."""
+        for key in self._order:
+            self.result(key)
+        return {key: self._done[key] for key in self._order}

@@ -29,7 +29,13 @@ from controllers.identification import fit_eq10, prbs
 from controllers.pi import symmetric_optimum
 from controllers.reference_model import ReferenceModel
 from microlathe_sim.experiments.closed_loop import run_trajectories
-from microlathe_sim.experiments.parallel import Progress, TaskPool, default_workers, worker_machine
+from microlathe_sim.experiments.parallel import (
+    Jobs,
+    Progress,
+    TaskPool,
+    default_workers,
+    worker_machine,
+)
 from microlathe_sim.machine import AXES, Machine
 from microlathe_sim.servo import RunConfig, ServoLoop
 
@@ -273,17 +279,21 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
     bar = Progress(2 * len(AXES) + 2 + 2 * len(plan.scan_omega_n) + n_runs, prefix="reproduce ",
                    enabled=progress)
     with TaskPool(workers) as pool:
-        idents = pool.run(task_identify, [
+        # every task is submitted as soon as its arguments are known, the workers kept busy
+        # across the stages: the designs need the two identifications alone, and the best
+        # wn's runs the scan alone (the other runs go on meanwhile)
+        jobs = Jobs(pool, bar)
+        jobs.submit(task_identify, [
             (f"identify {a}", (xml, a, plan.identification_s, plan.prbs_amplitude, run_fields))
-            for a in AXES] + [
+            for a in AXES])
+        jobs.submit(task_identify, [
             (f"identify {a} at the tests' speed",
              (xml, a, plan.identification_s, operating_point_command(machine, run_fields, a),
               run_fields))
-            for a in AXES], bar)
-        opened = pool.run(task_fine, [("fine positioning", (xml, run_fields)),
-                                      ("drive curve", (xml, run_fields, "curve"))], bar)
-        fine, curve = opened["fine positioning"], opened["drive curve"]
-        ident = {a: idents[f"identify {a}"] for a in AXES}
+            for a in AXES])
+        jobs.submit(task_fine, [("drive curve", (xml, run_fields, "curve")),
+                                ("fine positioning", (xml, run_fields))])
+        ident = {a: jobs.result(f"identify {a}") for a in AXES}
         pi_kw = {a: _pi_kwargs(ident[a], plan.pi_dead_zone_um) for a in AXES}
         rm320 = {a: _rm_kwargs(ident[a], PAPER_OMEGA_N, "paper") for a in AXES}
         rmt = {a: _rm_kwargs(ident[a], PAPER_OMEGA_N, "tustin") for a in AXES}
@@ -304,7 +314,8 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                       variants[k][1]))
                     for traj in TRAJECTORY_ORDER for k in range(seeds)]
 
-        # stage 2: the scan and every run that does not depend on it
+        # stage 2: the scan (first: the best wn's runs wait for it) and every run that does
+        # not depend on it
         tasks = []
         for wn in plan.scan_omega_n:
             kw = {"x": _rm_kwargs(ident["x"], wn, "paper")}
@@ -312,17 +323,19 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                                                   run_fields)))
             tasks.append((f"scan {wn:g} sine", (xml, "sine", "rm", kw, min(d["sine"], 1.0),
                                                 False, run_fields)))
+        jobs.submit_batched(task_runs, tasks)
+        tasks = []
         for c in ("pi", "rm", "rm_tustin"):
             tasks += run_tasks(c)
         # the sine with the paper's amplitude read as peak to peak (10 um peak), nominal runs
         for c in ("pi", "rm"):
             tasks.append((f"sine_pp {c}", (xml, "sine_pp", c, designs(c, 0), d["sine"], False,
                                            run_fields)))
-        done = pool.run_batched(task_runs, tasks, bar)
+        jobs.submit_batched(task_runs, tasks)
         scan = []
         for wn in plan.scan_omega_n:
-            lin = done[f"scan {wn:g} linear"].metrics["axes"]["x"]
-            sin = done[f"scan {wn:g} sine"].metrics["axes"]["x"]
+            lin = jobs.result(f"scan {wn:g} linear").metrics["axes"]["x"]
+            sin = jobs.result(f"scan {wn:g} sine").metrics["axes"]["x"]
             score = 0.5 * (lin["tracking_max_abs_error_um"] + sin["tracking_max_abs_error_um"])
             scan.append({"omega_n": wn, "score_um": score,
                          "linear_tracking_max_abs_error_um": lin["tracking_max_abs_error_um"],
@@ -330,12 +343,15 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                          "max_pole_magnitude": _stability(ident["x"], wn, "paper")})
         best = min(scan, key=lambda r: r["score_um"])["omega_n"]
         rmb = {a: _rm_kwargs(ident[a], best, "paper") for a in AXES}
+        if best != PAPER_OMEGA_N:
+            jobs.submit_batched(task_runs, run_tasks("rm_best", best))
+        done = jobs.all()
+        idents = {k: v for k, v in done.items() if k.startswith("identify ")}
+        fine, curve = done["fine positioning"], done["drive curve"]
         if best == PAPER_OMEGA_N:  # the same controller: reuse its runs
             for key in [k for k in done if k.split(" ")[1:2] == ["rm"]]:
                 done[key.replace(" rm", " rm_best", 1)] = done[key]
                 bar.step(f"{key.replace(' rm', ' rm_best', 1)} (= rm)")
-        else:
-            done.update(pool.run_batched(task_runs, run_tasks("rm_best", best), bar))
     experiments = {(traj, c): done[f"{traj} {c}"] for traj in TRAJECTORY_ORDER
                    for c in CONTROLLER_LABELS}
     kwargs_x = {"pi": pi_kw["x"], "rm": rm320["x"], "rm_best": rmb["x"], "rm_tustin": rmt["x"]}
@@ -408,6 +424,7 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
                     "command_latency_s": cfg.command_latency_s,
                     "fine_threshold_um": cfg.fine_threshold_um,
                     "timestep_s": machine.timestep_s,
+                    "phase_strides": list(machine.phase_strides),
                     "pzt_stroke_um": des.pzt_stroke_m * 1e6,
                     "total_mass_g": machine.total_mass_kg() * 1e3,
                     "cycle_hz": des.cycle_hz,
