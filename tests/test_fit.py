@@ -32,9 +32,9 @@ def _log(tmp_path, name, seed, *, settings=None, **kw):
 
 
 COARSE = {"sim.preset": "coarse"}
-"""The recovery test's machine: the shipped friction law stepped at 5 us (a third of the
-default's cost); the logs are made and fitted on it alike, so what is tested, the fit and
-its intervals, is the same."""
+"""The recovery test's machine: the shipped friction law stepped at 5 us in every phase
+(1000 physics steps a drive cycle, the default's 1250); the logs are made and fitted on it
+alike, so what is tested, the fit and its intervals, is the same."""
 
 
 def test_the_latency_split_inverts_the_push_phase():
