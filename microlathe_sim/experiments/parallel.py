@@ -121,24 +121,9 @@ class TaskPool:
 
     def run(self, fn: Callable[..., Any], tasks: Iterable[tuple[str, tuple]],
             progress: Progress | None = None) -> dict[str, Any]:
-        tasks = list(tasks)
-        out: dict[str, Any] = {}
-        if self.pool is None:
-            for key, args in tasks:
-                out[key] = fn(*args)
-                if progress:
-                    progress.step(key)
-            return out
-        with sigint_blocked():  # the pool starts its processes inside submit()
-            pending = {self.pool.submit(fn, *args): key for key, args in tasks}
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                key = pending.pop(fut)
-                out[key] = fut.result()
-                if progress:
-                    progress.step(key)
-        return {key: out[key] for key, _ in tasks}
+        jobs = Jobs(self, progress)
+        jobs.submit(fn, tasks)
+        return jobs.all()
 
     def run_batched(self, fn_many: Callable[[list], list], tasks: Iterable[tuple[str, tuple]],
                     progress: Progress | None = None, size: int = BATCH_RUNS) -> dict[str, Any]:
@@ -146,22 +131,9 @@ class TaskPool:
         their results in order (e.g. runs stepped together on one ``mujoco.batch.Batch``).
         The batches are small enough that every worker gets some; the progress display
         steps once per task when its batch is done."""
-        tasks = list(tasks)
-        size = max(1, min(size, -(-len(tasks) // self.workers)))
-        chunks = {f"batch {i}": tasks[i:i + size] for i in range(0, len(tasks), size)}
-
-        class _PerTask:
-            def step(self, label: str) -> None:
-                for key, _ in chunks[label]:
-                    progress.step(key)
-
-        got = self.run(fn_many, [(k, ([a for _, a in c],)) for k, c in chunks.items()],
-                       _PerTask() if progress else None)
-        out = {}
-        for k, c in chunks.items():
-            for (key, _), result in zip(c, got[k], strict=True):
-                out[key] = result
-        return {key: out[key] for key, _ in tasks}
+        jobs = Jobs(self, progress)
+        jobs.submit_batched(fn_many, tasks, size)
+        return jobs.all()
 
 
 class Jobs:
@@ -186,7 +158,8 @@ class Jobs:
 
     def submit_batched(self, fn_many: Callable[[list], list], tasks: Iterable[tuple[str, tuple]],
                        size: int = BATCH_RUNS) -> None:
-        """As :meth:`TaskPool.run_batched`: ``size`` tasks to a call of ``fn_many``."""
+        """``size`` tasks to a call of ``fn_many`` (it returns their results in order), at
+        most an equal share of the tasks for each worker, so that every worker gets some."""
         tasks = list(tasks)
         size = max(1, min(size, -(-len(tasks) // self.pool.workers)))
         for i in range(0, len(tasks), size):
@@ -203,6 +176,8 @@ class Jobs:
             self._pending[self.pool.pool.submit(fn, *args)] = keys
 
     def _finish(self, keys, result) -> None:
+        if keys[0][1] is not None and len(result) != len(keys):
+            raise ValueError(f"a batch of {len(keys)} tasks returned {len(result)} results")
         for key, j in keys:
             self._done[key] = result if j is None else result[j]
             if self.progress:

@@ -346,7 +346,6 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
         if best != PAPER_OMEGA_N:
             jobs.submit_batched(task_runs, run_tasks("rm_best", best))
         done = jobs.all()
-        idents = {k: v for k, v in done.items() if k.startswith("identify ")}
         fine, curve = done["fine positioning"], done["drive curve"]
         if best == PAPER_OMEGA_N:  # the same controller: reuse its runs
             for key in [k for k in done if k.split(" ")[1:2] == ["rm"]]:
@@ -385,7 +384,7 @@ def reproduce(*, machine: Machine | None = None, workers: int | None = None, qui
         identification[a]["alpha1_vs_paper"] = i["alpha1"] / PAPER_ALPHA1 - 1
         identification[a]["alpha2_vs_paper"] = i["alpha2"] / PAPER_ALPHA2 - 1
         identification[a]["calibrated"] = True  # the agreement is fitted (CALIBRATED)
-        op = idents[f"identify {a} at the tests' speed"]
+        op = done[f"identify {a} at the tests' speed"]
         identification[a]["at_operating_point"] = {
             k: op[k] for k in ("alpha1", "alpha2", "fit_ratio", "signal")}
         identification[a]["at_operating_point"]["command"] = operating_point_command(

@@ -142,11 +142,6 @@ stride[j] x the timestep (model/README.md, "Timestep and solver": the shipped 1 
 release, where the clamping stage's elements change state many times a cycle, at 2.5 us and the
 other three phases at 5 us). Absent: every phase at the timestep."""
 
-MAX_STRIDED_STEP_S = 2.5e-5
-"""The longest step a stride may make [s]: ``sim.timestep_s``'s own bound (the feed PZT's
-explicit stiffness diverges at 5e-5 s)."""
-
-
 def parse_strides(value) -> tuple[int, ...]:
     """Four phase strides from ``value`` (4 whole numbers >= 1, or their text "1,2,2,2")."""
     items = value.replace(",", " ").split() if isinstance(value, str) else list(value)
@@ -247,11 +242,12 @@ _OPTIONAL_NUMERICS = {  # absent from a model file: rigid Coulomb contacts, stat
 
 
 def _phase_strides(spec, params: MachineParams, given: MachineParams, values: dict,
-                   where: str) -> tuple[int, ...]:
+                   steps_per_phase: int, where: str) -> tuple[int, ...]:
     """The phase strides of this machine, written into the spec (a worker's rebuild from the
     XML steps alike). A timestep given (``sim.timestep_s``) without strides steps every phase
     at it. Rigid contacts step every phase at the timestep: their friction rows' time constant
-    is 2 timesteps, which a longer step would halve."""
+    is 2 timesteps, which a longer step would halve. A stride's step is bounded as
+    ``sim.timestep_s`` is (the registry's range)."""
     num = spec.numeric(PHASE_STRIDES_NUMERIC)
     if params.phase_strides is not None:
         strides = params.phase_strides
@@ -265,15 +261,15 @@ def _phase_strides(spec, params: MachineParams, given: MachineParams, values: di
                              "pre-sliding contacts (guide.presliding_um > 0): rigid contacts' "
                              "friction rows follow the timestep; use sim.timestep_s")
         strides = (1, 1, 1, 1)
-    n = round(0.25 / values["cycle_hz"] / spec.option.timestep)
+    dt, longest = spec.option.timestep, machine_param("timestep_s").upper
     for j, f in enumerate(strides):
-        if f * spec.option.timestep > MAX_STRIDED_STEP_S * (1 + 1e-9):
+        if f * dt > longest * (1 + 1e-9):
             raise ModelError(f"{where}: sim.phase_strides: phase {j}'s stride {f} makes "
-                             f"steps of {f * spec.option.timestep:g} s, above "
-                             f"{MAX_STRIDED_STEP_S:g} s (the feed PZT diverges at 5e-05 s)")
-        if n % f:
+                             f"steps of {f * dt:g} s, above {longest:g} s (sim.timestep_s's "
+                             "bound: the feed PZT diverges at 5e-05 s)")
+        if steps_per_phase % f:
             raise ModelError(f"{where}: sim.phase_strides: phase {j}'s stride {f} does "
-                             f"not divide the phase's {n} timesteps of {spec.option.timestep:g} s")
+                             f"not divide the phase's {steps_per_phase} timesteps of {dt:g} s")
     if num is None:
         spec.add_numeric(name=PHASE_STRIDES_NUMERIC, data=[float(f) for f in strides])
     else:
@@ -427,7 +423,7 @@ class Machine:
             raise ModelError(
                 f"timestep {spec.option.timestep:g} s does not divide the cycle's quarter period "
                 f"{quarter:g} s")
-        strides = _phase_strides(spec, params, given, values, where)
+        strides = _phase_strides(spec, params, given, values, round(n), where)
         if integrator is None and values["guide_presliding_m"] == 0:
             integrator = RIGID_INTEGRATOR
         if integrator is not None:

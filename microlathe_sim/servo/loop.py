@@ -512,7 +512,7 @@ class ServoLoop:
         remainder at the timestep: the same span of time."""
         m, d, stribeck = self.machine.model, self.data, self._stribeck
         f = self.machine.phase_strides[phase]
-        long_steps, rest = divmod(nstep, f) if f > 1 else (0, nstep)
+        long_steps, rest = divmod(nstep, f)
         dt = m.opt.timestep
         try:
             for count, step_s in ((long_steps, f * dt), (rest, dt)):
