@@ -196,7 +196,9 @@ def main() -> None:
         print(json.dumps(summary, indent=2))
         return
     lines = [f"`python benchmarks/bench_speed.py{' '.join([''] + sys.argv[1:])}`: baseline "
-             f"{args.baseline_rev} (pad bodies, 5 us) against today, medians of {args.repeat} "
+             f"{args.baseline_rev}"
+             + (" (pad bodies, 5 us)" if args.baseline_rev == BASELINE_REV else "")
+             + f" against today, medians of {args.repeat} "
              f"interleaved runs, {args.duration:g} s simulated, both axes at full stroke:", "",
              "| | baseline | today |", "|---|---|---|",
              f"| timestep | {b['timestep_s'] * 1e6:g} us | {t['timestep_s'] * 1e6:g} us "
@@ -211,8 +213,10 @@ def main() -> None:
         lines.append(f"| `reproduce` wall s | {b['reproduce_s']:.1f} | {t['reproduce_s']:.1f} "
                      "(its default seeds) |")
         if "reproduce_seeds1_s" in t:
-            lines.append(f"| `reproduce --seeds 1` wall s (one run per test, as the baseline) "
-                         f"| | {t['reproduce_seeds1_s']:.1f} |")
+            why = " (one run per test, as the baseline)" if args.baseline_rev == BASELINE_REV \
+                else ""
+            lines.append(f"| `reproduce --seeds 1` wall s{why} | | "
+                         f"{t['reproduce_seeds1_s']:.1f} |")
     for key in t:
         if key.startswith("study "):
             lines.append(f"| {key} | {b[key]:.3f} | {t[key]:.3f} |")
