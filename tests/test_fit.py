@@ -31,10 +31,13 @@ def _log(tmp_path, name, seed, *, settings=None, **kw):
     return str(path)
 
 
-COARSE = {"sim.preset": "coarse"}
-"""The recovery test's machine: the shipped friction law stepped at 5 us in every phase
-(1000 physics steps a drive cycle, the default's 1250); the logs are made and fitted on it
-alike, so what is tested, the fit and its intervals, is the same."""
+STEPPING = {"sim.timestep_s": 1e-5}
+"""The fit tests' machine: the shipped friction law stepped at 10 us in every phase (500
+physics steps a drive cycle, the default's 1250; stable: the clamping stage's fastest mode,
+about 19 kHz with its elements engaged, has omega dt 1.2 against the explicit limit 2). The
+logs are made and fitted on it alike, so what is tested, the fit and its intervals, is the
+same: on the coarse preset (5 us) every truth was inside every seed's interval too, each
+interval 4-6 % wide as here."""
 
 
 def test_the_latency_split_inverts_the_push_phase():
@@ -67,12 +70,12 @@ def test_recovery_truth_inside_the_intervals(tmp_path):
     with TaskPool(2) as pool:
         for seed in (1, 2, 3):
             # two logs a seed: one 0.3 s log alone left 2 of 3 seeds in a local minimum
-            logs = [_log(tmp_path, f"s{seed}.csv", seed, settings=COARSE),
-                    _log(tmp_path, f"t{seed}.csv", seed + 10, settings=COARSE)]
+            logs = [_log(tmp_path, f"s{seed}.csv", seed, settings=STEPPING),
+                    _log(tmp_path, f"t{seed}.csv", seed + 10, settings=STEPPING)]
             # validate on a log of the fit: two rollouts, not the leave-one-log-out refits
             # (a fifth of the time) that the intervals tested here do not use
             summary, _ = fit_logs(logs, dict.fromkeys(TRUTH), pool=pool, max_evaluations=12,
-                                  seed=seed, settings=COARSE, validate=logs[1:])
+                                  seed=seed, settings=STEPPING, validate=logs[1:])
             assert set(summary["params"]) == set(TRUTH), summary["not_identified"]
             for n, truth in TRUTH.items():
                 lo, hi = summary["params"][n]["interval_95"]
@@ -95,14 +98,14 @@ def _fit_md_row(text: str) -> list[float]:
 def test_fit_md_validation_is_a_rerun_of_the_fitted_machine(tmp_path):
     """The 'after' columns of FIT.md's validation equal the fitted.toml machine re-run on the
     validation log, its metrics computed here from their definitions."""
-    # the coarse preset, on the logs and held fixed in the fit (--set): the validation's
+    # 10 us steps, on the logs and held fixed in the fit (--set): the validation's
     # agreement with a re-run does not depend on the timestep
-    fit = _log(tmp_path, "fit.csv", 5, settings=COARSE)
-    val = _log(tmp_path, "validate.csv", 6, settings=COARSE)
+    fit = _log(tmp_path, "fit.csv", 5, settings=STEPPING)
+    val = _log(tmp_path, "validate.csv", 6, settings=STEPPING)
     out = tmp_path / "out"
     r = microlathe("fit", fit, "--params", "drive.command_gain_um", "--validate", val,
                    "--out", str(out), "--workers", "2", "--no-progress",
-                   "--set", "sim.preset=coarse", check=False)
+                   "--set", "sim.timestep_s=1e-5", check=False)
     assert r.returncode == 0, r.stderr
     assert {p.name for p in out.iterdir()} == {"fitted.toml", "FIT.md", "fit.json", "fit.png"}
     fitted = tomllib.loads((out / "fitted.toml").read_text())
@@ -110,7 +113,7 @@ def test_fit_md_validation_is_a_rerun_of_the_fitted_machine(tmp_path):
     replay = Replay.of(__import__("microlathe_sim.fit.replay", fromlist=["read_log"])
                        .read_log(val), "validate.csv")
     y = replay.measured_um["x"]
-    s = rollout(None, {**fitted, **COARSE}, replay)["x"]
+    s = rollout(None, {**fitted, **STEPPING}, replay)["x"]
     err = s - y
     fit_pct = 100 * (1 - np.sqrt(np.sum(err ** 2)) / np.sqrt(np.sum((y - y.mean()) ** 2)))
     row = _fit_md_row((out / "FIT.md").read_text())
@@ -121,7 +124,8 @@ def test_fit_md_validation_is_a_rerun_of_the_fitted_machine(tmp_path):
     assert data["validation"]["rows"][0]["after"]["nrmse_fit_pct"] == pytest.approx(fit_pct,
                                                                                    rel=1e-9)
     assert data["provenance"]["logs"][0]["sha256"]
-    assert data["settings"] == COARSE and "`sim.preset` = coarse" in (out / "FIT.md").read_text()
+    assert data["settings"] == STEPPING
+    assert "`sim.timestep_s` = 1e-05" in (out / "FIT.md").read_text()
 
 
 @pytest.mark.parametrize("params, message", [
@@ -146,11 +150,11 @@ def test_bad_parameters_are_one_line_exit_2(tmp_path, params, message):
 @pytest.mark.slow
 def test_a_fit_that_does_not_converge_exits_3_with_its_report(tmp_path):
     """One evaluation for the joint refinement cannot converge: exit 3, FIT.md says so."""
-    fit = _log(tmp_path, "fit.csv", 7, settings=COARSE)  # the exit code, whatever the physics
+    fit = _log(tmp_path, "fit.csv", 7, settings=STEPPING)  # the exit code, whatever the physics
     out = tmp_path / "out"
     r = microlathe("fit", fit, "--params", "drive.command_gain_um", "--max-evaluations", "1",
                    "--out", str(out), "--workers", "1", "--no-progress",
-                   "--set", "sim.preset=coarse", check=False)
+                   "--set", "sim.timestep_s=1e-5", check=False)
     assert r.returncode == 3, r.stderr
     assert "did not converge" in r.stderr
     assert re.search(r"did NOT converge", (out / "FIT.md").read_text())

@@ -41,10 +41,10 @@ def _cell(value):
 @pytest.mark.slow
 def test_quick_reproduce_writes_every_file_and_the_report_matches_the_summary(tmp_path):
     out_dir = tmp_path / "rep"
-    # the coarse preset (5 us): the files and the report's agreement with the summary do not
-    # depend on the timestep
+    # 10 us steps (500 physics steps a drive cycle, the default's 1250): the files and the
+    # report's agreement with the summary do not depend on the timestep
     proc = microlathe("reproduce", "--quick", "--out", str(out_dir), "--workers", "2", "--json",
-                      "--rrd", str(out_dir / "reproduce.rrd"), "--set", "sim.preset=coarse",
+                      "--rrd", str(out_dir / "reproduce.rrd"), "--set", "sim.timestep_s=1e-5",
                       "--seeds", "2")
     printed = strict_loads(proc.stdout)
     summary = strict_loads((out_dir / "summary.json").read_text())
