@@ -8,6 +8,8 @@ Holds ``pi`` (PI with dead zone, eq. 1, and its symmetric-optimum design), ``ref
 eq. 4), ``openloop`` (a fixed command, or a played-back one), ``identification`` (least squares
 of eq. 10), ``analysis`` (closed-loop poles and margins against the sampled eq. 10),
 ``discrete`` (transfer functions in z^-1, discretisation, the direct-form filter),
+``lti`` (the zero-order hold, state space and lsim of scipy.signal in numpy alone, which
+spares every process scipy.signal's import),
 ``learning`` (iterative learning around any controller), ``adaptive`` (eq. 10 identified
 online by RLS; the adaptive RM and PI), ``observer`` (a disturbance observer) and
 ``hysteresis`` (Prandtl-Ishlinskii models, their inverse, the step-feed drive's per-cycle
@@ -15,7 +17,7 @@ model and its compensation), ``feedforward`` (velocity and acceleration feedforw
 preview of the reference, through eq. 10's inverse and the drive's curve) and ``contouring``
 (cross-coupled contour control of two axes). A controller that has ``set_reference_ahead``
 or ``observe_axes`` is handed the reference ahead or every axis's reading by the servo loop.
-It imports numpy and scipy only, never the simulator
+It imports numpy (and scipy where a fit needs it) only, never the simulator
 (``microlathe_sim``), MuJoCo or rerun: any layer of the simulator may import it.
 """
 

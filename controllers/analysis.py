@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
+from controllers import lti
 from controllers.discrete import _z_to_zinv, freqresp_zinv
 
 
@@ -42,8 +42,8 @@ class ClosedLoop:
 def sampled_plant(*, alpha1: float, alpha2: float,
                   period_s: float) -> tuple[np.ndarray, np.ndarray]:
     """ZOH equivalent of eq. 10, (num, den) in ascending powers of z^-1."""
-    numd, dend, _ = signal.cont2discrete(([1.0], [alpha1, alpha2, 0.0]), period_s, method="zoh")
-    return _z_to_zinv(np.ravel(numd), np.ravel(dend))
+    numd, dend = lti.zoh_tf([1.0], [alpha1, alpha2, 0.0], period_s)
+    return _z_to_zinv(numd, dend)
 
 
 def closed_loop_polynomial(controller_tf, plant_tf) -> np.ndarray:
@@ -113,8 +113,7 @@ def ideal_error_um(reference_um, t_s, *, omega_n: float, order: int = 2) -> np.n
     num, den = desired_response(order, omega_n)
     t = np.asarray(t_s, dtype=float)
     r = np.asarray(reference_um, dtype=float)
-    _, y, _ = signal.lsim((num, den), r, t)
-    return r - np.asarray(y)
+    return r - lti.lsim(num, den, r, t)
 
 
 def sampled_loop_error_um(controller, reference_um, *, alpha1: float, alpha2: float,
@@ -123,9 +122,8 @@ def sampled_loop_error_um(controller, reference_um, *, alpha1: float, alpha2: fl
     paper's ZOH-sampled eq. 10 plant, G(s) = 1 / (alpha1 s^2 + alpha2 s), from rest: the loop
     of the paper's design with no friction, no drive and no latency. ``reference_um`` is the
     reference at each sample; u(k) is computed from y(k) and held over the next period."""
-    a, b, c, _ = signal.tf2ss([1.0], [alpha1, alpha2, 0.0])
-    ad, bd, cd, _, _ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), period_s,
-                                            method="zoh")
+    a, b, cd, _ = lti.tf2ss([1.0], [alpha1, alpha2, 0.0])
+    ad, bd = lti.zoh_ss(a, b, period_s)
     x = np.zeros(ad.shape[0])
     controller.reset()
     r = np.asarray(reference_um, dtype=float)

@@ -7,7 +7,8 @@ ones are in ascending powers of z^-1 (``num[0] + num[1] z^-1 + ...``), with ``de
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
+
+from controllers.lti import zoh_tf
 
 METHODS = ("paper", "forward", "backward", "tustin", "zoh", "matched")
 
@@ -59,7 +60,8 @@ def discretize(num_s, den_s, period_s: float, method: str) -> tuple[np.ndarray, 
         ``forward`` (= ``paper``): s = (z - 1) / D (forward difference, eq. 12's form);
         ``backward``: s = (z - 1) / (D z);
         ``tustin``: s = (2 / D) (z - 1) / (z + 1);
-        ``zoh``: zero-order-hold equivalent (scipy ``cont2discrete``), proper systems only;
+        ``zoh``: zero-order-hold equivalent (scipy ``cont2discrete``'s, :mod:`controllers.lti`),
+        proper systems only;
         ``matched``: poles and finite zeros mapped by z = exp(s D), DC gain matched; proper only.
 
     Returns:
@@ -84,8 +86,7 @@ def discretize(num_s, den_s, period_s: float, method: str) -> tuple[np.ndarray, 
             raise ValueError(f"discretization '{method}' needs a proper transfer function; "
                              "this one has more zeros than poles (use paper, backward or tustin)")
         if method == "zoh":
-            numd, dend, _ = signal.cont2discrete((num_s, den_s), d, method="zoh")
-            return _z_to_zinv(np.ravel(numd), np.ravel(dend))
+            return _z_to_zinv(*zoh_tf(num_s, den_s, d))
         return _matched(num_s, den_s, d)
     return _z_to_zinv(_compose(num_s, nm, dm, degree), _compose(den_s, nm, dm, degree))
 

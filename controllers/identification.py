@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 
 def prbs(n: int, *, amplitude: float, hold: int = 2, order: int = 7) -> np.ndarray:
@@ -98,6 +97,8 @@ def fit_eq10(command: np.ndarray, position_um: np.ndarray, period_s: float, *,
     # start: a pure integrator fitted by linear least squares (alpha1 = 0)
     gain = float(np.dot(uk, target) / max(np.dot(uk, uk), 1e-300))
     alpha2_0 = period_s / gain if gain > 0 else 0.0033
+    from scipy.optimize import least_squares  # here, not at import: 0.6 s, for fits only
+
     best = None
     for frac in (0.05, 0.4, 1.0):  # a few starts for tau: the cost may have local minima
         x0 = [frac * period_s * alpha2_0, alpha2_0]

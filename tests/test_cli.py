@@ -45,7 +45,8 @@ def test_help_and_argument_errors_start_without_the_heavy_modules(args, code, ne
 @pytest.mark.cli
 def test_preload_imports_the_commands_heavy_modules():
     """``preload`` (run by ``__main__`` while Ctrl-C is held back) imports what the command
-    will import: MuJoCo and scipy for feed, rerun with --rrd; nothing for --help or an
+    will import: MuJoCo and the controllers for feed (not scipy: the controllers' linear
+    algebra is numpy's, tests/test_lti.py), rerun with --rrd; nothing for --help or an
     argument error (``main`` prints them)."""
     code = ("import sys; from microlathe_sim.cli import preload; preload(sys.argv[1:]); "
             "print(' '.join(sorted(m for m in sys.modules if '.' not in m)))")
@@ -56,7 +57,8 @@ def test_preload_imports_the_commands_heavy_modules():
         assert out.returncode == 0, out.stderr
         return set(out.stdout.split())
 
-    assert {"mujoco", "scipy", "numpy", "controllers", "rerun"} <= loaded("feed", "--rrd", "f.rrd")
+    feed = loaded("feed", "--rrd", "f.rrd")
+    assert {"mujoco", "numpy", "controllers", "rerun"} <= feed and "scipy" not in feed
     assert not {"mujoco", "scipy", "numpy", "matplotlib", "rerun"} & loaded("feed", "--help")
     assert not {"mujoco", "scipy", "rerun"} & loaded("feed", "--axis", "y")
 
