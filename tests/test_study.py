@@ -145,11 +145,11 @@ def test_tiny_study_end_to_end(tmp_path):
 
 # 24 samples of 0.5 s: long enough to be interrupted after the fourth row, short enough that
 # the suite stays quick. The study's mechanics, not the physics, are under test here, so the
-# samples run the cheaper rigid-contact machine at 10 us.
+# samples run the shipped friction law at 10 us (500 physics steps a cycle; cheaper than rigid
+# contacts at 10 us, whose friction rows cost the solver: 24 samples in 4.0 s against 6.1 s).
 SLOW = MINIMAL.replace("samples = 4 ", "samples = 8 ").replace("duration_s = 0.3",
                                                                  "duration_s = 0.5") + """\
 [settings]
-"guide.presliding_um" = 0.0
 "sim.timestep_s" = 1e-5
 """
 

@@ -82,7 +82,7 @@ def main() -> None:
         for lat in args.latencies:
             for axis in AXES:
                 f = identify(machine, axis, gain, lat)
-                print(f"{gain:7.3f}  {lat * 1e3:10.2f}  {axis:4}  {f.alpha1:.3e}  {f.alpha2:.5f}"
+                print(f"{gain:7.3f}  {lat * 1e3:10.4f}  {axis:4}  {f.alpha1:.3e}  {f.alpha2:.5f}"
                       f"  {f.tau_s * 1e3:6.2f}  {f.fit_ratio:.3f}")
 
 
