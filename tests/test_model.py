@@ -176,6 +176,21 @@ def test_each_preset_compiles_the_stepping_it_documents(preset, dt, integrator, 
     assert own.design.guide_presliding_m == 0.0
 
 
+@pytest.mark.parametrize("params", [
+    *({"preset": p} for p in ("default", "reference", "coarse", "fast")),
+    *({"timestep_s": dt} for dt in (6.25e-6, 1.25e-5, 2.5e-5))])
+def test_the_models_latency_is_whole_timesteps_at_every_preset(params):
+    """The servo loop splits a cycle at the command latency, so the model's latency must be a
+    whole number of steps of every preset's timestep and of the large ones a user may pick
+    (model/README.md: why it is 1.35 ms and not a finer fit): a latency of 1.345 ms loads,
+    but the fast preset's loop refuses it."""
+    machine = Machine.load(params=MachineParams(**params))
+    latency = machine.design.drive_command_latency_s
+    steps = latency / machine.timestep_s
+    assert steps == pytest.approx(round(steps), abs=1e-6), (latency, machine.timestep_s)
+    ServoLoop(machine, RunConfig(duration_s=machine.cycle_period_s))  # the loop accepts it
+
+
 def test_an_unknown_preset_is_refused():
     with pytest.raises(ModelError, match="preset must be one of default, reference"):
         MachineParams(preset="turbo")
