@@ -408,3 +408,20 @@ def test_samples_run_together_give_the_rows_of_samples_run_one_at_a_time(tmp_pat
         assert a[s]["status"] == "ok", a[s]["error"]
         for m in ("rms_error_um", "final_error_um"):
             assert a[s][m] == b[s][m]  # the same digits in the file
+
+
+@pytest.mark.parametrize("n, batch, workers", [(12, 4, 2), (13, 4, 2), (40, 4, 2), (3, 4, 2),
+                                               (100, 4, 3), (7, 4, 1), (5, 1, 2), (1, 4, 8)])
+def test_batches_share_the_samples_evenly_among_the_workers(n, batch, workers):
+    """Every sample once, in order; no batch above ``batch``; sizes within one of each other;
+    as many batches as a multiple of the workers (unless there are fewer samples), so that no
+    worker runs a batch more than another (12 samples on 2 workers: 4 batches of 3)."""
+    from microlathe_sim.study.engine import _chunks
+
+    chunks = _chunks(list(range(n)), batch, workers)
+    assert [i for c in chunks for i in c] == list(range(n))
+    sizes = [len(c) for c in chunks]
+    assert max(sizes) <= batch and max(sizes) - min(sizes) <= 1
+    assert len(chunks) % workers == 0 or len(chunks) == n
+    # no fewer batches than the size cap needs, and no more than one round of the workers more
+    assert -(-n // batch) <= len(chunks) < -(-n // batch) + workers
