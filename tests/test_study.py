@@ -416,9 +416,9 @@ def test_batches_share_the_samples_evenly_among_the_workers(n, batch, workers):
     """Every sample once, in order; no batch above ``batch``; sizes within one of each other;
     as many batches as a multiple of the workers (unless there are fewer samples), so that no
     worker runs a batch more than another (12 samples on 2 workers: 4 batches of 3)."""
-    from microlathe_sim.study.engine import _chunks
+    from microlathe_sim.experiments.parallel import even_chunks
 
-    chunks = _chunks(list(range(n)), batch, workers)
+    chunks = even_chunks(list(range(n)), batch, workers)
     assert [i for c in chunks for i in c] == list(range(n))
     sizes = [len(c) for c in chunks]
     assert max(sizes) <= batch and max(sizes) - min(sizes) <= 1

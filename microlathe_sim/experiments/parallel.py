@@ -95,6 +95,25 @@ BATCH_RUNS = 4
 """Runs a worker steps together on one ``mujoco.batch.Batch`` (``TaskPool.run_batched``)."""
 
 
+def even_chunks(todo: list, batch: int, workers: int) -> list[list]:
+    """``todo`` in batches of at most ``batch`` items, as many batches as a multiple of the
+    workers and of sizes differing by at most one: every worker gets the same share (12
+    items on 2 workers are 4 batches of 3, not 3 of 4 with one worker running two), and a
+    Ctrl-C loses little (studies' samples, reproduce's runs)."""
+    if not todo:
+        return []
+    workers, batch = max(1, workers), max(1, batch)
+    n = -(-len(todo) // batch)
+    n = min(len(todo), -(-n // workers) * workers)
+    size, extra = divmod(len(todo), n)
+    out, start = [], 0
+    for k in range(n):
+        end = start + size + (k < extra)
+        out.append(todo[start:end])
+        start = end
+    return out
+
+
 class TaskPool:
     """Runs independent tasks on ``workers`` processes (spawned once, reused by every batch).
 
@@ -158,12 +177,10 @@ class Jobs:
 
     def submit_batched(self, fn_many: Callable[[list], list], tasks: Iterable[tuple[str, tuple]],
                        size: int = BATCH_RUNS) -> None:
-        """``size`` tasks to a call of ``fn_many`` (it returns their results in order), at
-        most an equal share of the tasks for each worker, so that every worker gets some."""
-        tasks = list(tasks)
-        size = max(1, min(size, -(-len(tasks) // self.pool.workers)))
-        for i in range(0, len(tasks), size):
-            chunk = tasks[i:i + size]
+        """At most ``size`` tasks to a call of ``fn_many`` (it returns their results in order),
+        in batches of equal size that every worker gets the same number of
+        (:func:`even_chunks`)."""
+        for chunk in even_chunks(list(tasks), size, self.pool.workers):
             self._order += [key for key, _ in chunk]
             self._start(fn_many, ([a for _, a in chunk],),
                         [(key, j) for j, (key, _) in enumerate(chunk)])

@@ -185,28 +185,9 @@ def _lock(out_dir: Path):
     return f
 
 
-def _chunks(todo: list[int], batch: int, workers: int) -> list[list[int]]:
-    """``todo`` in batches of at most ``batch`` samples, as many batches as a multiple of the
-    workers and of sizes differing by at most one: every worker gets the same share (12
-    samples on 2 workers are 4 batches of 3, not 3 of 4 with one worker running two), and a
-    Ctrl-C loses little."""
-    if not todo:
-        return []
-    workers = max(1, workers)
-    n = -(-len(todo) // batch)
-    n = min(len(todo), -(-n // workers) * workers)
-    size, extra = divmod(len(todo), n)
-    out, start = [], 0
-    for k in range(n):
-        end = start + size + (k < extra)
-        out.append(todo[start:end])
-        start = end
-    return out
-
-
 def _run_locked(spec: StudySpec, out_dir: Path, *, workers, dask, resume, progress,
                 xml, rows, checked: Results, batch=BATCH_SAMPLES) -> dict:
-    from microlathe_sim.experiments.parallel import Progress, default_workers
+    from microlathe_sim.experiments.parallel import Progress, default_workers, even_chunks
 
     results_path = out_dir / "results.csv"
     # a sample that never ran for want of a Dask worker is run again by --resume (its new row,
@@ -220,7 +201,7 @@ def _run_locked(spec: StudySpec, out_dir: Path, *, workers, dask, resume, progre
     todo = [i for i in range(len(rows)) if i not in done]
     wspec = spec.for_worker()
     executor = dask or LocalRunner(workers or default_workers())
-    chunks = _chunks(todo, batch, executor.workers)
+    chunks = even_chunks(todo, batch, executor.workers)
     size = max((len(c) for c in chunks), default=1)  # summary.json's "batch": the largest
     jobs = [(xml, wspec, c, [rows[i] for i in c]) for c in chunks]
     writer = ResultsWriter(results_path, spec, checked)
