@@ -154,6 +154,10 @@ def main() -> None:
             for _ in range(args.repeat):
                 for name, tree in trees.items():
                     got = servo(tree, args.duration, bare=name == "today")
+                    if "bare_replay_rtf" in got:  # ratios of one child's runs, back to back:
+                        # the host's load moves less within a child than between children
+                        got["over_replay"] = got["rtf"] / got["bare_replay_rtf"]
+                        got["over_floor"] = got["rtf"] / got["floor_rtf"]
                     got["help_s"] = wall(tree, "--help")
                     for key, value in got.items():
                         runs[name].setdefault(key, []).append(value)
@@ -182,8 +186,8 @@ def main() -> None:
         "baseline": b, "today": t,
         "servo_speedup": t["rtf"] / b["rtf"],
         "cpu_ratio": b["cpu_per_sim_s"] / t["cpu_per_sim_s"],
-        "servo_over_bare_replay": t["rtf"] / t["bare_replay_rtf"],
-        "servo_over_floor": t["rtf"] / t["floor_rtf"],
+        "servo_over_bare_replay": t["over_replay"],  # medians of each run's ratio
+        "servo_over_floor": t["over_floor"],
     }
     if args.reproduce:
         summary["reproduce_speedup"] = b["reproduce_s"] / t["reproduce_s"]
@@ -199,7 +203,8 @@ def main() -> None:
              f"{args.baseline_rev}"
              + (" (pad bodies, 5 us)" if args.baseline_rev == BASELINE_REV else "")
              + f" against today, medians of {args.repeat} "
-             f"interleaved runs, {args.duration:g} s simulated, both axes at full stroke:", "",
+             f"interleaved servo runs, {args.duration:g} s simulated, both axes at full stroke "
+             "(reproduce and each study: one run on each tree, one after the other):", "",
              "| | baseline | today |", "|---|---|---|",
              f"| timestep | {b['timestep_s'] * 1e6:g} us | {t['timestep_s'] * 1e6:g} us "
              f"(phase strides {_strides()}) |",
