@@ -230,7 +230,8 @@ def main() -> None:
               f"{summary['servo_over_bare_replay']:.3f} of its bare native replay (RTF "
               f"{t['bare_replay_rtf']:.3f}), and at {summary['servo_over_floor']:.3f} of "
               f"MuJoCo's own floor for as many steps (a bare chain of {t['nv']:.0f} slide "
-              f"joints, no geom, tendon or actuator: RTF {t['floor_rtf']:.3f})."]
+              f"joints, no geom, tendon or actuator: RTF {t['floor_rtf']:.3f}); each share is "
+              "the median of the runs' own ratios, the RTFs medians of their own."]
     print("\n".join(lines))
     if args.write:
         sys.path.insert(0, str(ROOT / "tools"))

@@ -16,26 +16,58 @@ from __future__ import annotations
 import numpy as np
 
 _TAYLOR_TERMS = 20
-"""Terms of the exponential's series after scaling to norm <= 1/2: the remainder is below
-0.5^21 / 21! ~ 1e-26 of the norm, far below double precision."""
+"""Terms of the exponential's series after scaling to norm <= 1/2: the truncation is below
+0.5^21 / 21! ~ 1e-26 of the norm. The squarings, not the series, set the error, which is why
+the matrix is balanced first."""
+
+
+def _balance(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """D^-1 A D with D a diagonal of powers of two that brings each row's and column's
+    off-diagonal norms together (the Parlett-Reinsch balancing of LAPACK's gebal, scaling
+    only): a companion matrix's entries span wn^n, and balancing shrinks its norm, so the
+    squarings that follow are fewer and lose fewer digits. Returns (D^-1 A D, diag(D))."""
+    a = a.copy()
+    d = np.ones(len(a))
+    done = False
+    while not done:
+        done = True
+        for i in range(len(a)):
+            c = float(np.sum(np.abs(a[:, i])) - abs(a[i, i]))
+            r = float(np.sum(np.abs(a[i, :])) - abs(a[i, i]))
+            if c == 0.0 or r == 0.0:
+                continue
+            total, f = c + r, 1.0
+            while c < r / 2:
+                f, c = f * 2, c * 4
+            while c >= r * 2:
+                f, c = f / 2, c / 4
+            if (c + r) / f < 0.95 * total:
+                done = False
+                d[i] *= f
+                a[:, i] *= f
+                a[i, :] /= f
+    return a, d
 
 
 def expm(a) -> np.ndarray:
-    """The matrix exponential by scaling and squaring of a Taylor series: exp(A) =
-    exp(A / 2^s)^(2^s), with ||A / 2^s||_1 <= 1/2 (the small matrices of transfer functions;
-    checked against scipy.linalg.expm in the tests)."""
+    """The matrix exponential: balanced (:func:`_balance`), then scaling and squaring of a
+    Taylor series, exp(B) = exp(B / 2^s)^(2^s) with ||B / 2^s||_1 <= 1/2 (the small matrices
+    of transfer functions; checked against scipy.linalg.expm in the tests)."""
     a = np.asarray(a, dtype=float)
-    norm = float(np.max(np.sum(np.abs(a), axis=0))) if a.size else 0.0
+    if a.size == 0:
+        return np.zeros(a.shape)
+    b, d = _balance(a)
+    norm = float(np.max(np.sum(np.abs(b), axis=0)))
     s = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
-    x = a / 2.0 ** s
-    term = np.eye(a.shape[0])
+    x = b / 2.0 ** s
+    term = np.eye(len(b))
     out = term.copy()
     for k in range(1, _TAYLOR_TERMS + 1):
         term = term @ x / k
         out = out + term
     for _ in range(s):
         out = out @ out
-    return out
+    return d[:, None] * out / d[None, :]  # D exp(B) D^-1
 
 
 def _normalize(num, den) -> tuple[np.ndarray, np.ndarray]:
@@ -94,6 +126,8 @@ def zoh_tf(num, den, period_s: float) -> tuple[np.ndarray, np.ndarray]:
     """The zero-order-hold equivalent of num(s)/den(s): (num, den) in descending powers of z
     (scipy.signal.cont2discrete's ``method="zoh"`` on a transfer function)."""
     a, b, c, d = tf2ss(num, den)
+    if a.size == 0:  # a static gain is its own ZOH equivalent
+        return np.array([float(d[0, 0])]), np.ones(1)
     ad, bd = zoh_ss(a, b, period_s)
     return ss2tf(ad, bd, c, d)
 
@@ -111,6 +145,8 @@ def lsim(num, den, u, t) -> np.ndarray:
     dt = t[1] - t[0]
     if not np.allclose(np.diff(t), dt):  # scipy's test
         raise ValueError("lsim needs evenly spaced times")
+    if dt <= 0 or t[0] < 0:
+        raise ValueError("lsim needs increasing times from 0 or later")
     n = a.shape[0]
     # exp of [[A dt, B dt, 0], [0, 0, I], [0, 0, 0]]: x(k+1) = Ad x + B0 u(k) + B1 u(k+1)
     em = np.zeros((n + 2, n + 2))

@@ -85,7 +85,7 @@ def test_identification_of_the_shipped_machine_lands_on_the_calibration_target(m
     """The drive's gains (one per axis) and its latency (one: one servo computer) were
     calibrated (tools/calibrate_drive.py) so that the reproduce identification gives the
     paper's alpha1, alpha2; 5 % is the acceptance band where a value was fitted (a 10 % gain
-    error moves alpha2 by 9 %; measured on x alpha1 +4.9 %, alpha2 0.0 %, on z alpha2 +0.6 %,
+    error moves alpha2 by 9 %; measured on x alpha1 +4.9 %, alpha2 0.0 %, on z alpha2 -0.6 %,
     every phase stepped at 2.5 us). x's alpha1 is fitted by the latency alone, which must be
     a whole number of steps of every preset's and allowed timestep (model/README.md): a 50 us
     grid, about 11 % of alpha1 a grid step. Under the shipped phase strides the nearest grid

@@ -39,8 +39,10 @@ def test_expm_equals_scipys(scale):
     comp = np.array([[-2 * 0.7 * scale, -scale ** 2], [1.0, 0.0]]) * PERIOD
     for m in (a, comp):
         want = linalg.expm(m)
-        # 1e-11 of the result's scale: double precision's 1e-16 grown by the squarings
-        # (up to 17 here) and the Taylor sum; a wrong term or a missed squaring is O(1)
+        # 1e-11 of the result's scale: double precision's 1e-16 grown by the squarings and by
+        # the exponential's own conditioning (about its norm, up to 50 here: measured 2e-12 at
+        # most, the companion matrices 5e-15 once balanced); a wrong term or a missed squaring
+        # is O(1)
         assert np.max(np.abs(lti.expm(m) - want)) <= 1e-11 * np.max(np.abs(want))
 
 
@@ -60,10 +62,11 @@ def test_tf2ss_and_ss2tf_are_scipys(num, den):
 def test_zoh_equals_cont2discrete(num, den):
     numd, dend = lti.zoh_tf(num, den, PERIOD)
     snum, sden, _ = signal.cont2discrete((num, den), PERIOD, method="zoh")
-    # 1e-9 of the largest coefficient: the two expm implementations (Pade and Taylor) agree
-    # to about 1e-13; polynomial coefficients from the eigenvalues lose a few digits more
-    assert _rel(dend, sden) < 1e-9
-    assert _rel(numd, np.ravel(snum)) < 1e-9
+    # 1e-12 of the largest coefficient: measured 3e-15 at most (the two expm implementations,
+    # Pade and balanced Taylor, agree to about 1e-15 on these); np.poly of the eigenvalues may
+    # lose a few digits more on other systems
+    assert _rel(dend, sden) < 1e-12
+    assert _rel(numd, np.ravel(snum)) < 1e-12
     # and the result is the ZOH equivalent: its step response at the samples equals the
     # continuous step response there (the defining property, checked with scipy.signal.step)
     k = np.arange(40)
@@ -84,9 +87,22 @@ def test_lsim_equals_scipys(num, den):
     assert np.max(np.abs(got - want)) < 1e-9 * np.max(np.abs(want))
 
 
+def test_a_static_gain_is_its_own_zoh_equivalent():
+    """No state: the ZOH of 2 is 2 (scipy.signal returns it as (2 - 2 z^-1) / (1 - z^-1))."""
+    numd, dend = lti.zoh_tf([2.0], [1.0], PERIOD)
+    snum, sden, _ = signal.cont2discrete(([2.0], [1.0]), PERIOD, method="zoh")
+    assert np.polyval(numd, 0.3) / np.polyval(dend, 0.3) == pytest.approx(
+        np.polyval(np.ravel(snum), 0.3) / np.polyval(np.ravel(sden), 0.3), rel=1e-12)
+    assert np.array_equal(numd, [2.0]) and np.array_equal(dend, [1.0])
+
+
 def test_lsim_refuses_uneven_times_and_zoh_an_improper_system():
     with pytest.raises(ValueError, match="evenly spaced"):
         lti.lsim([1.0], [1.0, 1.0], np.ones(3), np.array([0.0, 1.0, 3.0]))
+    with pytest.raises(ValueError, match="increasing times from 0"):
+        lti.lsim([1.0], [1.0, 1.0], np.ones(3), np.array([-1.0, 0.0, 1.0]))
+    with pytest.raises(ValueError, match="increasing times from 0"):
+        lti.lsim([1.0], [1.0, 1.0], np.ones(3), np.array([2.0, 1.0, 0.0]))
     with pytest.raises(ValueError, match="improper"):
         lti.zoh_tf([1.0, 0.0, 0.0], [1.0, 1.0], PERIOD)
 

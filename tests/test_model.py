@@ -8,7 +8,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from microlathe_sim import AXES, Machine, MachineParams, ModelError, RunConfig, ServoLoop
+from microlathe_sim import (
+    AXES,
+    Machine,
+    MachineParams,
+    MicrolatheError,
+    ModelError,
+    RunConfig,
+    ServoLoop,
+)
 from microlathe_sim.machine import default_model_path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -181,14 +189,23 @@ def test_each_preset_compiles_the_stepping_it_documents(preset, dt, integrator, 
     *({"timestep_s": dt} for dt in (6.25e-6, 1.25e-5, 2.5e-5))])
 def test_the_models_latency_is_whole_timesteps_at_every_preset(params):
     """The servo loop splits a cycle at the command latency, so the model's latency must be a
-    whole number of steps of every preset's timestep and of the large ones a user may pick
-    (model/README.md: why it is 1.35 ms and not a finer fit): a latency of 1.345 ms loads,
-    but the fast preset's loop refuses it."""
+    whole number of steps of every preset's timestep and of the common larger ones (those that
+    divide 50 us; model/README.md: why it is 1.35 ms and not a finer fit): a latency of
+    1.345 ms loads, but the fast preset's loop refuses it. A timestep that only divides the
+    quarter cycle (15.625 us: 86.4 steps of latency) is refused by the loop, naming both."""
     machine = Machine.load(params=MachineParams(**params))
     latency = machine.design.drive_command_latency_s
     steps = latency / machine.timestep_s
     assert steps == pytest.approx(round(steps), abs=1e-6), (latency, machine.timestep_s)
     ServoLoop(machine, RunConfig(duration_s=machine.cycle_period_s))  # the loop accepts it
+
+
+def test_a_timestep_the_models_latency_is_not_whole_steps_of_is_refused_naming_both():
+    machine = Machine.load(params=MachineParams(timestep_s=15.625e-6))
+    with pytest.raises(MicrolatheError) as info:
+        ServoLoop(machine, RunConfig(duration_s=machine.cycle_period_s))
+    msg = str(info.value)
+    assert "command_latency_s=0.00135" in msg and "1.5625e-05" in msg and "\n" not in msg
 
 
 def test_an_unknown_preset_is_refused():

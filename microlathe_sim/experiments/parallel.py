@@ -97,9 +97,10 @@ BATCH_RUNS = 4
 
 def even_chunks(todo: list, batch: int, workers: int) -> list[list]:
     """``todo`` in batches of at most ``batch`` items, as many batches as a multiple of the
-    workers and of sizes differing by at most one: every worker gets the same share (12
-    items on 2 workers are 4 batches of 3, not 3 of 4 with one worker running two), and a
-    Ctrl-C loses little (studies' samples, reproduce's runs)."""
+    workers and of sizes differing by at most one: every worker gets the same number of
+    batches, within one item of the same share (12 items on 2 workers are 4 batches of 3,
+    not 3 of 4 with one worker running two), and a Ctrl-C loses little (studies' samples,
+    reproduce's runs)."""
     if not todo:
         return []
     workers, batch = max(1, workers), max(1, batch)
@@ -178,7 +179,7 @@ class Jobs:
     def submit_batched(self, fn_many: Callable[[list], list], tasks: Iterable[tuple[str, tuple]],
                        size: int = BATCH_RUNS) -> None:
         """At most ``size`` tasks to a call of ``fn_many`` (it returns their results in order),
-        in batches of equal size that every worker gets the same number of
+        in batches of sizes within one, the same number for every worker
         (:func:`even_chunks`)."""
         for chunk in even_chunks(list(tasks), size, self.pool.workers):
             self._order += [key for key, _ in chunk]

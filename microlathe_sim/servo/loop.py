@@ -216,7 +216,8 @@ class ServoLoop:
                 or not 0 <= lat < self._cycle_steps):
             raise MicrolatheError(
                 f"command_latency_s={self.config.command_latency_s:g} must be a whole number of "
-                f"timesteps in [0, {cycle:g}) s")
+                f"timesteps (timestep_s={machine.timestep_s:g}) in [0, {cycle:g}) s: set "
+                "drive.command_latency_s, or a timestep that divides it")
         self._latency_steps = lat
         self._clamp_friction = (machine.design.clamp_engaged_friction_n,
                                 machine.design.clamp_released_friction_n)
