@@ -87,10 +87,11 @@ def test_identification_of_the_shipped_machine_lands_on_the_calibration_target(m
     paper's alpha1, alpha2; 5 % is the acceptance band where a value was fitted (a 10 % gain
     error moves alpha2 by 9 %; measured on x alpha1 +4.9 %, alpha2 0.0 %, on z alpha2 -0.6 %,
     every phase stepped at 2.5 us). x's alpha1 is fitted by the latency alone, which must be
-    a whole number of steps of every preset's and allowed timestep (model/README.md): a 50 us
-    grid, about 11 % of alpha1 a grid step. Under the shipped phase strides the nearest grid
-    value, 1.35 ms, gives +5.4 %, so x's alpha1 band is 6 %. z's alpha1 follows from x's
-    latency: its lighter slide settles sooner (measured -14.8 %), so its band is 25 %."""
+    a whole number of steps of every preset's timestep and of those that divide 50 us
+    (model/README.md): a 50 us grid, whose 1.30 and 1.40 ms give -8.0 % and +15.9 %. Under the
+    shipped phase strides its best value, 1.35 ms, gives +5.4 %, so x's alpha1 band is 6 %.
+    z's alpha1 follows from x's latency: its lighter slide settles sooner (measured -14.8 %),
+    so its band is 25 %."""
     fx = identify(machine, "x")
     assert fx.alpha1 == pytest.approx(PAPER_ALPHA1, rel=0.06)
     assert fx.alpha2 == pytest.approx(PAPER_ALPHA2, rel=0.05)

@@ -33,8 +33,9 @@ def _log(tmp_path, name, seed, *, settings=None, **kw):
 
 STEPPING = {"sim.timestep_s": 1e-5}
 """The fit tests' machine: the shipped friction law stepped at 10 us in every phase (500
-physics steps a drive cycle, the default's 1250; stable: the clamping stage's fastest mode,
-about 19 kHz with its elements engaged, has omega dt 1.2 against the explicit limit 2). The
+physics steps a drive cycle, the default's 1250; stable: the clamping stages' modes with their
+elements engaged, sqrt((k_PZT + k_elements) / m), are 15.2 kHz (x, 2.4 g) and 17.6 kHz (z,
+1.8 g), omega dt 0.96 and 1.11 against the explicit limit 2). The
 logs are made and fitted on it alike, so what is tested, the fit and its intervals, is the
 same: on the coarse preset (5 us) every truth was inside every seed's interval too, each
 interval 4-6 % wide as here."""
