@@ -9,7 +9,7 @@ eq. 4), ``openloop`` (a fixed command, or a played-back one), ``identification``
 of eq. 10), ``analysis`` (closed-loop poles and margins against the sampled eq. 10),
 ``discrete`` (transfer functions in z^-1, discretisation, the direct-form filter),
 ``lti`` (the zero-order hold, state space and lsim of scipy.signal in numpy alone, which
-spares every process scipy.signal's import),
+spares every controller scipy.signal's import),
 ``learning`` (iterative learning around any controller), ``adaptive`` (eq. 10 identified
 online by RLS; the adaptive RM and PI), ``observer`` (a disturbance observer) and
 ``hysteresis`` (Prandtl-Ishlinskii models, their inverse, the step-feed drive's per-cycle
