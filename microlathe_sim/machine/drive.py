@@ -150,6 +150,7 @@ class StepFeedDrive:
         self.loss_m = step_loss_m(design) if sequence == "smooth" else 0.0
         self.rise_gain = rise_gain(design, hysteresis)
         self.full_move_m = full_move_m(design, sequence, hysteresis)
+        self._swing_table = _swing_table(self.hysteresis)
         self.reset()
 
     def reset(self) -> None:
@@ -159,23 +160,20 @@ class StepFeedDrive:
 
     def move_for(self, command: float) -> float:
         """The commanded move d of a cycle for command ``u`` [m], saturated at the full move."""
-        return float(np.clip(command * self.gain_m, -self.full_move_m, self.full_move_m))
+        # plain float min/max (np.clip on a scalar costs microseconds, run twice a cycle)
+        full = self.full_move_m
+        return float(min(max(command * self.gain_m, -full), full))
 
     def _extension(self, v: float) -> float:
-        return float(np.clip(self.hysteresis.update(v), -self.half_range_m, self.half_range_m))
+        half = self.half_range_m
+        return float(min(max(self.hysteresis.update(v), -half), half))
 
     def _voltage_swing(self, swing_m: float) -> float:
         """The input swing whose rise, after a fall of at least twice the largest play, extends
         the PZT by ``swing_m``: each play operator of radius r rises by max(0, w - 2r)."""
-        h = self.hysteresis
-        if isinstance(h, NoHysteresis):
+        if self._swing_table is None:
             return swing_m
-        corners = np.sort(2 * h.r)
-        for j, c in enumerate(corners):  # the rise is piecewise linear in w, corners at 2 r_i
-            nxt = corners[j + 1] if j + 1 < len(corners) else np.inf
-            active = h.w[2 * h.r <= c + 1e-18]
-            rise_c = float(np.sum(h.w * np.maximum(0.0, c - 2 * h.r)))
-            slope = float(active.sum())
+        for c, nxt, rise_c, slope in self._swing_table:
             if slope > 0 and rise_c + slope * (nxt - c) >= swing_m:
                 return float(c + (swing_m - rise_c) / slope)
         raise ValueError("swing beyond the hysteresis model")  # pragma: no cover
@@ -228,6 +226,23 @@ class StepFeedDrive:
         rates = ((e_start - self.e) / t, 0.0, (e_end - e_start) / t, 0.0)
         self.v, self.e = v_end, e_end
         return PhasePlan(rates, (False, True, True, True), STEP, d)
+
+
+def _swing_table(h) -> tuple[tuple[float, float, float, float], ...] | None:
+    """The pieces of a long rise's extension as a function of the input swing w (the rise is
+    piecewise linear in w, corners at 2 r_i): (corner, next corner, rise at the corner, slope
+    beyond it) each; None without hysteresis. The play radii and weights never change, so
+    :meth:`StepFeedDrive._voltage_swing` reads this instead of recomputing it every cycle."""
+    if isinstance(h, NoHysteresis):
+        return None
+    corners = np.sort(2 * h.r)
+    table = []
+    for j, c in enumerate(corners):
+        nxt = corners[j + 1] if j + 1 < len(corners) else np.inf
+        active = h.w[2 * h.r <= c + 1e-18]
+        rise_c = float(np.sum(h.w * np.maximum(0.0, c - 2 * h.r)))
+        table.append((c, nxt, rise_c, float(active.sum())))
+    return tuple(table)
 
 
 def rise_gain(design: Design, hysteresis: bool = True) -> float:

@@ -94,10 +94,14 @@ class FrictionSlots:
 
     def write(self, model: mujoco.MjModel, force_n: float) -> None:
         """Set the contact's total friction force [N] (the clamp PZT's engage/release)."""
-        for i, s in zip(self.dofs, self.shares, strict=False):
-            model.dof_frictionloss[i] = s * force_n
-        for i, s, k in zip(self.tendons, self.shares, self.stiffness, strict=False):
-            model.tendon_springyield[i] = s * force_n / k
+        if self.dofs:
+            loss = model.dof_frictionloss  # one view of the field, not one a slot
+            for i, s in zip(self.dofs, self.shares, strict=False):
+                loss[i] = s * force_n
+        if self.tendons:
+            yields = model.tendon_springyield
+            for i, s, k in zip(self.tendons, self.shares, self.stiffness, strict=False):
+                yields[i] = s * force_n / k
 
     def read(self, model: mujoco.MjModel) -> float:
         """The contact's total friction force as MuJoCo will integrate it [N]."""

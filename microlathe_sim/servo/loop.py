@@ -477,7 +477,7 @@ class ServoLoop:
         """Step the cycle of ``plans`` from step s0 to s1 (cycle-relative), phase by phase
         (a generator of the steps to take, as :meth:`advance_steps`)."""
         m, d, ids = self.machine.model, self.data, self._ids
-        nstep = self.machine.steps_per_phase
+        nstep = self._cycle_steps // PHASES  # Machine.steps_per_phase, fixed at construction
         ctrl = d.ctrl
         f_on, f_off = self._clamp_friction
         process, stribeck = self._process, self._stribeck
