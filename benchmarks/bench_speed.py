@@ -185,6 +185,11 @@ def main() -> None:
         "baseline_rev": args.baseline_rev, "duration_s": args.duration, "repeat": args.repeat,
         "baseline": b, "today": t,
         "servo_speedup": t["rtf"] / b["rtf"],
+        # each interleaved pair's own ratio (today's run k over the baseline's run k, run one
+        # after the other): how far the host's load moved the figure within this run
+        "servo_speedup_pairs": [tr / br for tr, br in zip(runs["today"]["rtf"],
+                                                           runs["baseline"]["rtf"],
+                                                           strict=True)],
         "cpu_ratio": b["cpu_per_sim_s"] / t["cpu_per_sim_s"],
         "servo_over_bare_replay": t["over_replay"],  # medians of each run's ratio
         "servo_over_floor": t["over_floor"],
@@ -225,8 +230,10 @@ def main() -> None:
     for key in t:
         if key.startswith("study "):
             lines.append(f"| {key} | {b[key]:.3f} | {t[key]:.3f} |")
+    pairs = summary["servo_speedup_pairs"]
     lines += ["", f"Servo speed-up {summary['servo_speedup']:.2f}x (CPU "
-              f"{summary['cpu_ratio']:.2f}x); today's servo loop runs at "
+              f"{summary['cpu_ratio']:.2f}x; the {len(pairs)} interleaved pairs' own ratios "
+              f"{min(pairs):.2f}x to {max(pairs):.2f}x); today's servo loop runs at "
               f"{summary['servo_over_bare_replay']:.3f} of its bare native replay (RTF "
               f"{t['bare_replay_rtf']:.3f}), and at {summary['servo_over_floor']:.3f} of "
               f"MuJoCo's own floor for as many steps (a bare chain of {t['nv']:.0f} slide "
