@@ -49,6 +49,28 @@ def test_a_batch_of_four_machines_gives_the_arrays_of_four_single_runs():
     assert together[0].axes["z"].true_um[-1] < -10.0  # z really fed, 2 um a cycle
 
 
+def test_runs_whose_periods_split_differently_rejoin_the_batch_in_order():
+    """Three runs, the middle one with another command latency: its cycles split into other
+    segment lengths, so for a while the first and last step without it, then all three step
+    together again in whatever order they came back (the batch refuses ids out of order: a
+    fit's candidates moving the latency raised it). Each still equals its single run."""
+    import dataclasses
+
+    machines = [Machine.load(params=p) for p in PARAMS[:3]]
+    base = RunConfig(duration_s=0.05, seed=3)
+    cfgs = [base, dataclasses.replace(base, command_latency_s=1.1e-3), base]
+    u = [full_stroke_command(m, c) for m, c in zip(machines, cfgs, strict=True)]
+
+    def ctls():
+        return [{"x": OpenLoop(command=v), "z": OpenLoop(command=-v)} for v in u]
+
+    together = BatchRun([ServoLoop(m, c) for m, c in zip(machines, cfgs, strict=True)]
+                        ).run(ctls())
+    for mach, cfg, got, ctl in zip(machines, cfgs, together, ctls(), strict=True):
+        assert not isinstance(got, Exception), got
+        _same(got, ServoLoop(mach, cfg).run(ctl))
+
+
 def test_a_batch_in_the_stribeck_mode_steps_one_step_at_a_time_alike():
     """The per-step friction mode yields single steps; the batch takes them in lockstep."""
     machines, cfg, loops, ctls, refs = _jobs(duration_s=0.03, friction="stribeck")

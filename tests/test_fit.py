@@ -12,9 +12,16 @@ import numpy as np
 import pytest
 from helpers import microlathe
 
+from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.experiments.parallel import TaskPool
 from microlathe_sim.fit.excitation import excitation_report, latency_from_split
-from microlathe_sim.fit.replay import Replay, nominal_values, rollout, write_csv
+from microlathe_sim.fit.replay import (
+    Replay,
+    nominal_values,
+    rollout,
+    rollout_many,
+    write_csv,
+)
 from microlathe_sim.fit.synthetic import excitation_commands, simulate_log
 from microlathe_sim.fit.workflow import fit_logs
 
@@ -60,6 +67,27 @@ def test_without_small_moves_or_reversals_presliding_is_not_identified():
     assert ex["total"]["fine"] == 0 and ex["total"]["reversals"] == 0
     assert "guide.presliding_um" in ex["not_identified"]
     assert ex["identified"] == ["drive.command_gain_um"]
+
+
+def test_batched_rollouts_give_the_arrays_of_single_rollouts():
+    """The fit's rollouts run a few to a worker call, stepped together on one
+    ``mujoco.batch.Batch``: each candidate's positions equal, bit for bit, its rollout made
+    alone (the oracle: the single servo loop); the candidates differ (their arrays do), a
+    rigid-contact candidate (another model size) runs in its own batch, and a candidate the
+    machine refuses is that job's error while the others finish."""
+    u = excitation_commands(21, 3)  # 0.1 s: every phase, fine moves and steps
+    replay = Replay("short", 0.005, {"x": np.zeros(21)}, {"x": u}, {})
+    fast = {"sim.timestep_s": 1e-5}
+    candidates = [{**fast}, {**fast, "drive.command_gain_um": 1.5},
+                  {**fast, "guide.friction": 0.3, "drive.command_latency_s": 1.1e-3},
+                  {**fast, "guide.presliding_um": 0.0},
+                  {**fast, "guide.friction": -1.0}]
+    got = rollout_many([(None, c, replay) for c in candidates])
+    assert isinstance(got[-1], MicrolatheError) and "guide.friction" in str(got[-1])
+    for c, g in zip(candidates[:-1], got[:-1], strict=True):
+        np.testing.assert_array_equal(g["x"], rollout(None, c, replay)["x"])
+    assert not np.array_equal(got[0]["x"], got[1]["x"])  # the gain really moved the slide
+    assert abs(got[0]["x"][-1]) > 0.5  # and it moved (um): fine moves and full steps
 
 
 @pytest.mark.slow

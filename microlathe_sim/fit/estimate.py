@@ -17,7 +17,9 @@ The stages, each a least-squares problem over a subset with the others held:
 4. a joint refinement of every identified parameter, from where the stages left them.
 
 The Jacobian is forward differences, its rollouts (one per parameter and log) run at once on
-the studies' process pool, so that a 6-parameter Jacobian costs about 6 / workers runs.
+the studies' process pool, a few to a worker call on one ``mujoco.batch.Batch``
+(:func:`~microlathe_sim.fit.replay.rollout_many`), so that a 6-parameter Jacobian costs about
+6 / workers runs.
 
 Uncertainty: the residual is the simulated slide position minus the logged encoder, whose
 noise is at least the quantisation ``q / sqrt(12)`` (18 nm at the 62.5 nm count) plus the

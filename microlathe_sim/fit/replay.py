@@ -97,10 +97,8 @@ class Replay:
         return cls(name, float(log.servo_period_s), measured, commands, references, controller)
 
 
-def rollout(model: str | None, values: Mapping[str, float], replay: Replay) -> dict:
-    """Simulate ``replay`` on the machine with registry ``values``: axis -> simulated
-    position [um] at each logged sample (the slide's true position: the log's encoder holds
-    the quantisation that the residual's statistics account for)."""
+def _prepare(model: str | None, values: Mapping[str, float], replay: Replay):
+    """The servo loop, controllers and references of one rollout (not yet run)."""
     from microlathe_sim.servo import ServoLoop
     from microlathe_sim.settings import Settings
 
@@ -121,21 +119,55 @@ def rollout(model: str | None, values: Mapping[str, float], replay: Replay) -> d
         for a, r in replay.references.items():
             controllers[a] = make_controller(replay.controller, machine, cfg, axis=a)
             references[a] = r
-    result = ServoLoop(machine, cfg).run(controllers, references)
+    return ServoLoop(machine, cfg), controllers, references
+
+
+def _positions(result, replay: Replay) -> dict:
     return {a: result.axes[a].true_um - result.axes[a].true_um[0] for a in replay.measured_um}
 
 
-def _rollout_task(model, values, replay):
-    try:
-        return rollout(model, values, replay)
-    except MicrolatheError as err:
-        return err
+def rollout(model: str | None, values: Mapping[str, float], replay: Replay) -> dict:
+    """Simulate ``replay`` on the machine with registry ``values``: axis -> simulated
+    position [um] at each logged sample (the slide's true position: the log's encoder holds
+    the quantisation that the residual's statistics account for)."""
+    loop, controllers, references = _prepare(model, values, replay)
+    return _positions(loop.run(controllers, references), replay)
+
+
+def rollout_many(jobs: Sequence[tuple]) -> list:
+    """:func:`rollout` of each ``(model, values, replay)`` of ``jobs``, their physics stepped
+    together on one ``mujoco.batch.Batch`` (:class:`~microlathe_sim.servo.BatchRun`; models
+    of different sizes, pre-sliding on and off, in one batch each): per job its positions or
+    the :class:`MicrolatheError` it raised (the others go on). A batch steps each run exactly
+    as a single run does (``tests/test_fit.py`` compares them array for array)."""
+    from microlathe_sim.servo import BatchRun, batch_key
+
+    out: list = [None] * len(jobs)
+    prepared = {}
+    for i, (model, values, replay) in enumerate(jobs):
+        try:
+            prepared[i] = _prepare(model, values, replay)
+        except MicrolatheError as err:
+            out[i] = err
+    groups: dict[tuple, list[int]] = {}
+    for i, (loop, _, _) in prepared.items():
+        groups.setdefault(batch_key(loop.machine.model), []).append(i)
+    for ids in groups.values():
+        results = BatchRun([prepared[i][0] for i in ids]).run(
+            [prepared[i][1] for i in ids], [prepared[i][2] for i in ids])
+        for i, res in zip(ids, results, strict=True):
+            if isinstance(res, Exception) and not isinstance(res, MicrolatheError):
+                raise res  # a bug, not a candidate the machine refuses: as a single run would
+            out[i] = res if isinstance(res, Exception) else _positions(res, jobs[i][2])
+    return out
 
 
 def rollouts(pool, model: str | None, jobs: Sequence[tuple[dict, Replay]]) -> list[dict]:
     """Every ``(values, replay)`` of ``jobs`` simulated on ``pool``
-    (:class:`~microlathe_sim.experiments.parallel.TaskPool`), in order."""
-    got = pool.run(_rollout_task, [(str(i), (model, v, r)) for i, (v, r) in enumerate(jobs)])
+    (:class:`~microlathe_sim.experiments.parallel.TaskPool`), in order, a few to a worker
+    call stepped together (:func:`rollout_many`)."""
+    got = pool.run_batched(rollout_many,
+                           [(str(i), (model, v, r)) for i, (v, r) in enumerate(jobs)])
     out = []
     for i in range(len(jobs)):
         res = got[str(i)]

@@ -142,6 +142,8 @@ class BatchRun:
             for i, nstep in waiting.items():
                 groups[nstep].append(i)
             nstep, ids = min(groups.items(), key=lambda kv: kv[0])
+            ids = sorted(ids)  # the batch takes its simulations in order; a run that stepped
+            # alone before (another latency: other segment lengths) rejoins the dict at its end
             before = {i: rows[i].time for i in ids}
             batch.step(ids=ids, nstep=nstep)
             for i in ids:
