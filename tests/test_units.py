@@ -294,3 +294,25 @@ def test_smooth_steps_extend_the_pzt_by_its_rise_gain_times_the_move(machine):
         pass
     push = p.rates_m_s[2] * 1.25e-3
     assert push == pytest.approx(gain * d + _spring_back_m(design), rel=1e-6)
+
+
+def test_the_drive_finds_the_input_that_reaches_an_extension_from_any_state(machine):
+    """A smooth step starts by moving the PZT's input to where the extension is the range's
+    margin (``StepFeedDrive._input_for``, an exact inversion of the play operators from their
+    present state). The oracle is the forward model: the PI model evaluated at the input found
+    (``peek``, the state unchanged) must give the wanted extension, from states left by random
+    histories, for targets inside and beyond the operators' corners (both directions). The
+    tolerance is rounding: 1e-12 of the 2.6 um stroke."""
+    design = machine.design
+    drive = StepFeedDrive(design, phase_s=1.25e-3, command_gain_um=1.0,
+                          fine_threshold_um=0.4, hysteresis=True, sequence="smooth")
+    h = drive.hysteresis
+    half = design.pzt_stroke_m / 2
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        h.reset(0.0)
+        for v in rng.uniform(-half, half, rng.integers(1, 6)):  # a random history
+            h.update(v)
+        for target in (*rng.uniform(-1.5 * half, 1.5 * half, 5), h.peek(h.v)):
+            v = drive._input_for(target)
+            assert h.peek(v) == pytest.approx(target, abs=1e-12 * 2 * half)
