@@ -316,3 +316,34 @@ def test_the_drive_finds_the_input_that_reaches_an_extension_from_any_state(mach
         for target in (*rng.uniform(-1.5 * half, 1.5 * half, 5), h.peek(h.v)):
             v = drive._input_for(target)
             assert h.peek(v) == pytest.approx(target, abs=1e-12 * 2 * half)
+
+
+def test_the_drive_finds_the_input_swing_of_any_rise(machine):
+    """A smooth step's push is the input swing w whose rise, after a fall of at least twice the
+    largest play, extends the PZT by the wanted amount (``StepFeedDrive._voltage_swing``: the
+    rise is piecewise linear in w, corners where each play operator starts to move). The
+    oracle is the forward model itself: fall far, rise by the w found, and read the extension
+    gained, for rises on every piece (the first ones move only the low-radius operators) up to
+    the full step. Rounding tolerance: 1e-12 of the stroke."""
+    design = machine.design
+    drive = StepFeedDrive(design, phase_s=1.25e-3, command_gain_um=1.0,
+                          fine_threshold_um=0.4, hysteresis=True, sequence="smooth")
+    pzt = PrandtlIshlinskii.for_loop(design.pzt_stroke_m / 2, design.pzt_hysteresis_ratio)
+    stroke = design.pzt_stroke_m
+    corners = np.sort(2 * pzt.r)
+    # the rise at each corner and half way between them, then beyond the last one
+    rises = []
+    for w in (*corners[1:], *(0.5 * (corners[1:] + corners[:-1])), 1.2 * corners[-1]):
+        pzt.reset(0.0)
+        pzt.update(-stroke)  # the fall: more than twice the largest play
+        low = pzt.update(-stroke)
+        rises.append(pzt.update(-stroke + w) - low)
+    # the pieces really differ in slope (the first moves the linear operator alone): a
+    # curve that a single straight line would miss
+    assert rises[0] / corners[1] < 0.8 * pzt.w.sum()
+    for rise in rises:
+        w = drive._voltage_swing(rise)
+        pzt.reset(0.0)
+        pzt.update(-stroke)
+        low = pzt.update(-stroke)
+        assert pzt.update(-stroke + w) - low == pytest.approx(rise, abs=1e-12 * stroke)

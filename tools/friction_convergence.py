@@ -12,11 +12,15 @@ presets' rows into README.md (its presets markers).
 
     python tools/friction_convergence.py [--divisors 1 2 4] [--integrators] [--strides]
                                          [--write]
+    python tools/friction_convergence.py --try-strides 1,2,4,2 1,4,2,2 [--timestep 2.5e-6]
+                                         [--damping-scale 0.1]
 
 ``--integrators`` adds a second table: the pre-sliding machine at 5 us under each of MuJoCo's
 integrators, full strokes (the choice of Euler, model/README.md). ``--strides`` adds the phase
 strides (``sim.phase_strides``: each drive phase stepped at a multiple of the 2.5 us timestep)
 beside the elements' stick/slip changes per phase (the choice of the shipped 1,2,2,2).
+``--try-strides`` prints the strokes under any strides (and ``--damping-scale``: the PZT's
+damping scaled in both solvers, to see which part of the error it makes); nothing written.
 """
 
 from __future__ import annotations
@@ -213,6 +217,36 @@ def integrator_table(cache: dict | None = None) -> list[str]:
     return lines
 
 
+def try_table(strides: list[str], timestep_s: float, damping_scale: float = 1.0) -> list[str]:
+    """Full, half and quarter strokes of the pre-sliding machine under each of ``strides`` at
+    the base ``timestep_s``, the feed PZTs' damping scaled by ``damping_scale`` in the
+    simulator and the reference alike (where the first-order error comes from: the explicit
+    damping, or the elements' transitions). Printed only, never written."""
+    lines = [f"| `sim.phase_strides` x {timestep_s * 1e6:g} us, PZT damping x {damping_scale:g}"
+             " | physics steps a cycle | x, 1/4 | x, 1/2 | x, full | z, 1/4 | z, 1/2 | z, full |",
+             "|---|---|---|---|---|---|---|---|"]
+    print("\n".join(lines), flush=True)
+    cache: dict = {}
+    for stride in strides:
+        machine = Machine.load(params=MachineParams(pzt_hysteresis=False, phase_strides=stride,
+                                                    timestep_s=timestep_s))
+        for axis in ("x", "z"):
+            machine.model.actuator_biasprm[machine.axis[axis].feed_actuator, 2] *= damping_scale
+        cells = []
+        for axis, fraction in CASES:
+            step, move = simulated_step_um(machine, axis, fraction)
+            if (axis, fraction) not in cache:
+                cache[axis, fraction] = presliding_mean_step_um(design_axis(machine, axis), move,
+                                                                CYCLES, SKIP)
+            ref = cache[axis, fraction]
+            cells.append(f"{(step - ref) * 1e3:+.2f} nm" if fraction < 0.5
+                         else f"{(step / ref - 1) * 100:+.3f} %")
+        lines.append(f"| {stride} | {machine.physics_steps_per_cycle()} | "
+                     + " | ".join(cells) + " |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--divisors", type=int, nargs="+", default=[1, 2, 4])
@@ -223,7 +257,20 @@ def main() -> None:
                         "elements' stick/slip changes per phase")
     p.add_argument("--write", action="store_true",
                    help="write the table into model/README.md between its markers")
+    p.add_argument("--try-strides", nargs="+", metavar="S", default=None,
+                   help="only print the strokes under these phase strides (e.g. 1,2,4,2) at "
+                        "--timestep, nothing written")
+    p.add_argument("--timestep", type=float, default=2.5e-6, metavar="S",
+                   help="the base timestep of --try-strides [s] (default 2.5e-6)")
+    p.add_argument("--damping-scale", type=float, default=1.0, metavar="F",
+                   help="scale the feed PZTs' damping by F in the simulator and the reference "
+                        "(--try-strides only)")
     args = p.parse_args()
+    if args.try_strides:
+        if args.write:
+            p.error("--try-strides prints only; it cannot be combined with --write")
+        try_table(args.try_strides, args.timestep, args.damping_scale)
+        return
     lines = table(args.divisors)
     print("\n".join(lines[-2:]))
     integrators = integrator_table() if args.integrators else None
