@@ -125,10 +125,49 @@ def test_a_diverging_run_is_reported_and_the_others_finish():
 
 
 def test_a_batch_refuses_models_of_other_sizes():
-    with pytest.raises(MicrolatheError, match="same sizes"):
+    with pytest.raises(MicrolatheError, match=r"same sizes \(one MJCF compiled with"):
         BatchRun([ServoLoop(Machine.load(), RunConfig(duration_s=0.01)),
                   ServoLoop(Machine.load(params=MachineParams(guide_presliding_um=0.0)),
                             RunConfig(duration_s=0.01))])
+
+
+def test_a_batch_says_what_is_wrong_with_its_runs():
+    """Each refusal names its cause: no run, two runs on one model, as many controllers (and
+    references) as runs."""
+    cfg = RunConfig(duration_s=0.01)
+    with pytest.raises(MicrolatheError, match="a batch needs at least one run"):
+        BatchRun([])
+    shared = Machine.load()
+    with pytest.raises(MicrolatheError, match=r"its own machine \(model\)"):
+        BatchRun([ServoLoop(shared, cfg), ServoLoop(shared, cfg)])
+    two = BatchRun([ServoLoop(Machine.load(), cfg), ServoLoop(Machine.load(), cfg)])
+    for ctls, refs in (([{}], [None, None]), ([{}, {}], [None])):
+        with pytest.raises(MicrolatheError, match="a batch of 2 runs needs 2 controllers"):
+            two.run(ctls, refs)
+
+
+def test_a_batch_gives_mujocos_warning_handler_back():
+    """The batch silences MuJoCo's own warnings while it steps (a blow-up is found from the
+    simulation's reset time instead); afterwards the handler the caller had is back, so later
+    warnings are not lost."""
+    import mujoco
+
+    said = []
+    handler = said.append
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(handler)
+    try:
+        BatchRun([ServoLoop(Machine.load(), RunConfig(duration_s=0.01))]).run([{}])
+        assert mujoco.get_mju_user_warning() is handler
+        # and it hears MuJoCo: a non-finite velocity is a warning of MuJoCo's own
+        m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><joint type="slide"/>'
+                                           '<geom size=".1"/></body></worldbody></mujoco>')
+        d = mujoco.MjData(m)
+        d.qvel[0] = float("nan")
+        mujoco.mj_step(m, d)
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    assert len(said) == 1 and "unstable" in said[0]
 
 
 def _square_all(many):
