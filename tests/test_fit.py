@@ -90,6 +90,45 @@ def test_batched_rollouts_give_the_arrays_of_single_rollouts():
     assert abs(got[0]["x"][-1]) > 0.5  # and it moved (um): fine moves and full steps
 
 
+def test_a_log_with_references_replays_its_controller_on_them():
+    """A closed-loop log without commands is replayed through the controller its metadata
+    names, on its references: the rollout is the closed-loop run itself (the oracle: the
+    servo loop run directly with that controller and reference, true position from 0), and
+    the controller really acts (the slide reaches the 2 um step)."""
+    from microlathe_sim import Machine, MachineParams, RunConfig, ServoLoop
+    from microlathe_sim.experiments.closed_loop import make_controller
+
+    n = 41  # 0.2 s of 5 ms ticks
+    ref = np.full(n, 2.0)
+    replay = Replay("closed", 0.005, {"x": np.zeros(n)}, {}, {"x": ref}, controller="pi")
+    got = rollout(None, dict(STEPPING), replay)["x"]
+    machine = Machine.load(params=MachineParams(timestep_s=1e-5))
+    cfg = RunConfig(duration_s=replay.duration_s, encoder_noise_um=0.0)
+    direct = ServoLoop(machine, cfg).run({"x": make_controller("pi", machine, cfg, axis="x")},
+                                         {"x": ref}).axes["x"].true_um
+    np.testing.assert_array_equal(got, direct - direct[0])
+    assert got[-1] == pytest.approx(2.0, abs=0.3)  # a 2 um step, within a few counts
+
+
+def test_a_rollout_rounds_the_latency_to_whole_timesteps_and_keeps_the_logs_period():
+    """The servo loop takes the command latency in whole timesteps, so a candidate between two
+    is the nearer one (1.1012 ms runs as 1.10 ms, which differs from the model's 1.35 ms);
+    and a log at 10 ms (two drive cycles a tick) is replayed at its own period: the same
+    commands move the slide about twice as far as at 5 ms."""
+    u = np.r_[0.0, np.full(20, 1.0)]  # full-step commands
+    replay = Replay("r", 0.005, {"x": np.zeros(u.size)}, {"x": u}, {})
+
+    def run(latency_s, rep=replay):
+        return rollout(None, {**STEPPING, "drive.command_latency_s": latency_s}, rep)["x"]
+
+    between, whole = run(1.1012e-3), run(1.10e-3)
+    np.testing.assert_array_equal(between, whole)
+    assert not np.array_equal(whole, run(1.35e-3))  # the latency shifts the record
+    slow = Replay("r10", 0.010, {"x": np.zeros(u.size)}, {"x": u}, {})
+    ratio = run(1.10e-3, slow)[-1] / whole[-1]
+    assert ratio == pytest.approx(2.0, rel=0.1)  # 2 cycles a tick; the first differs a bit
+
+
 @pytest.mark.slow
 def test_recovery_truth_inside_the_intervals(tmp_path):
     """Three noise seeds (each its own command sequences and 10 nm noise): the truth inside the
