@@ -13,14 +13,11 @@ a ``git worktree`` of REV, interleaved with today's tree, so both see the same l
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
-import os
-import subprocess
-import sys
-import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from bench_speed import ROOT, checkout, child  # the same worktree and child process
 
 CHILD = r"""
 import json, sys, time
@@ -55,13 +52,11 @@ print(json.dumps({"python_us_per_period": best * 1e6, "periods": loop.n_ticks}))
 """
 
 
-def child(tree: Path, repeat: int) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    out = subprocess.run([sys.executable, "-c", CHILD, str(repeat)], cwd=tree, env=env,
-                         capture_output=True, text=True, timeout=1800)
+def periods(tree: Path, repeat: int) -> float:
+    out = child(tree, "-c", CHILD, str(repeat), timeout=1800)
     if out.returncode != 0:
         raise SystemExit(f"the run in {tree} failed: {out.stderr.strip().splitlines()[-1]}")
-    return json.loads(out.stdout)
+    return json.loads(out.stdout)["python_us_per_period"]
 
 
 def main() -> None:
@@ -70,23 +65,15 @@ def main() -> None:
     p.add_argument("--baseline-rev", default=None, metavar="REV")
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
-    trees = {"today": ROOT}
-    with tempfile.TemporaryDirectory() as tmp:
+    with contextlib.ExitStack() as stack:
+        trees = {"today": ROOT}
         if args.baseline_rev:
-            base = Path(tmp) / "baseline"
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base),
-                            args.baseline_rev], check=True, capture_output=True)
-            trees = {"baseline": base, "today": ROOT}
-        try:
-            got: dict[str, float] = {}
-            for _ in range(3):  # interleaved: a few children each, the least of all
-                for name, tree in trees.items():
-                    us = child(tree, args.repeat)["python_us_per_period"]
-                    got[name] = min(got.get(name, us), us)
-        finally:
-            if args.baseline_rev:
-                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
-                                str(base)], capture_output=True)
+            trees = {"baseline": stack.enter_context(checkout(args.baseline_rev)), "today": ROOT}
+        got: dict[str, float] = {}
+        for _ in range(3):  # interleaved: a few children each, the least of all
+            for name, tree in trees.items():
+                us = periods(tree, args.repeat)
+                got[name] = min(got.get(name, us), us)
     if args.json:
         print(json.dumps(got, indent=2))
         return

@@ -30,6 +30,7 @@ markers).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -105,6 +106,21 @@ print(json.dumps(out))
 """
 
 
+@contextlib.contextmanager
+def checkout(rev: str):
+    """``rev`` checked out with ``git worktree`` into a temporary folder (removed after): the
+    tree a baseline runs in."""
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "baseline"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), rev],
+                       check=True, capture_output=True)
+        try:
+            yield base
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)],
+                           capture_output=True)
+
+
 def child(tree: Path, *args: str, timeout: float = 3600) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(tree), HOME=tempfile.gettempdir())
     return subprocess.run([sys.executable, *args], cwd=tree, env=env, capture_output=True,
@@ -144,41 +160,34 @@ def main() -> None:
     p.add_argument("--json", action="store_true")
     p.add_argument("--write", action="store_true", help="write the table into docs/development.md")
     args = p.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "baseline"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base),
-                        args.baseline_rev], check=True, capture_output=True)
-        try:
-            trees = {"baseline": base, "today": ROOT}
-            runs: dict[str, dict[str, list[float]]] = {k: {} for k in trees}
-            for _ in range(args.repeat):
-                for name, tree in trees.items():
-                    got = servo(tree, args.duration, bare=name == "today")
-                    if "bare_replay_rtf" in got:  # ratios of one child's runs, back to back:
-                        # the host's load moves less within a child than between children
-                        got["over_replay"] = got["rtf"] / got["bare_replay_rtf"]
-                        got["over_floor"] = got["rtf"] / got["floor_rtf"]
-                    got["help_s"] = wall(tree, "--help")
-                    for key, value in got.items():
-                        runs[name].setdefault(key, []).append(value)
-            if args.reproduce:
-                for name, tree in trees.items():
-                    with tempfile.TemporaryDirectory() as out_dir:
-                        runs[name]["reproduce_s"] = [wall(tree, "reproduce", "--out", out_dir)]
-                with tempfile.TemporaryDirectory() as out_dir:  # today's, one run per test
-                    runs["today"]["reproduce_seeds1_s"] = [
-                        wall(ROOT, "reproduce", "--out", out_dir, "--seeds", "1")]
-            for spec in args.study:
-                for name, tree in trees.items():
-                    with tempfile.TemporaryDirectory() as out_dir:
-                        seconds = wall(tree, "study", str(Path(spec).resolve()), "--out",
-                                       out_dir, "--workers", "2", "--no-progress")
-                        total = json.loads((Path(out_dir) / "summary.json").read_text())[
-                            "samples_total"]
-                        runs[name][f"study {Path(spec).stem} samples/s"] = [total / seconds]
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)],
-                           capture_output=True)
+    with checkout(args.baseline_rev) as base:
+        trees = {"baseline": base, "today": ROOT}
+        runs: dict[str, dict[str, list[float]]] = {k: {} for k in trees}
+        for _ in range(args.repeat):
+            for name, tree in trees.items():
+                got = servo(tree, args.duration, bare=name == "today")
+                if "bare_replay_rtf" in got:  # ratios of one child's runs, back to back:
+                    # the host's load moves less within a child than between children
+                    got["over_replay"] = got["rtf"] / got["bare_replay_rtf"]
+                    got["over_floor"] = got["rtf"] / got["floor_rtf"]
+                got["help_s"] = wall(tree, "--help")
+                for key, value in got.items():
+                    runs[name].setdefault(key, []).append(value)
+        if args.reproduce:
+            for name, tree in trees.items():
+                with tempfile.TemporaryDirectory() as out_dir:
+                    runs[name]["reproduce_s"] = [wall(tree, "reproduce", "--out", out_dir)]
+            with tempfile.TemporaryDirectory() as out_dir:  # today's, one run per test
+                runs["today"]["reproduce_seeds1_s"] = [
+                    wall(ROOT, "reproduce", "--out", out_dir, "--seeds", "1")]
+        for spec in args.study:
+            for name, tree in trees.items():
+                with tempfile.TemporaryDirectory() as out_dir:
+                    seconds = wall(tree, "study", str(Path(spec).resolve()), "--out",
+                                   out_dir, "--workers", "2", "--no-progress")
+                    total = json.loads((Path(out_dir) / "summary.json").read_text())[
+                        "samples_total"]
+                    runs[name][f"study {Path(spec).stem} samples/s"] = [total / seconds]
     med = {name: {k: statistics.median(v) for k, v in r.items()} for name, r in runs.items()}
     b, t = med["baseline"], med["today"]
     summary = {

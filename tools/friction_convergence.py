@@ -232,17 +232,8 @@ def try_table(strides: list[str], timestep_s: float, damping_scale: float = 1.0)
                                                     timestep_s=timestep_s))
         for axis in ("x", "z"):
             machine.model.actuator_biasprm[machine.axis[axis].feed_actuator, 2] *= damping_scale
-        cells = []
-        for axis, fraction in CASES:
-            step, move = simulated_step_um(machine, axis, fraction)
-            if (axis, fraction) not in cache:
-                cache[axis, fraction] = presliding_mean_step_um(design_axis(machine, axis), move,
-                                                                CYCLES, SKIP)
-            ref = cache[axis, fraction]
-            cells.append(f"{(step - ref) * 1e3:+.2f} nm" if fraction < 0.5
-                         else f"{(step / ref - 1) * 100:+.3f} %")
         lines.append(f"| {stride} | {machine.physics_steps_per_cycle()} | "
-                     + " | ".join(cells) + " |")
+                     + " | ".join(row(machine, False, cache)) + " |")
         print(lines[-1], flush=True)
     return lines
 

@@ -433,7 +433,7 @@ def run_trajectories(jobs, *, nthread: int = 1,
     (a failed job does not stop the others; with ``raise_errors`` the first error is raised
     once all have run, as a single run would raise it). Jobs whose models differ in size
     (pre-sliding on and off) are stepped in one batch each."""
-    from microlathe_sim.servo import BatchRun, batch_key
+    from microlathe_sim.servo import run_batches
 
     out: list[Experiment | Exception | None] = [None] * len(jobs)
     prepared = {}
@@ -443,15 +443,11 @@ def run_trajectories(jobs, *, nthread: int = 1,
             prepared[i] = _prepare(job.pop("trajectory"), job.pop("controller"), **job)
         except Exception as err:  # noqa: BLE001 - this job failed, the others go on
             out[i] = err
-    groups: dict[tuple, list[int]] = {}
-    for i, p in prepared.items():
-        groups.setdefault(batch_key(p.machine.model), []).append(i)
-    for ids in groups.values():
-        loops = [prepared[i].loop for i in ids]
-        results = BatchRun(loops, nthread=nthread).run(
-            [prepared[i].controllers for i in ids], [prepared[i].references for i in ids])
-        for i, res in zip(ids, results, strict=True):
-            out[i] = res if isinstance(res, Exception) else prepared[i].finish(res)
+    ready = list(prepared.values())
+    results = run_batches([p.loop for p in ready], [p.controllers for p in ready],
+                          [p.references for p in ready], nthread=nthread)
+    for i, p, res in zip(prepared, ready, results, strict=True):
+        out[i] = res if isinstance(res, Exception) else p.finish(res)
     if raise_errors:
         for res in out:
             if isinstance(res, Exception):

@@ -140,7 +140,7 @@ def rollout_many(jobs: Sequence[tuple]) -> list:
     of different sizes, pre-sliding on and off, in one batch each): per job its positions or
     the :class:`MicrolatheError` it raised (the others go on). A batch steps each run exactly
     as a single run does (``tests/test_fit.py`` compares them array for array)."""
-    from microlathe_sim.servo import BatchRun, batch_key
+    from microlathe_sim.servo import run_batches
 
     out: list = [None] * len(jobs)
     prepared = {}
@@ -149,16 +149,12 @@ def rollout_many(jobs: Sequence[tuple]) -> list:
             prepared[i] = _prepare(model, values, replay)
         except MicrolatheError as err:
             out[i] = err
-    groups: dict[tuple, list[int]] = {}
-    for i, (loop, _, _) in prepared.items():
-        groups.setdefault(batch_key(loop.machine.model), []).append(i)
-    for ids in groups.values():
-        results = BatchRun([prepared[i][0] for i in ids]).run(
-            [prepared[i][1] for i in ids], [prepared[i][2] for i in ids])
-        for i, res in zip(ids, results, strict=True):
-            if isinstance(res, Exception) and not isinstance(res, MicrolatheError):
-                raise res  # a bug, not a candidate the machine refuses: as a single run would
-            out[i] = res if isinstance(res, Exception) else _positions(res, jobs[i][2])
+    ready = list(prepared.values())  # (loop, controllers, references) each
+    results = run_batches([r[0] for r in ready], [r[1] for r in ready], [r[2] for r in ready])
+    for i, res in zip(prepared, results, strict=True):
+        if isinstance(res, Exception) and not isinstance(res, MicrolatheError):
+            raise res  # a bug, not a candidate the machine refuses: as a single run would
+        out[i] = res if isinstance(res, Exception) else _positions(res, jobs[i][2])
     return out
 
 

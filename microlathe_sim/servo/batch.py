@@ -60,6 +60,26 @@ def batch_key(model: mujoco.MjModel) -> tuple:
     return (m.nq, m.nv, m.na, m.nu, m.ntendon, m.nplastic, m.nsensordata)
 
 
+def run_batches(loops: Sequence[ServoLoop], controllers: Sequence[Mapping],
+                references: Sequence[Mapping | None] | None = None, *,
+                nthread: int = 1) -> list[RunResult | Exception]:
+    """Each loop's run, those whose models share their sizes (:func:`batch_key`: pre-sliding
+    on and off do not) stepped together on one :class:`BatchRun` a group: per loop, in
+    order, its result or the error it raised."""
+    n = len(loops)
+    references = list(references) if references is not None else [None] * n
+    groups: dict[tuple, list[int]] = {}
+    for i, loop in enumerate(loops):
+        groups.setdefault(batch_key(loop.machine.model), []).append(i)
+    out: list[RunResult | Exception | None] = [None] * n
+    for ids in groups.values():
+        got = BatchRun([loops[i] for i in ids], nthread=nthread).run(
+            [controllers[i] for i in ids], [references[i] for i in ids])
+        for i, res in zip(ids, got, strict=True):
+            out[i] = res
+    return out  # type: ignore[return-value]
+
+
 class BatchRun:
     """Run ``loops`` (servo loops on machines whose models have the same sizes, e.g. one MJCF
     compiled with different parameters) together.
