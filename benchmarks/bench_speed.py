@@ -202,6 +202,9 @@ def main() -> None:
         "cpu_ratio": b["cpu_per_sim_s"] / t["cpu_per_sim_s"],
         "servo_over_bare_replay": t["over_replay"],  # medians of each run's ratio
         "servo_over_floor": t["over_floor"],
+        # the most any stepping of as many steps could give: MuJoCo's floor for them over the
+        # baseline's servo run (per-run medians of each)
+        "servo_speedup_ceiling": t["floor_rtf"] / b["rtf"],
     }
     if args.reproduce:
         summary["reproduce_speedup"] = b["reproduce_s"] / t["reproduce_s"]
@@ -247,7 +250,10 @@ def main() -> None:
               f"{t['bare_replay_rtf']:.3f}), and at {summary['servo_over_floor']:.3f} of "
               f"MuJoCo's own floor for as many steps (a bare chain of {t['nv']:.0f} slide "
               f"joints, no geom, tendon or actuator: RTF {t['floor_rtf']:.3f}); each share is "
-              "the median of the runs' own ratios, the RTFs medians of their own."]
+              "the median of the runs' own ratios, the RTFs medians of their own. At that "
+              f"floor a servo run would be {summary['servo_speedup_ceiling']:.2f}x the "
+              f"baseline's: the ceiling of any speed-up at {t['steps_per_cycle']:.0f} steps a "
+              "drive cycle."]
     print("\n".join(lines))
     if args.write:
         sys.path.insert(0, str(ROOT / "tools"))
