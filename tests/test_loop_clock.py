@@ -1,0 +1,151 @@
+"""The servo loop's clock and records: every servo period runs its whole span of physics however
+it is cut (a process's chunks, a long period's several drive cycles, the command latency), a
+process is called around the chunks it asks for, the recorded move is the commanded one, and a
+run that blows up says when, in MuJoCo's own words.
+
+Oracles that share nothing with the loop's bookkeeping: the physics time MuJoCo itself keeps
+(``MjData.time``) against the periods' count times their length; the drive gains read from the
+MJCF's own text; MuJoCo's own warning. (Mutation testing of ``servo/loop.py`` found each of
+these unguarded: a cycle of a 10 ms period cut short by the latency, chunks dropped when a
+phase has more chunks than steps, the move recorded at the wrong scale, the blow-up's time not
+MuJoCo's.)
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controllers import OpenLoop
+from microlathe_sim import RunConfig, ServoLoop
+from tests.helpers import microlathe
+
+MODEL_XML = Path(__file__).resolve().parents[1] / "model" / "microlathe.xml"
+PHASES = 4
+
+
+class _Counting:
+    """A process that only notes the physics time at each chunk's start and end."""
+
+    def __init__(self, chunks: int) -> None:
+        self.chunks_per_phase = chunks
+        self.starts: list[float] = []
+        self.ends: list[float] = []
+
+    def before(self, m, d):
+        self.starts.append(d.time)
+
+    def after(self, m, d):
+        self.ends.append(d.time)
+
+    def end(self, m, d):
+        pass
+
+
+def _run(machine, cfg, process=None):
+    loop = ServoLoop(machine, cfg)
+    loop.run({"x": OpenLoop(command=0.5), "z": OpenLoop(command=-0.5)}, process=process)
+    return loop
+
+
+@pytest.mark.parametrize("chunks", [1, 3])
+def test_a_process_is_called_around_each_chunk_it_asks_for(machine, chunks):
+    """No latency: the drive cycles start on the servo ticks, so the chunks start at
+    i x phase / chunks on the timestep grid (the loop rounds to whole timesteps: half a
+    timestep is the tolerance), and each chunk ends where the next starts."""
+    cfg = RunConfig(duration_s=0.02, command_latency_s=0.0)
+    proc = _Counting(chunks)
+    loop = _run(machine, cfg, proc)
+    dt = machine.timestep_s
+    phase_s = machine.cycle_period_s / PHASES
+    n = loop.n_ticks * PHASES * chunks
+    assert len(proc.starts) == len(proc.ends) == n
+    ideal = np.arange(n) * phase_s / chunks
+    np.testing.assert_allclose(proc.starts, ideal, rtol=0, atol=0.5 * dt + 1e-12)
+    np.testing.assert_allclose(proc.ends[:-1], proc.starts[1:], rtol=0, atol=1e-12)
+    # the clock: 4 periods of 5 ms, to rounding (1e-12 s: a few thousand float additions)
+    assert loop.data.time == pytest.approx(cfg.duration_s, abs=1e-12)
+
+
+def test_more_chunks_than_timesteps_still_run_every_timestep(machine):
+    """A process asking for more chunks than a phase has timesteps gets one chunk a timestep
+    (empty chunks are skipped, not the rest of the phase), in the long-stride phases too,
+    where a one-timestep chunk is shorter than the stride."""
+    cfg = RunConfig(duration_s=0.01)  # the shipped latency: the periods cut mid-cycle
+    proc = _Counting(10**6)
+    loop = _run(machine, cfg, proc)
+    dt = machine.timestep_s
+    assert loop.data.time == pytest.approx(cfg.duration_s, abs=1e-12)
+    steps = np.diff(np.r_[proc.starts, loop.data.time])
+    np.testing.assert_allclose(steps, dt, rtol=1e-6)  # every chunk exactly one timestep
+    assert len(proc.starts) == round(cfg.duration_s / dt)
+
+
+@pytest.mark.parametrize("latency_s", [0.0, None])  # None: the model's calibrated 1.35 ms
+def test_every_cycle_of_a_long_servo_period_runs_whole(machine, latency_s):
+    """A 10 ms servo period is two drive cycles; the latency splits the first of them across
+    periods, never shortens the others: MuJoCo's clock ends on the duration."""
+    cfg = RunConfig(duration_s=0.05, servo_period_s=0.01, command_latency_s=latency_s)
+    loop = _run(machine, cfg)
+    assert loop.cycles_per_tick == 2
+    assert loop.data.time == pytest.approx(cfg.duration_s, abs=1e-12)
+
+
+def _design_numeric(name: str) -> float:
+    """A design value as the MJCF's text states it (a regular expression: the file's comments
+    hold "--", which strict XML parsers refuse and MuJoCo's accepts)."""
+    text = MODEL_XML.read_text()
+    return float(re.search(rf'<numeric name="{name}" data="([^"]+)"', text).group(1))
+
+
+def test_the_recorded_move_is_the_command_times_the_models_gain(machine):
+    """Eq. 10's move d = gain x u, per axis, with the gains as the MJCF states them (um per
+    unit command); 0.5 and -0.25 are inside the drive's range, so nothing clips them."""
+    cfg = RunConfig(duration_s=0.02)
+    loop = ServoLoop(machine, cfg)
+    res = loop.run({"x": OpenLoop(command=0.5), "z": OpenLoop(command=-0.25)})
+    gx, gz = _design_numeric("drive_command_gain_um"), _design_numeric("drive_command_gain_z_um")
+    # the last sample closes the run and drives nothing; the others carry the move
+    np.testing.assert_allclose(res.axes["x"].move_um[:-1], 0.5 * gx, rtol=1e-12)
+    np.testing.assert_allclose(res.axes["z"].move_um[:-1], -0.25 * gz, rtol=1e-12)
+
+
+def test_a_diverging_run_gives_the_blow_ups_time_in_mujocos_words():
+    """A PZT ten times stiffer stepped at 25 us diverges within a period or two. The one-line
+    error folds in MuJoCo's own warning; the time it names is MuJoCo's (its ``Time =``), and
+    lies inside the servo period the error names."""
+    out = microlathe("run", "--trajectory", "step", "--controller", "pi", "--duration", "0.05",
+                     "--set", "pzt.stiffness_n_per_m=1e8", "--set", "sim.timestep_s=2.5e-5",
+                     "--set", "guide.presliding_um=0", check=False)
+    assert out.returncode == 2
+    msg = out.stderr.strip()
+    assert len(msg.splitlines()) == 1 and "Traceback" not in msg
+    assert "Nan, Inf or huge value in QACC" in msg  # MuJoCo's words, not ours
+    hit = re.search(r"diverged at t=(\S+) s of physics time, in the servo period from t=(\S+) s",
+                    msg)
+    assert hit, msg
+    blew, period = float(hit.group(1)), float(hit.group(2))
+    said = float(re.search(r"Time = ([0-9.]+)\)", msg).group(1))  # ends ")": no stray "."
+    assert blew == pytest.approx(said, abs=1e-4)  # MuJoCo prints 4 decimals
+    assert period <= blew <= period + 0.005 + 1e-9
+
+
+def test_a_process_leaves_the_physics_rate_trace_as_it_is_without_one(machine):
+    """The trace records each step in its window whether or not a process chunks the phases:
+    a process that changes nothing (it only reads the clock) leaves the traced arrays equal,
+    value for value, to a run without it, and the trace spans its window."""
+    cfg = RunConfig(duration_s=0.015, command_latency_s=0.0, trace_window_s=(0.005, 0.01))
+    plain = ServoLoop(machine, cfg)
+    a = plain.run({"x": OpenLoop(command=0.5), "z": OpenLoop(command=-0.5)}).trace
+    chunked = ServoLoop(machine, cfg)
+    b = chunked.run({"x": OpenLoop(command=0.5), "z": OpenLoop(command=-0.5)},
+                    process=_Counting(1)).trace
+    assert a.time_s.size > 0 and a.time_s.size == b.time_s.size
+    np.testing.assert_array_equal(a.time_s, b.time_s)
+    np.testing.assert_array_equal(a.main_um["x"], b.main_um["x"])
+    dt = machine.timestep_s
+    assert a.time_s[0] == pytest.approx(0.005 + dt, abs=1e-12)  # the state after the first step
+    assert a.time_s[-1] == pytest.approx(0.01, abs=1e-12)
