@@ -149,3 +149,69 @@ def test_a_process_leaves_the_physics_rate_trace_as_it_is_without_one(machine):
     dt = machine.timestep_s
     assert a.time_s[0] == pytest.approx(0.005 + dt, abs=1e-12)  # the state after the first step
     assert a.time_s[-1] == pytest.approx(0.01, abs=1e-12)
+
+
+class _Ahead:
+    """A controller that keeps the reference-ahead function the loop hands it, commanding 0."""
+
+    def __init__(self):
+        self.ahead = None
+
+    def reset(self):
+        pass
+
+    def set_reference_ahead(self, f):
+        self.ahead = f
+
+    def update(self, r, y):
+        return 0.0
+
+
+def test_a_sampled_reference_is_handed_over_interpolated_and_held_at_its_ends(machine):
+    """An NC plan's reference is an array of samples, one a servo tick: the controller's
+    reference ahead is that ramp between samples (a straight line: interpolation is exact)
+    and holds the end values outside; a reference function given as a constant integer comes
+    back as floats of the asked shape; an axis with no reference is handed zero."""
+    cfg = RunConfig(duration_s=0.02)  # 4 ticks, 5 samples (0 to 20 ms)
+    ramp = 2.0 * np.arange(5)  # um: 2 um a tick, 400 um/s
+    x, z = _Ahead(), _Ahead()
+    ServoLoop(machine, cfg).run({"x": x, "z": z}, references={"x": ramp})
+    t = np.array([-1.0, 0.0, 0.0025, 0.0121, 0.02, 3.0])
+    np.testing.assert_allclose(x.ahead(t), [0.0, 0.0, 1.0, 4.84, 8.0, 8.0], rtol=1e-12)
+    np.testing.assert_array_equal(z.ahead(t), np.zeros_like(t))
+    c = _Ahead()
+    ServoLoop(machine, cfg).run({"x": c}, references={"x": lambda t: 3})
+    got = c.ahead(np.zeros((2, 3)))
+    assert got.shape == (2, 3) and got.dtype == np.float64 and np.all(got == 3.0)
+
+
+def test_a_run_gives_mujocos_warning_handler_back_and_times_its_periods():
+    """While it steps, the loop takes MuJoCo's warnings (to fold them into its messages);
+    after the run the caller's handler is back and hears MuJoCo's next warning. The run's
+    wall time is the sum of its periods': at most the time the whole call took, and most of
+    it (what lies outside the periods, MjData's creation and the result, is small)."""
+    import time
+
+    import mujoco
+
+    from microlathe_sim import Machine
+
+    said = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(said.append)
+    try:
+        loop = ServoLoop(Machine.load(), RunConfig(duration_s=0.05))
+        w0 = time.perf_counter()
+        res = loop.run({"x": OpenLoop(command=0.5)})
+        whole = time.perf_counter() - w0
+        assert mujoco.get_mju_user_warning() == said.append
+        m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><joint type="slide"/>'
+                                           '<geom size=".1"/></body></worldbody></mujoco>')
+        d = mujoco.MjData(m)
+        d.qvel[0] = float("nan")
+        mujoco.mj_step(m, d)  # MuJoCo's own warning: a non-finite velocity
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    assert len(said) == 1 and "unstable" in said[0]
+    # ten periods: a wall time of the last period alone would be about a tenth of the call's
+    assert 0.5 * whole < res.wall_s <= whole
