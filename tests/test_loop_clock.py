@@ -215,3 +215,50 @@ def test_a_run_gives_mujocos_warning_handler_back_and_times_its_periods():
     assert len(said) == 1 and "unstable" in said[0]
     # ten periods: a wall time of the last period alone would be about a tenth of the call's
     assert 0.5 * whole < res.wall_s <= whole
+
+
+class _Recorder:
+    """A controller that notes each reference it is given, commanding 0."""
+
+    def __init__(self):
+        self.refs = []
+
+    def reset(self):
+        self.refs.clear()
+
+    def update(self, r, y):
+        self.refs.append(r)
+        return 0.0
+
+
+def test_a_reference_warp_is_asked_at_each_sample_with_the_spindles_state(machine):
+    """``reference_warp(k, spindle_rad_s, spindle_angle_rad)`` (an NC program's spindle-
+    synchronised feed) is called once a sample, in order, with what MuJoCo's spindle sensor
+    and joint read at that sample (the run's own records), before the controllers: the
+    reference it returns is the one the controller is given, and the one recorded."""
+    calls = []
+
+    def warp(k, speed, angle):
+        calls.append((k, speed, angle))
+        return {"x": 0.5 * k}
+
+    ctl = _Recorder()
+    loop = ServoLoop(machine, RunConfig(duration_s=0.03))
+    res = loop.run({"x": ctl}, reference_warp=warp)
+    ks = [c[0] for c in calls]
+    assert ks == list(range(loop.n_ticks + 1))
+    np.testing.assert_array_equal([c[1] for c in calls], res.spindle_speed_rad_s)
+    assert calls[-1][2] == loop.data.qpos[machine.spindle_qpos]  # the last sample: the end state
+    assert len({c[2] for c in calls}) > 1  # the spindle turns (6 V): the angle moves on
+    np.testing.assert_array_equal(ctl.refs, 0.5 * np.arange(len(ctl.refs)))
+    np.testing.assert_array_equal(res.axes["x"].reference_um, 0.5 * np.arange(len(ks)))
+
+
+def test_the_recorded_true_position_is_mujocos(machine):
+    """The run's ``true_um`` is MuJoCo's main-slide joint position in micrometres: at the end
+    of a run, the last sample against the simulation's final state."""
+    loop = ServoLoop(machine, RunConfig(duration_s=0.02))
+    res = loop.run({"x": OpenLoop(command=0.5), "z": OpenLoop(command=-0.5)})
+    for a in ("x", "z"):
+        qpos = loop.data.qpos[machine.axis[a].main_qpos]
+        assert res.axes[a].true_um[-1] == qpos * 1e6 and abs(qpos) > 1e-7  # it moved
