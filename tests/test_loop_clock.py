@@ -262,3 +262,15 @@ def test_the_recorded_true_position_is_mujocos(machine):
     for a in ("x", "z"):
         qpos = loop.data.qpos[machine.axis[a].main_qpos]
         assert res.axes[a].true_um[-1] == qpos * 1e6 and abs(qpos) > 1e-7  # it moved
+
+
+def test_a_reference_warp_sets_the_spindle_voltage_of_its_sample(machine):
+    """A warp's ``spindle_v`` replaces that sample's voltage of the program (the speed loop off:
+    the voltage applied is then the program's), on a copy: the caller's array is unchanged."""
+    cfg = RunConfig(duration_s=0.02, spindle_speed_loop=False)
+    volts = np.full(5, 6.0)
+    loop = ServoLoop(machine, cfg)
+    res = loop.run({"x": _Recorder()}, spindle_voltage_v=volts,
+                   reference_warp=lambda k, speed, angle: {"spindle_v": 3.0 + 0.5 * k})
+    np.testing.assert_array_equal(res.meta["spindle_voltage_v"], 3.0 + 0.5 * np.arange(5))
+    np.testing.assert_array_equal(volts, 6.0)
