@@ -274,3 +274,17 @@ def test_a_reference_warp_sets_the_spindle_voltage_of_its_sample(machine):
                    reference_warp=lambda k, speed, angle: {"spindle_v": 3.0 + 0.5 * k})
     np.testing.assert_array_equal(res.meta["spindle_voltage_v"], 3.0 + 0.5 * np.arange(5))
     np.testing.assert_array_equal(volts, 6.0)
+
+
+def test_a_finished_run_leaves_the_pzts_idle(machine):
+    """After the run the feed PZTs' amplifiers are idle: MuJoCo stepped on from the final
+    state (a caller's own physics after the run) leaves each PZT's extension where it is."""
+    import mujoco
+
+    loop = ServoLoop(machine, RunConfig(duration_s=0.02))
+    loop.run({"x": OpenLoop(command=0.5), "z": OpenLoop(command=-0.5)})
+    m, d = machine.model, loop.data
+    acts = [machine.axis[a].feed_act for a in ("x", "z")]
+    before = d.act[acts].copy()
+    mujoco.mj_step(m, d, nstep=400)  # 1 ms
+    np.testing.assert_array_equal(d.act[acts], before)
