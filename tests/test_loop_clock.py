@@ -274,6 +274,10 @@ def test_a_reference_warp_sets_the_spindle_voltage_of_its_sample(machine):
                    reference_warp=lambda k, speed, angle: {"spindle_v": 3.0 + 0.5 * k})
     np.testing.assert_array_equal(res.meta["spindle_voltage_v"], 3.0 + 0.5 * np.arange(5))
     np.testing.assert_array_equal(volts, 6.0)
+    # a warp that gives references only leaves the program's voltages as they are
+    res = ServoLoop(machine, cfg).run({"x": _Recorder()}, spindle_voltage_v=volts,
+                                      reference_warp=lambda k, speed, angle: {"x": 1.0})
+    np.testing.assert_array_equal(res.meta["spindle_voltage_v"], 6.0)
 
 
 def test_a_finished_run_leaves_the_pzts_idle(machine):
