@@ -162,3 +162,15 @@ metrics = ["max_abs_error_um"]
 """
 """A two-trajectory Morris study of a 20 ms step: the smallest real spec (the study readers'
 and resume tests' own)."""
+
+
+def make_mujoco_warn() -> None:
+    """Make MuJoCo itself raise one warning (a non-finite velocity stepped: "... unstable"),
+    through whatever warning handler is installed: to check that a handler is in place."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><joint type="slide"/>'
+                                       '<geom size=".1"/></body></worldbody></mujoco>')
+    d = mujoco.MjData(m)
+    d.qvel[0] = float("nan")
+    mujoco.mj_step(m, d)

@@ -9,6 +9,7 @@ from controllers import PI, OpenLoop
 from microlathe_sim import Machine, MachineParams, RunConfig, ServoLoop
 from microlathe_sim.errors import MicrolatheError
 from microlathe_sim.servo import BatchRun, full_stroke_command
+from tests.helpers import make_mujoco_warn
 
 PARAMS = [MachineParams(), MachineParams(guide_friction=0.3),
           MachineParams(pzt_stiffness_n_per_m=2e7, slide_mass_kg=0.02),
@@ -160,11 +161,7 @@ def test_a_batch_gives_mujocos_warning_handler_back():
         BatchRun([ServoLoop(Machine.load(), RunConfig(duration_s=0.01))]).run([{}])
         assert mujoco.get_mju_user_warning() is handler
         # and it hears MuJoCo: a non-finite velocity is a warning of MuJoCo's own
-        m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><joint type="slide"/>'
-                                           '<geom size=".1"/></body></worldbody></mujoco>')
-        d = mujoco.MjData(m)
-        d.qvel[0] = float("nan")
-        mujoco.mj_step(m, d)
+        make_mujoco_warn()
     finally:
         mujoco.set_mju_user_warning(previous)
     assert len(said) == 1 and "unstable" in said[0]

@@ -1,14 +1,14 @@
 """The servo loop's clock and records: every servo period runs its whole span of physics however
 it is cut (a process's chunks, a long period's several drive cycles, the command latency), a
-process is called around the chunks it asks for, the recorded move is the commanded one, and a
-run that blows up says when, in MuJoCo's own words.
+process is called around the chunks it asks for, the recorded move and true position are the
+commanded move and MuJoCo's, a run that blows up says when in MuJoCo's own words, a controller
+is handed its reference ahead (sampled or a function) and a reference warp's values, and a run
+gives back MuJoCo's warning handler and leaves the PZTs idle.
 
 Oracles that share nothing with the loop's bookkeeping: the physics time MuJoCo itself keeps
 (``MjData.time``) against the periods' count times their length; the drive gains read from the
-MJCF's own text; MuJoCo's own warning. (Mutation testing of ``servo/loop.py`` found each of
-these unguarded: a cycle of a 10 ms period cut short by the latency, chunks dropped when a
-phase has more chunks than steps, the move recorded at the wrong scale, the blow-up's time not
-MuJoCo's.)
+MJCF's own text; MuJoCo's joint positions and its own warnings; the values the test's warp and
+references give. (Mutation testing of ``servo/loop.py`` found each of these unguarded.)
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import pytest
 
 from controllers import OpenLoop
 from microlathe_sim import RunConfig, ServoLoop
-from tests.helpers import microlathe
+from tests.helpers import make_mujoco_warn, microlathe
 
 MODEL_XML = Path(__file__).resolve().parents[1] / "model" / "microlathe.xml"
 PHASES = 4
@@ -185,7 +185,7 @@ def test_a_sampled_reference_is_handed_over_interpolated_and_held_at_its_ends(ma
     assert got.shape == (2, 3) and got.dtype == np.float64 and np.all(got == 3.0)
 
 
-def test_a_run_gives_mujocos_warning_handler_back_and_times_its_periods():
+def test_a_run_gives_mujocos_warning_handler_back_and_times_its_periods(machine):
     """While it steps, the loop takes MuJoCo's warnings (to fold them into its messages);
     after the run the caller's handler is back and hears MuJoCo's next warning. The run's
     wall time is the sum of its periods': at most the time the whole call took, and most of
@@ -194,22 +194,16 @@ def test_a_run_gives_mujocos_warning_handler_back_and_times_its_periods():
 
     import mujoco
 
-    from microlathe_sim import Machine
-
     said = []
     previous = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(said.append)
     try:
-        loop = ServoLoop(Machine.load(), RunConfig(duration_s=0.05))
+        loop = ServoLoop(machine, RunConfig(duration_s=0.05))
         w0 = time.perf_counter()
         res = loop.run({"x": OpenLoop(command=0.5)})
         whole = time.perf_counter() - w0
         assert mujoco.get_mju_user_warning() == said.append
-        m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><joint type="slide"/>'
-                                           '<geom size=".1"/></body></worldbody></mujoco>')
-        d = mujoco.MjData(m)
-        d.qvel[0] = float("nan")
-        mujoco.mj_step(m, d)  # MuJoCo's own warning: a non-finite velocity
+        make_mujoco_warn()
     finally:
         mujoco.set_mju_user_warning(previous)
     assert len(said) == 1 and "unstable" in said[0]
